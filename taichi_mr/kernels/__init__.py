@@ -1,0 +1,1 @@
+"""Registered interpolation and diffusion kernels."""

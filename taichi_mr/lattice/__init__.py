@@ -1,0 +1,1 @@
+"""Particle lattices (levels) and their sparse support."""

@@ -1,0 +1,104 @@
+"""A level: the particles of one lattice, held in a sparse Taichi field.
+
+After every remesh the particles of a level *are* the nodes of a regular lattice of
+spacing ``h``; node (i, j) sits at ``origin + (i, j) * h``. The nodes live in leaf
+blocks (``block`` x ``block``) under a ``pointer`` SNode: only blocks that carry
+vorticity are allocated. An unbounded level has a finite index range (``capacity``
+nodes per axis) inside which its support grows and shrinks; a periodic level is the
+whole box, every block active.
+
+Per node the level stores the vorticity ``omega`` (circulation over h^2), the
+particle displacement from its node in units of h, the Runge-Kutta stage velocities,
+the PSE stage rates and an activity mask; a second sparse field ``scratch`` receives
+remeshed values. The storage is taken from a pool (see :mod:`taichi_mr.backend`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import taichi as ti
+
+from ..backend import ensure_initialized, real_dtype, tree_pool
+from ..errors import SceneError
+
+MAX_STAGES = 4
+
+
+class LatticeStorage:
+    """The Taichi tree behind a level (pooled; never destroyed)."""
+
+    def __init__(self, blocks: tuple, block: int):
+        real = real_dtype()
+        builder = ti.FieldsBuilder()
+        self.omega = ti.field(real)
+        self.displacement = ti.Vector.field(2, real)
+        self.stage_velocity = [ti.Vector.field(2, real) for _ in range(MAX_STAGES)]
+        self.stage_rate = [ti.field(real) for _ in range(MAX_STAGES)]
+        self.mask = ti.field(ti.u8)
+        self.pointer = builder.pointer(ti.ij, blocks)
+        self.pointer.dense(ti.ij, (block, block)).place(
+            self.omega, self.displacement, *self.stage_velocity, *self.stage_rate, self.mask)
+        self.scratch = ti.field(real)
+        self.scratch_pointer = builder.pointer(ti.ij, blocks)
+        self.scratch_pointer.dense(ti.ij, (block, block)).place(self.scratch)
+        self.block_peak = ti.field(real)
+        self.block_flag = ti.field(ti.i32)
+        builder.dense(ti.ij, blocks).place(self.block_peak, self.block_flag)
+        self.tree = builder.finalize()
+
+    def clear(self) -> None:
+        """Deactivate every block (values of pointer leaves are freed, not kept)."""
+        self.pointer.deactivate_all()
+        self.scratch_pointer.deactivate_all()
+
+
+@dataclass
+class Level:
+    """One particle lattice: spacing, origin, index in a hierarchy, extent, storage.
+
+    ``shape`` is the number of nodes per axis of the index range. For a periodic level
+    it is the box divided by h; for an unbounded level it is the capacity.
+    """
+
+    h: float
+    origin: tuple
+    shape: tuple
+    periodic: bool = False
+    index: int = 0
+    block: int = 16
+    mapping: object = None   # identity; mapped levels arrive with the mapping issue
+
+    def __post_init__(self):
+        if not (self.h > 0 and np.isfinite(self.h)):
+            raise SceneError(f"discretization.h must be a positive number, not {self.h!r}.")
+        if any(n % self.block for n in self.shape):
+            raise SceneError(
+                f"lattice shape {self.shape} is not a multiple of the block size {self.block}.")
+        ensure_initialized()
+        self.blocks = (self.shape[0] // self.block, self.shape[1] // self.block)
+        self._pool_key = ("level", self.blocks, self.block, real_dtype())
+        self.storage = tree_pool.acquire(
+            self._pool_key, lambda: LatticeStorage(self.blocks, self.block))
+        self.origin = (float(self.origin[0]), float(self.origin[1]))
+
+    # -- geometry ---------------------------------------------------------------
+    def node_positions(self, i, j):
+        """Physical coordinates of nodes (i, j) (arrays broadcast)."""
+        return self.origin[0] + np.asarray(i) * self.h, self.origin[1] + np.asarray(j) * self.h
+
+    def to_index_units(self, points: np.ndarray) -> np.ndarray:
+        """Physical points (n, 2) in lattice index units (node (i, j) is (i, j))."""
+        points = np.asarray(points, dtype=float)
+        return (points - np.asarray(self.origin)) / self.h
+
+    @property
+    def omega(self):
+        return self.storage.omega
+
+    def close(self) -> None:
+        """Return the storage to the pool; the level is unusable afterwards."""
+        if self.storage is not None:
+            tree_pool.release(self._pool_key, self.storage)
+            self.storage = None

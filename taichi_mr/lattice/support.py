@@ -1,0 +1,208 @@
+"""The sparse support of a level: which blocks are active, and what leaving cost.
+
+Blocks become active where values are written (remeshing activates the blocks its
+particles land in). :func:`release_quiet_blocks` frees blocks whose largest |omega|
+falls below a threshold relative to the level's max |omega|, and returns what they
+carried (circulation and first and second moments), so that the simulation can keep a
+ledger of released vorticity. Everything here works block by block: one parallel
+iteration per active block, no atomics on the nodes.
+"""
+
+
+import numpy as np
+import taichi as ti
+
+from ..backend import real_dtype
+
+
+@ti.kernel
+def _active_block_bounds(pointer: ti.template(), bounds: ti.types.ndarray()):
+    for bi, bj in pointer:
+        ti.atomic_min(bounds[0], bi)
+        ti.atomic_min(bounds[1], bj)
+        ti.atomic_max(bounds[2], bi + 1)
+        ti.atomic_max(bounds[3], bj + 1)
+
+
+def active_node_bounds(level):
+    """(i0, j0, i1, j1): node range of the active blocks, or None when none is active."""
+    big = np.iinfo(np.int32).max
+    bounds = np.array([big, big, -1, -1], dtype=np.int32)
+    _active_block_bounds(level.storage.pointer, bounds)
+    if bounds[2] < 0:
+        return None
+    return tuple(int(b) * level.block for b in bounds)
+
+
+@ti.kernel
+def _count_blocks(pointer: ti.template()) -> ti.i32:
+    n = 0
+    for bi, bj in pointer:
+        n += 1
+    return n
+
+
+def active_block_count(level) -> int:
+    """Number of active leaf blocks of the level."""
+    return int(_count_blocks(level.storage.pointer))
+
+
+@ti.kernel
+def _block_peaks(pointer: ti.template(), omega: ti.template(), peak: ti.template(),
+                 block: ti.template()) -> ti.f64:
+    largest = 0.0
+    for bi, bj in pointer:
+        m = 0.0
+        for a, b in ti.ndrange(block, block):
+            m = ti.max(m, ti.abs(omega[bi * block + a, bj * block + b]))
+        peak[bi, bj] = m
+        ti.atomic_max(largest, m)
+    return largest
+
+
+@ti.kernel
+def _release(pointer: ti.template(), omega: ti.template(), peak: ti.template(),
+             block: ti.template(), threshold: ti.f64, ledger: ti.types.ndarray()):
+    for bi, bj in pointer:
+        if peak[bi, bj] < threshold:
+            for a, b in ti.ndrange(block, block):
+                i = bi * block + a
+                j = bj * block + b
+                w = ti.cast(omega[i, j], ti.f64)
+                ledger[0] += w
+                ledger[1] += w * i
+                ledger[2] += w * j
+                ledger[3] += w * (i * i + j * j)
+            ledger[4] += 1
+            ti.deactivate(pointer, [bi, bj])
+
+
+def release_quiet_blocks(level, relative_threshold: float) -> dict:
+    """Free blocks with max |omega| < relative_threshold * max |omega| of the level.
+
+    Returns the released circulation, linear moments (sum x w h^2, sum y w h^2) and
+    second moment (sum |x|^2 w h^2) in physical units, and the number of blocks.
+    """
+    s = level.storage
+    largest = _block_peaks(s.pointer, s.omega, s.block_peak, level.block)
+    ledger = np.zeros(5)
+    if relative_threshold > 0 and largest > 0:
+        _release(s.pointer, s.omega, s.block_peak, level.block,
+                 relative_threshold * largest, ledger)
+    return physical_moments(level, ledger[:4]) | {"blocks": int(ledger[4])}
+
+
+def physical_moments(level, index_moments) -> dict:
+    """Convert (sum w, sum w i, sum w j, sum w (i^2+j^2)) to physical moments."""
+    m0, mi, mj, m2 = index_moments
+    h = level.h
+    x0, y0 = level.origin
+    area = h * h
+    gamma = m0 * area
+    mx = (x0 * m0 + h * mi) * area
+    my = (y0 * m0 + h * mj) * area
+    second = ((x0 * x0 + y0 * y0) * m0 + 2 * h * (x0 * mi + y0 * mj) + h * h * m2) * area
+    return {"circulation": gamma, "moment_x": mx, "moment_y": my, "second_moment": second}
+
+
+@ti.kernel
+def _flag_neighbours(pointer: ti.template(), flag: ti.template(), nbx: ti.i32, nby: ti.i32):
+    for bi, bj in pointer:
+        for a, b in ti.ndrange((-1, 2), (-1, 2)):
+            ni = bi + a
+            nj = bj + b
+            if 0 <= ni < nbx and 0 <= nj < nby:
+                flag[ni, nj] = 1
+
+
+@ti.kernel
+def _activate_flagged(pointer: ti.template(), flag: ti.template(), b0: ti.i32, b1: ti.i32,
+                      c0: ti.i32, c1: ti.i32):
+    for bi, bj in ti.ndrange((b0, b1), (c0, c1)):
+        if flag[bi, bj] == 1:
+            ti.activate(pointer, [bi, bj])
+            flag[bi, bj] = 0
+
+
+def dilate_support(level) -> None:
+    """Activate the eight neighbour blocks of every active block."""
+    bounds = active_node_bounds(level)
+    if bounds is None:
+        return
+    s = level.storage
+    _flag_neighbours(s.pointer, s.block_flag, *level.blocks)
+    b = [x // level.block for x in bounds]
+    _activate_flagged(s.pointer, s.block_flag, max(b[0] - 1, 0),
+                      min(b[2] + 1, level.blocks[0]), max(b[1] - 1, 0),
+                      min(b[3] + 1, level.blocks[1]))
+
+
+@ti.kernel
+def _activate_all(pointer: ti.template()):
+    for bi, bj in ti.ndrange(pointer.shape[0], pointer.shape[1]):
+        ti.activate(pointer, [bi, bj])
+
+
+def activate_all_blocks(level) -> None:
+    """Activate every block (periodic levels are dense)."""
+    _activate_all(level.storage.pointer)
+
+
+@ti.kernel
+def _mark(mask: ti.template()):
+    for i, j in mask:
+        mask[i, j] = 1
+
+
+def mark_active_nodes(level) -> None:
+    """Set the activity mask to 1 on every node of every active block."""
+    _mark(level.storage.mask)
+
+
+@ti.kernel
+def _copy_active(source: ti.template(), target: ti.template()):
+    for i, j in source:
+        target[i, j] = source[i, j]
+
+
+def replace_from_scratch(level) -> None:
+    """Make the scratch field the level's vorticity (support included); clear scratch."""
+    s = level.storage
+    s.pointer.deactivate_all()
+    _copy_active(s.scratch, s.omega)
+    s.scratch_pointer.deactivate_all()
+
+
+def copy_field(source, target) -> None:
+    """target = source on the active nodes of source (activating target's blocks)."""
+    _copy_active(source, target)
+
+
+@ti.kernel
+def _write_box(omega: ti.template(), values: ti.types.ndarray(), i0: ti.i32, j0: ti.i32,
+               threshold: ti.f64):
+    for a, b in ti.ndrange(values.shape[0], values.shape[1]):
+        if ti.abs(values[a, b]) > threshold:
+            omega[i0 + a, j0 + b] = values[a, b]
+
+
+@ti.kernel
+def _read_box(omega: ti.template(), values: ti.types.ndarray(), i0: ti.i32, j0: ti.i32):
+    for i, j in omega:
+        a = i - i0
+        b = j - j0
+        if 0 <= a < values.shape[0] and 0 <= b < values.shape[1]:
+            values[a, b] = omega[i, j]
+
+
+def write_dense(level, values: np.ndarray, i0: int, j0: int, threshold: float = 0.0) -> None:
+    """Write a dense array onto nodes [i0, i0+nx) x [j0, j0+ny) where |value| > threshold."""
+    _write_box(level.omega, np.ascontiguousarray(values, dtype=np.float64), i0, j0,
+               threshold)
+
+
+def read_dense(level, i0: int, j0: int, nx: int, ny: int, field=None) -> np.ndarray:
+    """The level's vorticity (or ``field``) on nodes [i0, i0+nx) x [j0, j0+ny), 0 where inactive."""
+    out = np.zeros((nx, ny), dtype=np.float64)
+    _read_box(level.omega if field is None else field, out, i0, j0)
+    return out

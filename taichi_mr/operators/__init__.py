@@ -1,0 +1,1 @@
+"""Operators on levels: particle-mesh transfer and diffusion."""

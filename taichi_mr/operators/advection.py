@@ -1,0 +1,48 @@
+"""The particle push: displacements from Runge-Kutta stage velocities.
+
+Positions are kept as displacements from the particle's node in units of h, so the
+push never loses digits to the node coordinates. The velocity-gradient norm of a
+lattice box gives the Lagrangian CFL step.
+"""
+
+
+import taichi as ti
+
+
+@ti.kernel
+def displace(omega: ti.template(), displacement: ti.template(), k0: ti.template(),
+             k1: ti.template(), k2: ti.template(), k3: ti.template(),
+             c: ti.types.vector(4, ti.f64)) -> ti.f64:
+    """displacement = sum_s c_s k_s on every particle; returns max |component|."""
+    largest = 0.0
+    for i, j in omega:
+        d = c[0] * k0[i, j] + c[1] * k1[i, j] + c[2] * k2[i, j] + c[3] * k3[i, j]
+        displacement[i, j] = d
+        ti.atomic_max(largest, ti.cast(ti.max(ti.abs(d[0]), ti.abs(d[1])), ti.f64))
+    return largest
+
+
+@ti.kernel
+def _gradient_norm(u: ti.types.ndarray(), v: ti.types.ndarray(), nx: ti.i32, ny: ti.i32,
+                   h: ti.f64, periodic: ti.template()) -> ti.f64:
+    largest = 0.0
+    for i, j in ti.ndrange(nx, ny):
+        ip, im, jp, jm = i + 1, i - 1, j + 1, j - 1
+        ok = True
+        if ti.static(periodic):
+            ip, im, jp, jm = ip % nx, im % nx, jp % ny, jm % ny
+        else:
+            ok = 0 < i < nx - 1 and 0 < j < ny - 1
+        if ok:
+            ux = (u[ip, j] - u[im, j]) / (2 * h)
+            uy = (u[i, jp] - u[i, jm]) / (2 * h)
+            vx = (v[ip, j] - v[im, j]) / (2 * h)
+            vy = (v[i, jp] - v[i, jm]) / (2 * h)
+            row = ti.max(ti.abs(ux) + ti.abs(uy), ti.abs(vx) + ti.abs(vy))
+            ti.atomic_max(largest, row)
+    return largest
+
+
+def velocity_gradient_norm(u, v, nx: int, ny: int, h: float, periodic: bool) -> float:
+    """max over the box of the infinity norm of grad u (central differences)."""
+    return float(_gradient_norm(u, v, nx, ny, h, periodic))

@@ -1,0 +1,1 @@
+"""Scenes: the schema of scene files, their loading, and the vortex kinds."""

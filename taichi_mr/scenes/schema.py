@@ -1,0 +1,280 @@
+"""The one schema of a scene: every key, its type, default, allowed range and meaning.
+
+A scene is a nested table (TOML or a dict). :func:`resolve` checks a scene against the
+schema and fills in defaults; every problem is reported as a :class:`SceneError` of one
+sentence naming the key, what is allowed, and, for a misspelt key, the likely
+intended one. ``docs/scenes.md`` is generated from this module.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..errors import SceneError
+
+REQUIRED = object()
+
+
+@dataclass(frozen=True)
+class Key:
+    """One scene key."""
+
+    path: str
+    kind: str                 # "float", "int", "bool", "str", "vector2", "vector2|float"
+    default: Any
+    doc: str
+    minimum: float | None = None
+    maximum: float | None = None
+    exclusive_minimum: bool = False
+    choices: tuple = ()
+    optional: bool = False    # may be absent (default None)
+
+
+def _k(path, kind, default, doc, **kw):
+    return Key(path, kind, default, doc, **kw)
+
+
+SCENE_KEYS = [
+    _k("description", "str", "", "One line saying what the scene shows."),
+    _k("time.end", "float", 1.0, "Final time of a run.", minimum=0.0),
+    _k("time.dt", "float", None, "Fixed time step; absent: Lagrangian CFL step.",
+       minimum=0.0, optional=True),
+    _k("time.lagrangian_cfl", "float", 0.25,
+       "C in dt = C / ||grad u||_inf (seed Eq. 22).", minimum=0.0, exclusive_minimum=True),
+    _k("time.scheme", "str", "rk2", "Runge-Kutta scheme for the particle push.",
+       choices=("rk2", "rk3", "rk4")),
+    _k("flow.viscosity", "float", 0.0, "Kinematic viscosity nu.", minimum=0.0),
+    _k("domain.kind", "str", "unbounded", "Unbounded plane or periodic box.",
+       choices=("unbounded", "periodic")),
+    _k("domain.origin", "vector2", [0.0, 0.0],
+       "Lower-left corner of a periodic box; centre of an unbounded lattice."),
+    _k("domain.size", "vector2", [6.283185307179586, 6.283185307179586],
+       "Side lengths of a periodic box."),
+    _k("domain.capacity", "int", 4096,
+       "Unbounded lattices: nodes per axis of the index range the support may use.",
+       minimum=32),
+    _k("discretization.h", "float", REQUIRED, "Lattice spacing (particle distance).",
+       minimum=0.0, exclusive_minimum=True),
+    _k("discretization.remesh_kernel", "str", "mp4", "Remeshing kernel.",
+       choices=("mp4", "lambda22", "mp6")),
+    _k("discretization.block", "int", 16, "Nodes per side of a sparse leaf block.",
+       choices=(4, 8, 16, 32)),
+    _k("discretization.support_threshold", "float", 1e-12,
+       "Blocks whose max |omega| falls below this fraction of max |omega| are released.",
+       minimum=0.0, maximum=1.0),
+    _k("discretization.pse_kernel", "str", "gaussian2", "PSE kernel for diffusion.",
+       choices=("gaussian2", "gaussian4")),
+    _k("discretization.pse_core_ratio", "float", 1.0, "PSE core eps / h.",
+       minimum=0.5, maximum=4.0),
+    _k("multiresolution.mode", "str", "uniform", "How resolution varies.",
+       choices=("uniform", "amr", "mapped", "agm")),
+    _k("velocity.solver", "str", "auto",
+       "Velocity solver: auto picks freespace (unbounded) or periodic.",
+       choices=("auto", "freespace", "periodic", "direct")),
+    _k("output.diagnostics_every", "int", 1, "Steps between diagnostics rows.", minimum=1),
+    _k("output.check_every", "int", 10, "Steps between NaN/Inf checks.", minimum=1),
+    _k("output.fields_every", "float", 0.0,
+       "Simulated time between field exports; 0: initial and final only.", minimum=0.0),
+    _k("output.checkpoint_every", "float", 0.0,
+       "Simulated time between checkpoints; 0: final only.", minimum=0.0),
+    _k("output.particles", "bool", False, "Also export particle snapshots (VTU)."),
+    _k("backend.arch", "str", "cpu", "Taichi architecture.", choices=("cpu", "gpu")),
+    _k("backend.precision", "str", "f64", "Floating-point precision.",
+       choices=("f64", "f32")),
+]
+
+VORTEX_KINDS = {
+    "lamb-oseen": ("center", "circulation", "core"),
+    "gaussian": ("center", "circulation", "peak", "core"),
+    "perlman": ("center", "radius", "peak"),
+    "elliptical": ("center", "semi_axes", "peak", "profile"),
+    "taylor-green": ("wavenumber", "peak"),
+}
+
+VORTEX_KEYS = {
+    "kind": _k("kind", "str", REQUIRED, "Vortex kind.", choices=tuple(VORTEX_KINDS)),
+    "center": _k("center", "vector2", [0.0, 0.0], "Centre of the vortex."),
+    "circulation": _k("circulation", "float", 1.0, "Total circulation Gamma."),
+    "core": _k("core", "float", 0.1, "Core size sigma (omega ~ exp(-r^2/sigma^2)).",
+               minimum=0.0, exclusive_minimum=True),
+    "radius": _k("radius", "float", 1.0, "Radius of a compact patch.", minimum=0.0,
+                 exclusive_minimum=True),
+    "peak": _k("peak", "float", None, "Peak vorticity (overrides circulation).",
+               optional=True),
+    "semi_axes": _k("semi_axes", "vector2", [0.8, 1.6], "Semi-axes (a_x, a_y) of an ellipse."),
+    "profile": _k("profile", "str", "mmz", "Elliptical profile: mmz (q = 2.56085) or quartic.",
+                  choices=("mmz", "quartic")),
+    "wavenumber": _k("wavenumber", "float", 1.0, "Wavenumber k of a Taylor-Green cell.",
+                     minimum=0.0, exclusive_minimum=True),
+}
+
+TABLES = sorted({k.path.split(".")[0] for k in SCENE_KEYS if "." in k.path} | {"initial"})
+BY_PATH = {k.path: k for k in SCENE_KEYS}
+
+
+def _suggest(name: str, candidates) -> str:
+    close = difflib.get_close_matches(name, list(candidates), n=1, cutoff=0.6)
+    return f" Did you mean {close[0]!r}?" if close else ""
+
+
+def check_value(key: Key, value, where: str):
+    """Return ``value`` converted to the key's type, or raise SceneError."""
+    if value is None and key.optional:
+        return None
+    kind = key.kind
+    if kind == "float":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise SceneError(f"{where} must be a number, not {value!r}.")
+        value = float(value)
+        if not math.isfinite(value):
+            raise SceneError(f"{where} must be finite, not {value!r}.")
+    elif kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                value = int(value)
+            else:
+                raise SceneError(f"{where} must be an integer, not {value!r}.")
+    elif kind == "bool":
+        if not isinstance(value, bool):
+            raise SceneError(f"{where} must be true or false, not {value!r}.")
+    elif kind == "str":
+        if not isinstance(value, str):
+            raise SceneError(f"{where} must be a string, not {value!r}.")
+    elif kind == "vector2":
+        if (not isinstance(value, (list, tuple)) or len(value) != 2
+                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
+            raise SceneError(f"{where} must be a pair of numbers [x, y], not {value!r}.")
+        value = [float(v) for v in value]
+        if not all(math.isfinite(v) for v in value):
+            raise SceneError(f"{where} must hold finite numbers, not {value!r}.")
+    if key.choices and value not in key.choices:
+        choices = ", ".join(repr(c) for c in key.choices)
+        hint = _suggest(str(value), [str(c) for c in key.choices]) if isinstance(value, str) else ""
+        raise SceneError(f"{where} must be one of {choices}, not {value!r}.{hint}")
+    if key.minimum is not None and isinstance(value, (int, float)):
+        low_bad = value <= key.minimum if key.exclusive_minimum else value < key.minimum
+        if low_bad:
+            op = ">" if key.exclusive_minimum else ">="
+            raise SceneError(f"{where} must be {op} {key.minimum:g}, not {value!r}.")
+    if key.maximum is not None and isinstance(value, (int, float)) and value > key.maximum:
+        raise SceneError(f"{where} must be <= {key.maximum:g}, not {value!r}.")
+    return value
+
+
+def _resolve_vortex(entry, n: int) -> dict:
+    where = f"initial.vortex[{n}]"
+    if not isinstance(entry, dict):
+        raise SceneError(f"{where} must be a table, not {entry!r}.")
+    if "kind" not in entry:
+        raise SceneError(f"{where} needs a 'kind' (one of {', '.join(VORTEX_KINDS)}).")
+    kind = check_value(VORTEX_KEYS["kind"], entry["kind"], f"{where}.kind")
+    allowed = ("kind",) + VORTEX_KINDS[kind]
+    out = {"kind": kind}
+    for name, value in entry.items():
+        if name not in allowed:
+            raise SceneError(
+                f"{where}.{name} is not a key of a {kind!r} vortex (allowed: "
+                f"{', '.join(allowed)}).{_suggest(name, allowed)}")
+    for name in VORTEX_KINDS[kind]:
+        key = VORTEX_KEYS[name]
+        value = entry.get(name, copy.deepcopy(key.default))
+        out[name] = check_value(key, value, f"{where}.{name}")
+    return out
+
+
+def resolve(data: dict) -> dict:
+    """Check ``data`` against the schema and return the fully resolved scene table."""
+    if not isinstance(data, dict):
+        raise SceneError(f"a scene must be a table of tables, not {type(data).__name__}.")
+    out: dict = {}
+    top_level = {k.path for k in SCENE_KEYS if "." not in k.path}
+    for name, value in data.items():
+        if name in top_level:
+            continue
+        if name not in TABLES:
+            raise SceneError(f"unknown scene table or key {name!r}.{_suggest(name, TABLES + sorted(top_level))}")
+        if not isinstance(value, dict):
+            raise SceneError(f"[{name}] must be a table, not {value!r}.")
+        known = [k.path.split(".", 1)[1] for k in SCENE_KEYS if k.path.startswith(name + ".")]
+        if name == "initial":
+            known = ["vortex"]
+        for sub in value:
+            if sub not in known:
+                raise SceneError(
+                    f"unknown key {name}.{sub}.{_suggest(sub, known)} Known keys of [{name}]: "
+                    f"{', '.join(known)}.")
+    for key in SCENE_KEYS:
+        parts = key.path.split(".")
+        table = data if len(parts) == 1 else data.get(parts[0], {})
+        leaf = parts[-1]
+        if leaf in table:
+            value = check_value(key, table[leaf], key.path)
+        elif key.default is REQUIRED:
+            raise SceneError(f"{key.path} is required ({key.doc.rstrip('.').lower()}).")
+        else:
+            value = copy.deepcopy(key.default)
+        target = out if len(parts) == 1 else out.setdefault(parts[0], {})
+        if value is not None:
+            target[leaf] = value
+    vortices = data.get("initial", {}).get("vortex", [])
+    if isinstance(vortices, dict):
+        vortices = [vortices]
+    if not isinstance(vortices, list) or not vortices:
+        raise SceneError("initial.vortex must list at least one vortex ([[initial.vortex]]).")
+    out["initial"] = {"vortex": [_resolve_vortex(v, n) for n, v in enumerate(vortices)]}
+    return out
+
+
+@dataclass
+class Scene:
+    """A resolved scene: plain nested data, valid against the schema."""
+
+    data: dict
+    name: str = "scene"
+    source: str | None = field(default=None)
+
+    @classmethod
+    def from_dict(cls, data: dict, name: str = "scene", source: str | None = None) -> "Scene":
+        return cls(resolve(copy.deepcopy(data)), name, source)
+
+    def get(self, path: str, default=None):
+        """The value at a dotted ``path`` (``default`` when absent)."""
+        node: Any = self.data
+        for part in path.split("."):
+            if not isinstance(node, dict) or part not in node:
+                return default
+            node = node[part]
+        return node
+
+    @property
+    def vortices(self) -> list:
+        return self.data["initial"]["vortex"]
+
+    def with_overrides(self, overrides: dict) -> "Scene":
+        """A new scene with dotted-key overrides applied, re-validated."""
+        data = copy.deepcopy(self.data)
+        for path, value in overrides.items():
+            set_dotted(data, path, value)
+        return Scene.from_dict(data, self.name, self.source)
+
+
+def set_dotted(data: dict, path: str, value) -> None:
+    """Set ``data[a][b]... = value`` for path 'a.b...', creating tables as needed."""
+    parts = path.split(".")
+    node = data
+    for i, part in enumerate(parts[:-1]):
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise SceneError(f"{'.'.join(parts[:i + 1])} is not an index of the list.")
+            node = node[int(part)]
+            continue
+        if part not in node or not isinstance(node[part], (dict, list)):
+            node[part] = {}
+        node = node[part]
+    if isinstance(node, list):
+        raise SceneError(f"{path} must name a key inside a list entry.")
+    node[parts[-1]] = value

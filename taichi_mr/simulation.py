@@ -1,0 +1,449 @@
+"""The simulation: assembles what a scene needs, steps it, runs it on schedules.
+
+One step of the remeshed vortex method on a level (seed Sec. 2):
+
+1. velocity at the particles for every Runge-Kutta stage: the particles are
+   deposited (P2M) onto a dense box around the support, the box's Poisson problem is
+   solved by FFT, and the velocity is interpolated back (M2P); at the first stage the
+   particles sit on the nodes and both transfers are the identity;
+2. the push: displacement = dt * sum_s b_s k_s;
+3. remeshing of the circulation onto the lattice (activating the blocks it reaches);
+4. PSE diffusion (only when the viscosity is positive);
+5. release of blocks whose vorticity fell below the support threshold, with a ledger
+   of what they carried.
+
+Only the pieces a scene needs are built: no diffusion operator when nu = 0.
+"""
+
+from __future__ import annotations
+
+import math
+import time as wallclock
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from . import backend
+from .diagnostics import aspect_ratio, effective_viscosity, level_moments
+from .errors import CapacityError, NumericalError, SceneError
+from .kernels.remeshing import get_remesh_kernel
+from .lattice import support
+from .lattice.level import Level
+from .operators.advection import displace, velocity_gradient_norm
+from .operators.diffusion import IsotropicPSE
+from .operators.transfer import interpolate_vorticity, transfer_kernels
+from .scenes.initial import build_vortices, total_vorticity
+from .scenes.schema import Scene
+from .stepping.runge_kutta import get_runge_kutta
+from .stepping.timestep import lagrangian_dt
+from .velocity.freespace import FreeSpaceSolver
+from .velocity.nbody import biot_savart
+from .velocity.periodic import PeriodicSolver
+
+MARGIN_BLOCKS = 1
+BOX_GRANULARITY = 64
+
+
+@dataclass
+class Callback:
+    """A function of the simulation called every ``every`` steps (and at the end)."""
+
+    function: Callable
+    every: int = 1
+
+
+def as_scene(scene) -> Scene:
+    """A Scene from a Scene, a plain dict, or a built-in name / TOML path."""
+    if isinstance(scene, Scene):
+        return scene
+    if isinstance(scene, dict):
+        return Scene.from_dict(scene)
+    if isinstance(scene, str):
+        from .scenes.loader import load_scene
+        return load_scene(scene)
+    raise SceneError(f"a scene must be a Scene, a dict or a name, not {type(scene).__name__}.")
+
+
+class Simulation:
+    """A remeshed vortex particle simulation of one scene."""
+
+    def __init__(self, scene):
+        self.scene = as_scene(scene)
+        s = self.scene
+        backend.init(s.get("backend.arch"), s.get("backend.precision"))
+        mode = s.get("multiresolution.mode")
+        if mode != "uniform":
+            raise SceneError(
+                f"multiresolution.mode {mode!r} is not available in this version of "
+                "taichi_mr; use 'uniform'.")
+        self.viscosity = s.get("flow.viscosity")
+        self.h = s.get("discretization.h")
+        self.kernel = get_remesh_kernel(s.get("discretization.remesh_kernel"))
+        self.stepper = get_runge_kutta(s.get("time.scheme"))
+        self.vortices = build_vortices(s.vortices)
+        self.periodic = s.get("domain.kind") == "periodic"
+        self.level = self._build_level()
+        self.transfer = transfer_kernels(self.kernel.name, self.periodic)
+        self.solver = self._build_solver()
+        self.diffusion = None
+        if self.viscosity > 0:
+            self.diffusion = IsotropicPSE(
+                self.level, self.viscosity, s.get("discretization.pse_kernel"),
+                s.get("discretization.pse_core_ratio"), self.stepper)
+        self.margin = MARGIN_BLOCKS * self.level.block
+        self.time = 0.0
+        self.step_count = 0
+        self.last_dt = 0.0
+        self.released = {"circulation": 0.0, "moment_x": 0.0, "moment_y": 0.0,
+                         "second_moment": 0.0, "blocks": 0}
+        self.wall_time = 0.0
+        self.particle_steps = 0
+        self.peak_particles = 0
+        self._initialize()
+        self._initial = level_moments(self.level)
+        self._closed = False
+
+    # -- assembly -------------------------------------------------------------
+    def _build_level(self) -> Level:
+        s = self.scene
+        h = self.h
+        if self.periodic:
+            size = s.get("domain.size")
+            shape = []
+            for length in size:
+                n = length / h
+                if abs(n - round(n)) > 1e-9 * n or round(n) < 8:
+                    raise SceneError(
+                        f"domain.size {length:g} must be a whole number (>= 8) of "
+                        f"discretization.h = {h:g}.")
+                shape.append(int(round(n)))
+            block = next(b for b in (16, 8, 4, 2, 1) if shape[0] % b == 0 and shape[1] % b == 0)
+            return Level(h, tuple(s.get("domain.origin")), tuple(shape), periodic=True,
+                         block=block)
+        block = s.get("discretization.block")
+        capacity = int(math.ceil(s.get("domain.capacity") / block) * block)
+        center = s.get("domain.origin")
+        origin = (center[0] - capacity // 2 * h, center[1] - capacity // 2 * h)
+        return Level(h, origin, (capacity, capacity), periodic=False, block=block)
+
+    def _build_solver(self):
+        name = self.scene.get("velocity.solver")
+        workers = backend.default_threads()
+        if name == "auto":
+            name = "periodic" if self.periodic else "freespace"
+        if name == "periodic" and not self.periodic:
+            raise SceneError("velocity.solver 'periodic' needs domain.kind = 'periodic'.")
+        if name in ("freespace", "direct") and self.periodic:
+            raise SceneError(f"velocity.solver {name!r} needs domain.kind = 'unbounded'.")
+        if name == "direct":
+            raise SceneError("velocity.solver 'direct' is a reference for velocity_at(); "
+                             "choose 'freespace' to run a simulation.")
+        return PeriodicSolver(self.h, workers) if name == "periodic" else FreeSpaceSolver(self.h, workers)
+
+    def _initialize(self) -> None:
+        level = self.level
+        h = self.h
+        if self.periodic:
+            nx, ny = level.shape
+            i = np.arange(nx + 1)
+            j = np.arange(ny + 1)
+            x, y = level.node_positions(i[:, None], j[None, :])
+            values = total_vorticity(self.vortices, x, y)
+            scale = max(np.abs(values).max(), 1e-300)
+            gap = max(np.abs(values[-1, :] - values[0, :]).max(),
+                      np.abs(values[:, -1] - values[:, 0]).max())
+            if gap > 1e-10 * scale:
+                raise SceneError(
+                    "the initial vorticity is not periodic in the domain box (it differs "
+                    f"by {gap / scale:.1e} of its peak across the box edges); choose a "
+                    "periodic initial condition or a larger box.")
+            support.activate_all_blocks(level)
+            support.write_dense(level, values[:nx, :ny], 0, 0, threshold=-1.0)
+            return
+        lows, highs = [], []
+        for n, vortex in enumerate(self.vortices):
+            extent = vortex.extent()
+            if extent is None:
+                raise SceneError(
+                    f"initial.vortex[{n}] of kind {vortex.kind!r} fills space and needs "
+                    "domain.kind = 'periodic'.")
+            c = np.asarray(vortex.center)
+            lows.append(c - extent)
+            highs.append(c + extent)
+        low = level.to_index_units(np.min(lows, axis=0)[None])[0]
+        high = level.to_index_units(np.max(highs, axis=0)[None])[0]
+        i0, j0 = np.floor(low).astype(int) - 1
+        i1, j1 = np.ceil(high).astype(int) + 2
+        self._check_capacity((i0, j0, i1, j1))
+        x, y = level.node_positions(np.arange(i0, i1)[:, None], np.arange(j0, j1)[None, :])
+        values = total_vorticity(self.vortices, x, y)
+        support.write_dense(level, values, int(i0), int(j0), threshold=0.0)
+        self._release()
+        self.released = dict.fromkeys(self.released, 0.0)
+
+    # -- geometry of the velocity box ---------------------------------------------
+    def _check_capacity(self, bounds) -> None:
+        i0, j0, i1, j1 = bounds
+        m = self.margin
+        nx, ny = self.level.shape
+        if i0 - m < 0 or j0 - m < 0 or i1 + m > nx or j1 + m > ny:
+            raise CapacityError(
+                f"the vorticity reached the edge of the lattice's index range "
+                f"(domain.capacity = {nx} nodes per axis, h = {self.h:g}); raise "
+                "domain.capacity.")
+
+    def _box(self, extra=None):
+        """(i0, j0, nx, ny) of the dense box holding the support (and ``extra``)."""
+        level = self.level
+        if self.periodic:
+            return 0, 0, level.shape[0], level.shape[1]
+        bounds = support.active_node_bounds(level)
+        if bounds is None:
+            c = level.shape[0] // 2
+            bounds = (c, c, c + level.block, c + level.block)
+        self._check_capacity(bounds)
+        i0, j0, i1, j1 = bounds
+        if extra is not None:
+            i0, j0 = min(i0, extra[0]), min(j0, extra[1])
+            i1, j1 = max(i1, extra[2]), max(j1, extra[3])
+        m = self.margin
+        nx = -(-(i1 - i0 + 2 * m) // BOX_GRANULARITY) * BOX_GRANULARITY
+        ny = -(-(j1 - j0 + 2 * m) // BOX_GRANULARITY) * BOX_GRANULARITY
+        return (i0 - m - (nx - (i1 - i0 + 2 * m)) // 2,
+                j0 - m - (ny - (j1 - j0 + 2 * m)) // 2, nx, ny)
+
+    def _max_displacement(self) -> float:
+        if self.periodic:
+            return min(self.level.shape) / 4
+        return self.margin - self.kernel.support - 1
+
+    # -- the step ---------------------------------------------------------------
+    def _stage_velocity(self, box, stage: int):
+        """Solve for the velocity of the particles at their current displacement."""
+        s = self.level.storage
+        i0, j0, nx, ny = box
+        work = self.solver.workspace(nx, ny)
+        self.transfer.deposit_level_to_box(s.omega, s.displacement, work, i0, j0, nx, ny)
+        u, v = self.solver.velocity(work, nx, ny)
+        self.transfer.interpolate_box_to_level(s.omega, s.displacement, s.stage_velocity[stage],
+                                               u, v, i0, j0, nx, ny)
+        return u, v
+
+    def _displace(self, coefficients) -> float:
+        s = self.level.storage
+        c = np.zeros(4)
+        c[:len(coefficients)] = coefficients
+        largest = displace(s.omega, s.displacement, *s.stage_velocity, c)
+        if not largest <= self._max_displacement():
+            if not math.isfinite(largest):
+                raise NumericalError(
+                    f"non-finite particle displacement at step {self.step_count}, "
+                    f"t = {self.time:.6g}: the velocity field has blown up.")
+            raise NumericalError(
+                f"particles would move {largest:.1f} spacings in one step (at most "
+                f"{self._max_displacement():.0f} allowed) at step {self.step_count}, "
+                f"t = {self.time:.6g}; lower time.dt or time.lagrangian_cfl.")
+        return largest
+
+    def stable_dt(self) -> float:
+        """The step the scene asks for now: fixed dt, or the Lagrangian CFL step."""
+        fixed = self.scene.get("time.dt")
+        if fixed is not None:
+            return fixed
+        box = self._box()
+        self._displace([])
+        u, v = self._stage_velocity(box, 0)
+        return self._cfl_dt(u, v, box)
+
+    def _cfl_dt(self, u, v, box) -> float:
+        grad = velocity_gradient_norm(u, v, box[2], box[3], self.h, self.periodic)
+        return lagrangian_dt(grad, self.scene.get("time.lagrangian_cfl"))
+
+    def step(self, dt: float | None = None, until: float | None = None) -> float:
+        """Advance one step and return the dt taken.
+
+        ``dt`` defaults to the scene's fixed step or the Lagrangian CFL step; with
+        ``until`` the step is shortened so as not to pass that time.
+        """
+        started = wallclock.perf_counter()
+        level = self.level
+        s = level.storage
+        a, b = self.stepper.a, self.stepper.b
+        box = self._box()
+        self._displace([])
+        u, v = self._stage_velocity(box, 0)
+        if dt is None:
+            dt = self.scene.get("time.dt")
+            if dt is None:
+                dt = self._cfl_dt(u, v, box)
+        if until is not None:
+            remaining = until - self.time
+            dt = remaining if dt >= remaining * (1 - 1e-12) else dt
+        if not (dt >= 0 and math.isfinite(dt)):
+            raise SceneError(f"the time step must be a finite number >= 0, not {dt!r}.")
+        scale = dt / self.h
+        for stage in range(1, self.stepper.stages):
+            self._displace(scale * a[stage, :stage])
+            self._stage_velocity(box, stage)
+        self._displace(scale * b)
+        nx, ny = level.shape
+        self.transfer.remesh_level(s.omega, s.displacement, s.scratch, nx, ny)
+        support.replace_from_scratch(level)
+        if self.diffusion is not None and dt > 0:
+            self.diffusion.step(dt)
+        self._release()
+        self.time += dt
+        self.step_count += 1
+        self.last_dt = dt
+        particles = support.active_block_count(level) * level.block**2
+        self.peak_particles = max(self.peak_particles, particles)
+        self.particle_steps += particles
+        self.wall_time += wallclock.perf_counter() - started
+        return dt
+
+    def _release(self) -> None:
+        if self.periodic:
+            return
+        released = support.release_quiet_blocks(
+            self.level, self.scene.get("discretization.support_threshold"))
+        for key, value in released.items():
+            self.released[key] += value
+
+    # -- running ------------------------------------------------------------------
+    @property
+    def end_time(self) -> float:
+        return self.scene.get("time.end")
+
+    def run(self, until: float | None = None, callbacks=()) -> "Simulation":
+        """Step to ``until`` (default: the scene's end time), hitting it exactly."""
+        until = self.end_time if until is None else float(until)
+        check_every = self.scene.get("output.check_every")
+        callbacks = list(callbacks)
+        while self.time < until:
+            self.step(until=until)
+            if self.step_count % check_every == 0:
+                self.check_finite()
+            for callback in callbacks:
+                if self.step_count % callback.every == 0:
+                    callback.function(self)
+        self.check_finite()
+        return self
+
+    def check_finite(self) -> None:
+        """Raise NumericalError when the vorticity holds NaN or Inf."""
+        m = level_moments(self.level)
+        if not (math.isfinite(m["circulation"]) and math.isfinite(m["enstrophy"])):
+            raise NumericalError(
+                f"the vorticity field holds NaN or Inf at step {self.step_count}, "
+                f"t = {self.time:.6g}; the run was stopped.")
+
+    # -- evaluation ---------------------------------------------------------------
+    def vorticity_at(self, points) -> np.ndarray:
+        """Vorticity interpolated (with the remeshing kernel) at physical points (n, 2)."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        if self.periodic:
+            points = self._wrap(points)
+        return interpolate_vorticity(self.level, points, self.kernel.name)
+
+    def _wrap(self, points):
+        origin = np.asarray(self.level.origin)
+        size = np.asarray(self.level.shape) * self.h
+        return origin + np.mod(points - origin, size)
+
+    def velocity_at(self, points) -> np.ndarray:
+        """Velocity (n, 2) at physical points from the lattice solve of the current field."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        level = self.level
+        if self.periodic:
+            points = self._wrap(points)
+        p = level.to_index_units(points)
+        extra = None
+        if not self.periodic and len(p):
+            low = np.floor(p.min(axis=0)).astype(int) - self.kernel.support - 1
+            high = np.ceil(p.max(axis=0)).astype(int) + self.kernel.support + 2
+            extra = (low[0], low[1], high[0], high[1])
+            bounds = support.active_node_bounds(level)
+            if bounds is not None:
+                span = max(high[0] - low[0], high[1] - low[1])
+                if span > 4 * max(bounds[2] - bounds[0], bounds[3] - bounds[1], 256):
+                    return self._direct_velocity(points)
+        box = self._box(extra)
+        s = level.storage
+        self._displace([])
+        i0, j0, nx, ny = box
+        work = self.solver.workspace(nx, ny)
+        self.transfer.deposit_level_to_box(s.omega, s.displacement, work, i0, j0, nx, ny)
+        u, v = self.solver.velocity(work, nx, ny)
+        out = np.zeros((len(p), 2))
+        self.transfer.interpolate_box_to_points(np.ascontiguousarray(p), out, u, v,
+                                                i0, j0, nx, ny)
+        return out
+
+    def particles(self):
+        """(positions (n, 2), circulations (n,)) of the particles with nonzero strength."""
+        i0, j0, nx, ny = self._box()
+        values = support.read_dense(self.level, i0, j0, nx, ny)
+        ii, jj = np.nonzero(values)
+        x, y = self.level.node_positions(ii + i0, jj + j0)
+        return np.stack([x, y], axis=1), values[ii, jj] * self.h**2
+
+    def _direct_velocity(self, points):
+        positions, gamma = self.particles()
+        return biot_savart(positions, gamma, points, core=self.h)
+
+    def streamfunction_energy(self) -> float:
+        """E = 1/2 int psi omega (the conserved kinetic energy of the unbounded flow)."""
+        s = self.level.storage
+        i0, j0, nx, ny = self._box()
+        self._displace([])
+        work = self.solver.workspace(nx, ny)
+        self.transfer.deposit_level_to_box(s.omega, s.displacement, work, i0, j0, nx, ny)
+        omega = work[:nx, :ny].copy()
+        psi = self.solver.streamfunction(work, nx, ny)[:nx, :ny]
+        return 0.5 * float((psi * omega).sum()) * self.h**2
+
+    def diagnostics(self) -> dict:
+        """The diagnostics of DESIGN.md section 5 at the current time."""
+        m = level_moments(self.level)
+        out = {
+            "time": self.time,
+            "step": self.step_count,
+            "dt": self.last_dt,
+            "particles": support.active_block_count(self.level) * self.level.block**2,
+            "circulation": m["circulation"],
+            "linear_impulse_x": m["linear_impulse_x"],
+            "linear_impulse_y": m["linear_impulse_y"],
+            "angular_impulse": m["angular_impulse"],
+            "enstrophy": m["enstrophy"],
+            "energy": self.streamfunction_energy(),
+            "max_vorticity": m["max_vorticity"],
+            "min_vorticity": m["min_vorticity"],
+            "released_circulation": self.released["circulation"],
+            "diffusion_substeps": self.diffusion.last_substeps if self.diffusion else 0,
+        }
+        if any(v.kind == "elliptical" for v in self.vortices):
+            out["aspect_ratio"] = aspect_ratio(m["J20"], m["J11"], m["J02"])
+            J = m["J20"] + m["J02"]
+            J0 = self._initial["J20"] + self._initial["J02"]
+            out["effective_viscosity"] = effective_viscosity(J, J0, m["circulation"], self.time)
+        return out
+
+    # -- lifetime -----------------------------------------------------------------
+    def close(self) -> None:
+        """Give the lattice storage back; the simulation is unusable afterwards."""
+        if not getattr(self, "_closed", True):
+            self.level.close()
+            self._closed = True
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass

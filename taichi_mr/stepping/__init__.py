@@ -1,0 +1,1 @@
+"""Time integration: Runge-Kutta tableaux and time-step bounds."""

@@ -1,0 +1,26 @@
+"""Time-step bounds: the Lagrangian CFL condition and the explicit PSE limit."""
+
+from __future__ import annotations
+
+import math
+
+from ..errors import NumericalError
+
+
+def lagrangian_dt(velocity_gradient_norm: float, coefficient: float) -> float:
+    """dt = C / ||grad u||_inf (seed Eq. 22); independent of the spacing."""
+    if not math.isfinite(velocity_gradient_norm):
+        raise NumericalError(
+            f"the velocity gradient is not finite ({velocity_gradient_norm}); the "
+            "vorticity field has blown up")
+    if velocity_gradient_norm <= 0:
+        return math.inf
+    return coefficient / velocity_gradient_norm
+
+
+def diffusion_substeps(dt: float, max_rate: float, stability_bound: float,
+                       safety: float = 0.9) -> int:
+    """Number of equal explicit sub-steps keeping dt_sub * max_rate within the bound."""
+    if dt <= 0 or max_rate <= 0:
+        return 1
+    return max(1, math.ceil(dt * max_rate / (safety * stability_bound)))

@@ -1,0 +1,1 @@
+"""Velocity from vorticity: FFT solvers on a lattice box and direct sums."""

@@ -1,0 +1,112 @@
+"""Unbounded (free-space) Poisson solve on a lattice box by zero-padded FFT convolution.
+
+The streamfunction of -Laplace(psi) = omega in the plane is psi = G * omega with
+G(x) = -log|x| / (2 pi). For vorticity supported in a box of nx x ny nodes only
+separations |x| < L = diagonal of the box matter, so G may be replaced by the
+truncated kernel G_L = G 1_{|x| < L}, whose Fourier transform is smooth and known in
+closed form (Vico, Greengard & Ferrando 2016, J. Comput. Phys. 323:191-203):
+
+    G_L^(k) = (1 - J0(kL)) / k^2 - L log(L) J1(kL) / k,   G_L^(0) = L^2 (1 - 2 log L) / 4.
+
+Sampling G_L^ on a periodic grid of period P > L + box size and transforming back
+gives the lattice kernel (spectrally accurate for smooth vorticity: the quadrature
+converges like the Fourier transform of omega decays). That kernel, and its spectral
+derivatives for the velocity u = d psi/dy, v = -d psi/dx, are then applied by Hockney
+and Eastwood's zero-padded convolution on a grid of about 2 nx x 2 ny. Kernels are
+precomputed once per box shape and cached.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import numpy as np
+import scipy.fft as sfft
+from scipy.special import j0, j1
+
+
+def truncated_green_hat(k: np.ndarray, L: float) -> np.ndarray:
+    """Fourier transform of the 2D Green's function truncated at radius L."""
+    k = np.asarray(k, dtype=float)
+    out = np.empty_like(k)
+    small = k * L < 1e-6
+    ks = k[~small]
+    out[~small] = (1 - j0(ks * L)) / ks**2 - L * np.log(L) * j1(ks * L) / ks
+    out[small] = L**2 * (1 - 2 * np.log(L)) / 4
+    return out
+
+
+class FreeSpaceSolver:
+    """Free-space velocity and streamfunction on boxes of lattice spacing ``h``."""
+
+    name = "freespace"
+    domain = "unbounded"
+
+    def __init__(self, h: float, workers: int = 1, cache_size: int = 4):
+        self.h = float(h)
+        self.workers = workers
+        self._cache: OrderedDict = OrderedDict()
+        self._cache_size = cache_size
+
+    def padded_shape(self, nx: int, ny: int) -> tuple:
+        """Shape of the zero-padded work array for a box of nx x ny nodes."""
+        return (sfft.next_fast_len(2 * nx - 1, real=True),
+                sfft.next_fast_len(2 * ny - 1, real=True))
+
+    def workspace(self, nx: int, ny: int) -> np.ndarray:
+        """A zeroed, C-contiguous work array; the box occupies [:nx, :ny]."""
+        return np.zeros(self.padded_shape(nx, ny))
+
+    def _kernels(self, nx: int, ny: int) -> dict:
+        key = (nx, ny)
+        if key in self._cache:
+            self._cache.move_to_end(key)
+            return self._cache[key]
+        h = self.h
+        L = 1.0001 * h * np.hypot(nx, ny)
+        span = int(np.ceil(L / h))
+        px = sfft.next_fast_len(nx + span + 2, real=True)
+        py = sfft.next_fast_len(ny + span + 2, real=True)
+        kx = 2 * np.pi * sfft.fftfreq(px, d=h)[:, None]
+        ky = 2 * np.pi * sfft.rfftfreq(py, d=h)[None, :]
+        ghat = truncated_green_hat(np.hypot(kx, ky), L)
+        ikx = 1j * kx
+        iky = 1j * ky
+        if px % 2 == 0:
+            ikx[px // 2] = 0.0          # no Nyquist derivative
+        if py % 2 == 0:
+            iky[:, -1] = 0.0
+        spatial = {
+            "psi": sfft.irfft2(ghat, s=(px, py), workers=self.workers),
+            "u": sfft.irfft2(iky * ghat, s=(px, py), workers=self.workers),
+            "v": sfft.irfft2(-ikx * ghat, s=(px, py), workers=self.workers),
+        }
+        mx, my = self.padded_shape(nx, ny)
+        ix = np.r_[0:nx, mx - nx + 1:mx]     # offsets 0..nx-1 and -(nx-1)..-1
+        sx = np.r_[0:nx, px - nx + 1:px]
+        iy = np.r_[0:ny, my - ny + 1:my]
+        sy = np.r_[0:ny, py - ny + 1:py]
+        kernels = {}
+        for name, g in spatial.items():
+            small = np.zeros((mx, my))
+            small[np.ix_(ix, iy)] = g[np.ix_(sx, sy)]
+            kernels[name] = sfft.rfft2(small, workers=self.workers)
+        self._cache[key] = kernels
+        if len(self._cache) > self._cache_size:
+            self._cache.popitem(last=False)
+        return kernels
+
+    def velocity(self, work: np.ndarray, nx: int, ny: int):
+        """(u, v) on the padded grid for vorticity ``work`` (box at [:nx, :ny])."""
+        kernels = self._kernels(nx, ny)
+        what = sfft.rfft2(work, workers=self.workers)
+        shape = work.shape
+        u = sfft.irfft2(what * kernels["u"], s=shape, workers=self.workers)
+        v = sfft.irfft2(what * kernels["v"], s=shape, workers=self.workers)
+        return u, v
+
+    def streamfunction(self, work: np.ndarray, nx: int, ny: int) -> np.ndarray:
+        """psi on the padded grid for vorticity ``work`` (box at [:nx, :ny])."""
+        kernels = self._kernels(nx, ny)
+        what = sfft.rfft2(work, workers=self.workers)
+        return sfft.irfft2(what * kernels["psi"], s=work.shape, workers=self.workers)
