@@ -44,9 +44,16 @@ def default_threads() -> int:
 
 
 def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
-         debug: bool = False) -> BackendSettings:
-    """Initialise Taichi once; later calls with the same settings are no-ops."""
+         debug: bool | None = None) -> BackendSettings:
+    """Initialise Taichi once; later calls with the same settings are no-ops.
+
+    ``debug=None`` means "no preference": off for the first initialisation, and
+    whatever the current one uses afterwards (so a Simulation runs inside a process
+    initialised with ``debug=True``).
+    """
     global _settings
+    if debug is None:
+        debug = _settings.debug if _settings is not None else False
     if arch not in ARCHS:
         raise SceneError(f"arch must be one of {', '.join(ARCHS)}, not {arch!r}.")
     if precision not in PRECISIONS:
@@ -61,7 +68,8 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
                 "runs with one setting (start a new process to change it).")
         return _settings
     fp = ti.f64 if precision == "f64" else ti.f32
-    kwargs = dict(default_fp=fp, default_ip=ti.i32, debug=bool(debug), log_level=ti.ERROR)
+    kwargs = dict(default_fp=fp, default_ip=ti.i32, debug=bool(debug), log_level=ti.ERROR,
+                  unrolling_limit=0)
     if arch == "cpu":
         ti.init(arch=ti.cpu, cpu_max_num_threads=threads, **kwargs)
     else:

@@ -380,6 +380,14 @@ class Simulation:
                                                 i0, j0, nx, ny)
         return out
 
+    def lattice_vorticity(self):
+        """(x, y, omega): node coordinates and vorticity on the dense box of the support."""
+        i0, j0, nx, ny = self._box()
+        values = support.read_dense(self.level, i0, j0, nx, ny)
+        x, y = self.level.node_positions(np.arange(i0, i0 + nx)[:, None],
+                                         np.arange(j0, j0 + ny)[None, :])
+        return np.broadcast_to(x, values.shape), np.broadcast_to(y, values.shape), values
+
     def particles(self):
         """(positions (n, 2), circulations (n,)) of the particles with nonzero strength."""
         i0, j0, nx, ny = self._box()

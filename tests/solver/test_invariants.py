@@ -1,0 +1,100 @@
+"""Cheap invariants of the uniform solver: identity, conservation, composition."""
+
+import numpy as np
+import pytest
+
+from taichi_mr import SceneError, Simulation
+from taichi_mr.lattice import support
+
+ELLIPSE = {"discretization": {"h": 0.05}, "time": {"end": 1.0},
+           "initial": {"vortex": [{"kind": "elliptical"}]}}
+
+
+def test_zero_step_is_identity():
+    with Simulation(ELLIPSE) as sim:
+        before = sim.lattice_vorticity()[2].copy()
+        sim.step(dt=0.0)
+        after = sim.lattice_vorticity()[2]
+        assert sim.time == 0.0
+        np.testing.assert_array_equal(before, after)
+
+
+@pytest.mark.parametrize("kernel", ["mp4", "mp6"])
+def test_elliptical_vortex_conserves_circulation_and_impulse(kernel):
+    scene = {**ELLIPSE, "discretization": {"h": 0.05, "remesh_kernel": kernel}}
+    with Simulation(scene) as sim:
+        d0 = sim.diagnostics()
+        for _ in range(100):
+            sim.step()
+        d1 = sim.diagnostics()
+        gamma0 = d0["circulation"]
+        drift = abs(d1["circulation"] + sim.released["circulation"] - gamma0) / abs(gamma0)
+        print(f"{kernel}: t = {sim.time:.3f}, circulation drift {drift:.2e}")
+        assert drift <= 1e-12
+        scale = abs(gamma0)          # impulse starts at 0: compare against Gamma * length
+        for key, released in (("linear_impulse_x", "moment_y"),
+                              ("linear_impulse_y", "moment_x")):
+            sign = 1 if key.endswith("x") else -1
+            change = d1[key] + sign * sim.released[released] - d0[key]
+            assert abs(change) / scale <= 1e-12, (key, change)
+        assert sim.time > 0.5        # the vortex really rotated
+
+
+def test_inviscid_scene_builds_no_diffusion():
+    with Simulation(ELLIPSE) as sim:
+        assert sim.diffusion is None
+    viscous = {**ELLIPSE, "flow": {"viscosity": 1e-3}}
+    with Simulation(viscous) as sim:
+        assert sim.diffusion is not None
+
+
+def test_run_hits_end_time_exactly():
+    scene = {**ELLIPSE, "time": {"end": 0.137}}
+    with Simulation(scene) as sim:
+        sim.run()
+        assert sim.time == 0.137
+        assert sim.step_count >= 2
+
+
+def test_support_follows_vorticity_and_releases_quiet_blocks():
+    scene = {"discretization": {"h": 0.05, "support_threshold": 1e-6},
+             "time": {"end": 2.0},
+             "initial": {"vortex": [{"kind": "lamb-oseen", "core": 0.2,
+                                     "center": [0.0, 0.5], "circulation": 1.0},
+                                    {"kind": "lamb-oseen", "core": 0.2,
+                                     "center": [0.0, -0.5], "circulation": -1.0}]}}
+    with Simulation(scene) as sim:
+        x0 = sim.diagnostics()["linear_impulse_x"]
+        blocks0 = support.active_block_count(sim.level)
+        sim.run()
+        d = sim.diagnostics()
+        # the pair travels in -x (impulse along x is conserved), support stays bounded
+        assert support.active_block_count(sim.level) <= 3 * blocks0
+        assert abs(d["linear_impulse_x"] - x0) / abs(x0) < 1e-3
+        assert sim.released["blocks"] > 0
+
+
+@pytest.mark.parametrize("override, word", [
+    ({"discretization": {"h": -0.1}}, "discretization.h"),
+    ({"flow": {"viscosity": -1.0}}, "flow.viscosity"),
+    ({"discretization": {"h": 0.1, "remesh_kernel": "mp5"}}, "remesh_kernel"),
+    ({"time": {"scheme": "rk9"}}, "time.scheme"),
+])
+def test_bad_parameters_name_themselves(override, word):
+    scene = {**ELLIPSE, **override}
+    with pytest.raises(SceneError, match=word.replace(".", r"\.")) as info:
+        Simulation(scene)
+    assert "\n" not in str(info.value)
+
+
+def test_periodic_scene_refuses_non_periodic_vorticity():
+    scene = {"discretization": {"h": 0.1}, "domain": {"kind": "periodic", "size": [2.0, 2.0]},
+             "initial": {"vortex": [{"kind": "lamb-oseen", "core": 0.5}]}}
+    with pytest.raises(SceneError, match="not periodic"):
+        Simulation(scene)
+
+
+def test_space_filling_vortex_needs_periodic_domain():
+    scene = {"discretization": {"h": 0.1}, "initial": {"vortex": [{"kind": "taylor-green"}]}}
+    with pytest.raises(SceneError, match="periodic"):
+        Simulation(scene)
