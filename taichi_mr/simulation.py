@@ -30,19 +30,26 @@ from .errors import CapacityError, NumericalError, SceneError
 from .kernels.remeshing import get_remesh_kernel
 from .lattice import support
 from .lattice.level import Level
-from .operators.advection import displace, velocity_gradient_norm
+from .operators.advection import displace, velocity_bounds
 from .operators.diffusion import IsotropicPSE
 from .operators.transfer import interpolate_vorticity, transfer_kernels
 from .scenes.initial import build_vortices, total_vorticity
 from .scenes.schema import Scene
 from .stepping.runge_kutta import get_runge_kutta
 from .stepping.timestep import lagrangian_dt
+from .timing import StageTimers
 from .velocity.freespace import FreeSpaceSolver
 from .velocity.nbody import biot_savart
 from .velocity.periodic import PeriodicSolver
 
 MARGIN_BLOCKS = 1
-BOX_GRANULARITY = 64
+
+
+def box_size(nodes: int) -> int:
+    """Round a box side up on a coarse ladder (multiples of 64, then steps of about a
+    eighth of the size), so that a moving support reuses a few cached FFT kernels."""
+    step = max(64, (1 << max(nodes - 1, 1).bit_length()) // 8)
+    return -(-nodes // step) * step
 
 
 @dataclass
@@ -98,6 +105,7 @@ class Simulation:
         self.released = {"circulation": 0.0, "moment_x": 0.0, "moment_y": 0.0,
                          "second_moment": 0.0, "blocks": 0}
         self.wall_time = 0.0
+        self.timers = StageTimers()
         self.particle_steps = 0
         self.peak_particles = 0
         self._initialize()
@@ -139,7 +147,9 @@ class Simulation:
         if name == "direct":
             raise SceneError("velocity.solver 'direct' is a reference for velocity_at(); "
                              "choose 'freespace' to run a simulation.")
-        return PeriodicSolver(self.h, workers) if name == "periodic" else FreeSpaceSolver(self.h, workers)
+        if name == "periodic":
+            return PeriodicSolver(self.h, workers)
+        return FreeSpaceSolver(self.h, workers, cache_size=8)
 
     def _initialize(self) -> None:
         level = self.level
@@ -208,8 +218,8 @@ class Simulation:
             i0, j0 = min(i0, extra[0]), min(j0, extra[1])
             i1, j1 = max(i1, extra[2]), max(j1, extra[3])
         m = self.margin
-        nx = -(-(i1 - i0 + 2 * m) // BOX_GRANULARITY) * BOX_GRANULARITY
-        ny = -(-(j1 - j0 + 2 * m) // BOX_GRANULARITY) * BOX_GRANULARITY
+        nx = box_size(i1 - i0 + 2 * m)
+        ny = box_size(j1 - j0 + 2 * m)
         return (i0 - m - (nx - (i1 - i0 + 2 * m)) // 2,
                 j0 - m - (ny - (j1 - j0 + 2 * m)) // 2, nx, ny)
 
@@ -223,18 +233,23 @@ class Simulation:
         """Solve for the velocity of the particles at their current displacement."""
         s = self.level.storage
         i0, j0, nx, ny = box
-        work = self.solver.workspace(nx, ny)
-        self.transfer.deposit_level_to_box(s.omega, s.displacement, work, i0, j0, nx, ny)
-        u, v = self.solver.velocity(work, nx, ny)
-        self.transfer.interpolate_box_to_level(s.omega, s.displacement, s.stage_velocity[stage],
-                                               u, v, i0, j0, nx, ny)
+        timers = self.timers
+        with timers("p2m"):
+            work = self.solver.workspace(nx, ny)
+            self.transfer.deposit_level_to_box(s.omega, s.displacement, work, i0, j0, nx, ny)
+        with timers("fft"):
+            u, v = self.solver.velocity(work, nx, ny)
+        with timers("m2p"):
+            self.transfer.interpolate_box_to_level(s.omega, s.displacement,
+                                                   s.stage_velocity[stage], u, v, i0, j0, nx, ny)
         return u, v
 
     def _displace(self, coefficients) -> float:
         s = self.level.storage
         c = np.zeros(4)
         c[:len(coefficients)] = coefficients
-        largest = displace(s.omega, s.displacement, *s.stage_velocity, c)
+        with self.timers("push"):
+            largest = displace(s.omega, s.displacement, *s.stage_velocity, c)
         if not largest <= self._max_displacement():
             if not math.isfinite(largest):
                 raise NumericalError(
@@ -257,8 +272,16 @@ class Simulation:
         return self._cfl_dt(u, v, box)
 
     def _cfl_dt(self, u, v, box) -> float:
-        grad = velocity_gradient_norm(u, v, box[2], box[3], self.h, self.periodic)
+        grad, _ = velocity_bounds(u, v, box[2], box[3], self.h, self.periodic)
         return lagrangian_dt(grad, self.scene.get("time.lagrangian_cfl"))
+
+    def _margin_for(self, u, v, box, dt: float) -> int:
+        """Box margin (nodes, whole blocks) holding every stage position of a step of dt."""
+        _, speed = velocity_bounds(u, v, box[2], box[3], self.h, self.periodic)
+        travel = 1.5 * speed * dt / self.h if math.isfinite(speed) else 0.0
+        needed = math.ceil(travel) + self.kernel.support + 2
+        block = self.level.block
+        return max(MARGIN_BLOCKS * block, -(-needed // block) * block)
 
     def step(self, dt: float | None = None, until: float | None = None) -> float:
         """Advance one step and return the dt taken.
@@ -270,33 +293,46 @@ class Simulation:
         level = self.level
         s = level.storage
         a, b = self.stepper.a, self.stepper.b
-        box = self._box()
+        timers = self.timers
+        with timers("support"):
+            box = self._box()
         self._displace([])
         u, v = self._stage_velocity(box, 0)
         if dt is None:
             dt = self.scene.get("time.dt")
             if dt is None:
-                dt = self._cfl_dt(u, v, box)
+                with timers("cfl"):
+                    dt = self._cfl_dt(u, v, box)
         if until is not None:
             remaining = until - self.time
             dt = remaining if dt >= remaining * (1 - 1e-12) else dt
         if not (dt >= 0 and math.isfinite(dt)):
             raise SceneError(f"the time step must be a finite number >= 0, not {dt!r}.")
+        if not self.periodic:
+            margin = self._margin_for(u, v, box, dt)
+            if margin > self.margin:
+                self.margin = margin
+                with timers("support"):
+                    box = self._box()
+                self._stage_velocity(box, 0)
         scale = dt / self.h
         for stage in range(1, self.stepper.stages):
             self._displace(scale * a[stage, :stage])
             self._stage_velocity(box, stage)
         self._displace(scale * b)
         nx, ny = level.shape
-        self.transfer.remesh_level(s.omega, s.displacement, s.scratch, nx, ny)
-        support.replace_from_scratch(level)
+        with timers("remesh"):
+            self.transfer.remesh_level(s.omega, s.displacement, s.scratch, nx, ny)
+            support.replace_from_scratch(level)
         if self.diffusion is not None and dt > 0:
-            self.diffusion.step(dt)
-        self._release()
+            with timers("diffusion"):
+                self.diffusion.step(dt)
+        with timers("support"):
+            self._release()
+            particles = support.active_block_count(level) * level.block**2
         self.time += dt
         self.step_count += 1
         self.last_dt = dt
-        particles = support.active_block_count(level) * level.block**2
         self.peak_particles = max(self.peak_particles, particles)
         self.particle_steps += particles
         self.wall_time += wallclock.perf_counter() - started
@@ -455,3 +491,15 @@ class Simulation:
             self.close()
         except Exception:
             pass
+
+    # -- checkpoints --------------------------------------------------------------
+    def save_checkpoint(self, path):
+        """Write the full state to an HDF5 checkpoint (atomically); returns its path."""
+        from .io.checkpoint import save_checkpoint
+        return save_checkpoint(self, path)
+
+    @classmethod
+    def from_checkpoint(cls, path) -> "Simulation":
+        """A simulation in the state saved by :meth:`save_checkpoint` at ``path``."""
+        from .io.checkpoint import load_checkpoint
+        return load_checkpoint(path)

@@ -26,22 +26,36 @@ from ..errors import SceneError
 MAX_STAGES = 4
 
 
+def _group(blocks: tuple) -> int:
+    """Blocks per side of a coarse pointer cell (the largest of 8, 4, 2, 1 that fits)."""
+    return next(g for g in (8, 4, 2, 1) if blocks[0] % g == 0 and blocks[1] % g == 0)
+
+
 class LatticeStorage:
-    """The Taichi tree behind a level (pooled; never destroyed)."""
+    """The Taichi tree behind a level (pooled; never destroyed).
+
+    Blocks hang under a two-level pointer hierarchy (coarse cells of ``group`` x
+    ``group`` blocks), so that listing the active blocks costs in proportion to the
+    support, not to the capacity of the index range.
+    """
 
     def __init__(self, blocks: tuple, block: int):
         real = real_dtype()
         builder = ti.FieldsBuilder()
+        group = _group(blocks)
+        coarse = (blocks[0] // group, blocks[1] // group)
         self.omega = ti.field(real)
         self.displacement = ti.Vector.field(2, real)
         self.stage_velocity = [ti.Vector.field(2, real) for _ in range(MAX_STAGES)]
         self.stage_rate = [ti.field(real) for _ in range(MAX_STAGES)]
         self.mask = ti.field(ti.u8)
-        self.pointer = builder.pointer(ti.ij, blocks)
+        self.coarse_pointer = builder.pointer(ti.ij, coarse)
+        self.pointer = self.coarse_pointer.pointer(ti.ij, (group, group))
         self.pointer.dense(ti.ij, (block, block)).place(
             self.omega, self.displacement, *self.stage_velocity, *self.stage_rate, self.mask)
         self.scratch = ti.field(real)
-        self.scratch_pointer = builder.pointer(ti.ij, blocks)
+        self.scratch_coarse_pointer = builder.pointer(ti.ij, coarse)
+        self.scratch_pointer = self.scratch_coarse_pointer.pointer(ti.ij, (group, group))
         self.scratch_pointer.dense(ti.ij, (block, block)).place(self.scratch)
         self.block_peak = ti.field(real)
         self.block_flag = ti.field(ti.i32)
@@ -50,8 +64,8 @@ class LatticeStorage:
 
     def clear(self) -> None:
         """Deactivate every block (values of pointer leaves are freed, not kept)."""
-        self.pointer.deactivate_all()
-        self.scratch_pointer.deactivate_all()
+        self.coarse_pointer.deactivate_all()
+        self.scratch_coarse_pointer.deactivate_all()
 
 
 @dataclass

@@ -168,9 +168,9 @@ def _copy_active(source: ti.template(), target: ti.template()):
 def replace_from_scratch(level) -> None:
     """Make the scratch field the level's vorticity (support included); clear scratch."""
     s = level.storage
-    s.pointer.deactivate_all()
+    s.coarse_pointer.deactivate_all()
     _copy_active(s.scratch, s.omega)
-    s.scratch_pointer.deactivate_all()
+    s.scratch_coarse_pointer.deactivate_all()
 
 
 def copy_field(source, target) -> None:

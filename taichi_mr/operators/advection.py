@@ -24,9 +24,11 @@ def displace(omega: ti.template(), displacement: ti.template(), k0: ti.template(
 
 @ti.kernel
 def _gradient_norm(u: ti.types.ndarray(), v: ti.types.ndarray(), nx: ti.i32, ny: ti.i32,
-                   h: ti.f64, periodic: ti.template()) -> ti.f64:
+                   h: ti.f64, periodic: ti.template()) -> ti.types.vector(2, ti.f64):
     largest = 0.0
+    fastest = 0.0
     for i, j in ti.ndrange(nx, ny):
+        ti.atomic_max(fastest, ti.max(ti.abs(u[i, j]), ti.abs(v[i, j])))
         ip, im, jp, jm = i + 1, i - 1, j + 1, j - 1
         ok = True
         if ti.static(periodic):
@@ -40,9 +42,11 @@ def _gradient_norm(u: ti.types.ndarray(), v: ti.types.ndarray(), nx: ti.i32, ny:
             vy = (v[i, jp] - v[i, jm]) / (2 * h)
             row = ti.max(ti.abs(ux) + ti.abs(uy), ti.abs(vx) + ti.abs(vy))
             ti.atomic_max(largest, row)
-    return largest
+    return ti.Vector([largest, fastest])
 
 
-def velocity_gradient_norm(u, v, nx: int, ny: int, h: float, periodic: bool) -> float:
-    """max over the box of the infinity norm of grad u (central differences)."""
-    return float(_gradient_norm(u, v, nx, ny, h, periodic))
+def velocity_bounds(u, v, nx: int, ny: int, h: float, periodic: bool):
+    """(max of the infinity norm of grad u (central differences), max velocity
+    component) over the box."""
+    gradient, speed = _gradient_norm(u, v, nx, ny, h, periodic)
+    return float(gradient), float(speed)

@@ -91,6 +91,6 @@ class IsotropicPSE:
             coefficients = np.zeros(4)
             coefficients[:self.stepper.stages] = h * b
             _combine(s.omega, s.omega, *rates, coefficients)
-        s.scratch_pointer.deactivate_all()
+        s.scratch_coarse_pointer.deactivate_all()
         self.last_substeps = n
         return n

@@ -47,6 +47,7 @@ class FreeSpaceSolver:
         self.workers = workers
         self._cache: OrderedDict = OrderedDict()
         self._cache_size = cache_size
+        self._work = None
 
     def padded_shape(self, nx: int, ny: int) -> tuple:
         """Shape of the zero-padded work array for a box of nx x ny nodes."""
@@ -54,8 +55,14 @@ class FreeSpaceSolver:
                 sfft.next_fast_len(2 * ny - 1, real=True))
 
     def workspace(self, nx: int, ny: int) -> np.ndarray:
-        """A zeroed, C-contiguous work array; the box occupies [:nx, :ny]."""
-        return np.zeros(self.padded_shape(nx, ny))
+        """A zeroed, C-contiguous work array (reused between calls); the box occupies
+        [:nx, :ny]."""
+        shape = self.padded_shape(nx, ny)
+        if self._work is None or self._work.shape != shape:
+            self._work = np.zeros(shape)
+        else:
+            self._work.fill(0.0)
+        return self._work
 
     def _kernels(self, nx: int, ny: int) -> dict:
         key = (nx, ny)

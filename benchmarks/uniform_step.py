@@ -1,0 +1,71 @@
+"""Cost of the inviscid unbounded remeshed step, stage by stage.
+
+Runs the elliptical vortex (Koumoutsakos 1997) at about 256^2, 512^2 and 1024^2
+active particles, warms up (compilation and FFT kernel precomputation are excluded),
+times a number of steps and prints particle-steps per second, the seconds per step of
+each stage, and the ratio of the whole step to its velocity solves.
+
+    python benchmarks/uniform_step.py [--sizes 256 512 1024] [--steps 10] [--scheme rk2]
+
+Expected run time on 2 cores: about a minute for the default sizes.
+"""
+
+import argparse
+import math
+import time
+
+import taichi_mr as tm
+from taichi_mr.lattice import support
+
+ELLIPSE_BOX_AREA = 1.6 * 3.2 * 1.15    # bounding box of the support, with its halo
+
+
+def scene_for(size: int, scheme: str) -> dict:
+    h = math.sqrt(ELLIPSE_BOX_AREA / size**2)
+    return {"discretization": {"h": h}, "time": {"end": 10.0, "scheme": scheme},
+            "domain": {"capacity": 8192},
+            "initial": {"vortex": [{"kind": "elliptical"}]}}
+
+
+def measure(size: int, steps: int, scheme: str) -> dict:
+    with tm.Simulation(scene_for(size, scheme)) as sim:
+        for _ in range(2):
+            sim.step()
+        sim.timers.reset()
+        particles = 0
+        start = time.perf_counter()
+        for _ in range(steps):
+            sim.step()
+            particles += support.active_block_count(sim.level) * sim.level.block**2
+        wall = time.perf_counter() - start
+        stages = {k: v / steps for k, v in sim.timers.as_dict().items()}
+    step = wall / steps
+    velocity = stages.get("p2m", 0) + stages.get("fft", 0) + stages.get("m2p", 0)
+    return {"size": size, "particles": particles / steps, "step": step,
+            "rate": particles / wall, "stages": stages,
+            "step_over_fft": step / stages["fft"], "step_over_velocity": step / velocity}
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[256, 512, 1024])
+    parser.add_argument("--steps", type=int, default=10)
+    parser.add_argument("--scheme", default="rk2")
+    args = parser.parse_args()
+    tm.backend.init()
+    names = ["fft", "p2m", "m2p", "push", "remesh", "support", "cfl"]
+    header = (f"{'target':>7} {'particles':>10} {'step ms':>8} {'Mpart-steps/s':>13} "
+              + " ".join(f"{n + ' ms':>9}" for n in names)
+              + f" {'step/fft':>8} {'step/vel':>8}")
+    print(f"scheme {args.scheme}, threads {tm.backend.settings().threads}")
+    print(header)
+    for size in args.sizes:
+        r = measure(size, args.steps, args.scheme)
+        cells = " ".join(f"{1e3 * r['stages'].get(n, 0):9.2f}" for n in names)
+        print(f"{size:>5}^2 {r['particles']:10.0f} {1e3 * r['step']:8.1f} "
+              f"{r['rate'] / 1e6:13.2f} {cells} {r['step_over_fft']:8.2f} "
+              f"{r['step_over_velocity']:8.2f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
