@@ -29,11 +29,16 @@ def _pse_rate(omega: ti.template(), source: ti.template(), mask: ti.template(),
         for q in range(weights.shape[0]):
             ii = i + offsets[q, 0]
             jj = j + offsets[q, 1]
+            inside = True
             if ti.static(periodic):
                 ii = ii % nx
                 jj = jj % ny
-            total += weights[q] * source[ii, jj]
-            connected += weights[q] * ti.cast(mask[ii, jj], ti.f64)
+            else:
+                # nodes beyond the index range hold nothing (and must not be read)
+                inside = 0 <= ii < nx and 0 <= jj < ny
+            if inside:
+                total += weights[q] * source[ii, jj]
+                connected += weights[q] * ti.cast(mask[ii, jj], ti.f64)
         rate[i, j] = total - connected * source[i, j]
 
 
