@@ -344,6 +344,10 @@ class Simulation:
             return
         released = support.release_quiet_blocks(
             self.level, self.scene.get("discretization.support_threshold"))
+        if not math.isfinite(released["circulation"]):
+            raise NumericalError(
+                f"the vorticity field holds NaN or Inf at step {self.step_count}, "
+                f"t = {self.time:.6g}; the run was stopped.")
         for key, value in released.items():
             self.released[key] += value
 

@@ -13,6 +13,7 @@ import numpy as np
 import taichi as ti
 
 from ..backend import real_dtype
+from ..kernels.finite import is_finite
 
 
 @ti.kernel
@@ -54,7 +55,10 @@ def _block_peaks(pointer: ti.template(), omega: ti.template(), peak: ti.template
     for bi, bj in pointer:
         m = 0.0
         for a, b in ti.ndrange(block, block):
-            m = ti.max(m, ti.abs(omega[bi * block + a, bj * block + b]))
+            w = ti.abs(ti.cast(omega[bi * block + a, bj * block + b], ti.f64))
+            if not is_finite(w):       # NaN and Inf are never quiet
+                w = ti.math.inf
+            m = ti.max(m, w)
         peak[bi, bj] = m
         ti.atomic_max(largest, m)
     return largest

@@ -8,17 +8,23 @@ lattice box gives the Lagrangian CFL step.
 
 import taichi as ti
 
+from ..kernels.finite import is_finite
+
 
 @ti.kernel
 def displace(omega: ti.template(), displacement: ti.template(), k0: ti.template(),
              k1: ti.template(), k2: ti.template(), k3: ti.template(),
              c: ti.types.vector(4, ti.f64)) -> ti.f64:
-    """displacement = sum_s c_s k_s on every particle; returns max |component|."""
+    """displacement = sum_s c_s k_s on every particle; returns max |component|
+    (infinity when any displacement is NaN or infinite)."""
     largest = 0.0
     for i, j in omega:
         d = c[0] * k0[i, j] + c[1] * k1[i, j] + c[2] * k2[i, j] + c[3] * k3[i, j]
         displacement[i, j] = d
-        ti.atomic_max(largest, ti.cast(ti.max(ti.abs(d[0]), ti.abs(d[1])), ti.f64))
+        size = ti.cast(ti.max(ti.abs(d[0]), ti.abs(d[1])), ti.f64)
+        if not is_finite(size):
+            size = ti.math.inf
+        ti.atomic_max(largest, size)
     return largest
 
 
@@ -41,6 +47,8 @@ def _gradient_norm(u: ti.types.ndarray(), v: ti.types.ndarray(), nx: ti.i32, ny:
             vx = (v[ip, j] - v[im, j]) / (2 * h)
             vy = (v[i, jp] - v[i, jm]) / (2 * h)
             row = ti.max(ti.abs(ux) + ti.abs(uy), ti.abs(vx) + ti.abs(vy))
+            if not is_finite(row):
+                row = ti.math.inf
             ti.atomic_max(largest, row)
     return ti.Vector([largest, fastest])
 

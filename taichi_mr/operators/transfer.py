@@ -24,6 +24,7 @@ import numpy as np
 import taichi as ti
 
 from ..backend import real_dtype
+from ..kernels.finite import is_finite
 from ..kernels.remeshing import RemeshKernel, get_remesh_kernel
 
 
@@ -94,7 +95,7 @@ class TransferKernels:
                                  nx: ti.i32, ny: ti.i32):
             for i, j in omega:
                 w = omega[i, j]
-                if w != 0:
+                if w != 0 or not is_finite(w):   # NaN must propagate, not vanish
                     p = ti.Vector([ti.cast(i, real), ti.cast(j, real)]) + displacement[i, j]
                     deposit(box, w, p, i0, j0, nx, ny)
 
@@ -103,7 +104,7 @@ class TransferKernels:
                          target: ti.template(), nx: ti.i32, ny: ti.i32):
             for i, j in omega:
                 w = omega[i, j]
-                if w != 0:
+                if w != 0 or not is_finite(w):   # NaN must propagate, not vanish
                     p = ti.Vector([ti.cast(i, real), ti.cast(j, real)]) + displacement[i, j]
                     deposit(target, w, p, 0, 0, nx, ny)
 

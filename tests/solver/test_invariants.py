@@ -98,3 +98,30 @@ def test_space_filling_vortex_needs_periodic_domain():
     scene = {"discretization": {"h": 0.1}, "initial": {"vortex": [{"kind": "taylor-green"}]}}
     with pytest.raises(SceneError, match="periodic"):
         Simulation(scene)
+
+
+def test_nan_stops_the_run_with_a_clear_message():
+    from taichi_mr import NumericalError
+    with Simulation(ELLIPSE) as sim:
+        sim.step()
+        i0, j0, _, _ = sim._box()
+        x, y, omega = sim.lattice_vorticity()
+        a, b = np.unravel_index(np.argmax(omega), omega.shape)
+        sim.level.omega[int(i0 + a), int(j0 + b)] = float("nan")
+        with pytest.raises(NumericalError, match="NaN|non-finite") as info:
+            sim.run(until=0.5)
+        assert "\n" not in str(info.value)
+
+
+def test_diagnostics_have_the_contract_names():
+    names = {"time", "step", "dt", "particles", "circulation", "linear_impulse_x",
+             "linear_impulse_y", "angular_impulse", "enstrophy", "energy",
+             "max_vorticity", "min_vorticity", "aspect_ratio", "effective_viscosity"}
+    with Simulation(ELLIPSE) as sim:
+        d0 = sim.diagnostics()
+        assert names <= set(d0)
+        assert d0["aspect_ratio"] == pytest.approx(2.0, rel=2e-2)
+        sim.run(until=0.2)
+        d1 = sim.diagnostics()
+        assert abs(d1["energy"] - d0["energy"]) / abs(d0["energy"]) < 1e-3
+        assert d1["aspect_ratio"] < d0["aspect_ratio"]

@@ -1,0 +1,43 @@
+"""PNG figures of a simulation (matplotlib, the ``plot`` extra)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import SceneError
+
+
+def _pyplot():
+    try:
+        import matplotlib
+    except ImportError:
+        raise SceneError("figures need matplotlib: pip install 'taichi_mr[plot]'.") from None
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def save_vorticity_png(sim, path, title: str | None = None) -> Path:
+    """Write a PNG of the lattice vorticity (diverging colours about zero)."""
+    plt = _pyplot()
+    x, y, omega = sim.lattice_vorticity()
+    peak = float(np.abs(omega).max()) or 1.0
+    fig, ax = plt.subplots(figsize=(5, 5), dpi=110)
+    extent = [x.min() - sim.h / 2, x.max() + sim.h / 2, y.min() - sim.h / 2, y.max() + sim.h / 2]
+    image = ax.imshow(omega.T, origin="lower", extent=extent, cmap="RdBu_r",
+                      vmin=-peak, vmax=peak, interpolation="nearest")
+    fig.colorbar(image, ax=ax, shrink=0.8, label="vorticity")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_aspect("equal")
+    ax.set_title(title or f"{sim.scene.name}, t = {sim.time:.3g}")
+    fig.tight_layout()
+    path = Path(path)
+    temporary = path.with_name(path.name + ".tmp.png")
+    fig.savefig(temporary)
+    plt.close(fig)
+    os.replace(temporary, path)
+    return path
