@@ -74,7 +74,9 @@ def lattice_stencil(kernel: PSEKernel, viscosity: float, h: float, core_ratio: f
     """The PSE stencil of ``kernel`` with eps = core_ratio * h, truncated at cutoff * eps.
 
     The polynomial coefficients are refitted so that the discrete second moment is
-    exactly 2 eps^2 (and, for order 4, the discrete fourth moment exactly 0).
+    exactly 2 eps^2 (and, for order 4, the discrete fourth moments sum W d1^4 and
+    sum W d1^2 d2^2 exactly 0; that takes a third basis function |z|^4 exp(-|z|^2),
+    since on a lattice the two fourth moments are independent).
     """
     radius = int(np.ceil(cutoff * core_ratio))
     r = np.arange(-radius, radius + 1)
@@ -84,13 +86,14 @@ def lattice_stencil(kernel: PSEKernel, viscosity: float, h: float, core_ratio: f
     offsets = np.stack([di[keep], dj[keep]], axis=1)
     z2 = (offsets**2).sum(axis=1) / core_ratio**2
     x1 = offsets[:, 0] / core_ratio
+    x2 = offsets[:, 1] / core_ratio
     quad = 1.0 / core_ratio**2                     # v_q / eps^2 in units of eps
-    basis = np.stack([z2**k * np.exp(-z2) for k in range(len(kernel.coefficients))])
     conditions = [x1**2]
     targets = [2.0]
-    if kernel.order >= 4:
-        conditions.append(x1**4)
-        targets.append(0.0)
+    if kernel.order >= 4:                          # all fourth moments vanish
+        conditions += [x1**4, x1**2 * x2**2]
+        targets += [0.0, 0.0]
+    basis = np.stack([z2**k * np.exp(-z2) for k in range(len(conditions))])
     matrix = np.array([[quad * (c * b).sum() for b in basis] for c in conditions])
     coefficients = np.linalg.solve(matrix, np.array(targets))
     eta = coefficients @ basis

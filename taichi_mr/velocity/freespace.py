@@ -36,8 +36,15 @@ def truncated_green_hat(k: np.ndarray, L: float) -> np.ndarray:
     return out
 
 
+_KERNEL_CACHE: OrderedDict = OrderedDict()
+
+
 class FreeSpaceSolver:
-    """Free-space velocity and streamfunction on boxes of lattice spacing ``h``."""
+    """Free-space velocity and streamfunction on boxes of lattice spacing ``h``.
+
+    The precomputed kernels are shared by all solvers of the process (keyed by spacing
+    and box shape; the ``cache_size`` most recent are kept).
+    """
 
     name = "freespace"
     domain = "unbounded"
@@ -45,7 +52,7 @@ class FreeSpaceSolver:
     def __init__(self, h: float, workers: int = 1, cache_size: int = 4):
         self.h = float(h)
         self.workers = workers
-        self._cache: OrderedDict = OrderedDict()
+        self._cache = _KERNEL_CACHE
         self._cache_size = cache_size
         self._work = None
 
@@ -65,7 +72,7 @@ class FreeSpaceSolver:
         return self._work
 
     def _kernels(self, nx: int, ny: int) -> dict:
-        key = (nx, ny)
+        key = (self.h, nx, ny)
         if key in self._cache:
             self._cache.move_to_end(key)
             return self._cache[key]

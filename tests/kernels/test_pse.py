@@ -176,10 +176,6 @@ def test_gaussian4_mixed_quartic_error_is_the_mixed_moment(core_ratio):
     assert relative < {1.0: 0.1, 2.0: 1e-6}[core_ratio]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "lattice_stencil refits gaussian4 for the d_1^4 moment only; the mixed moment "
-    "sum W d_1^2 d_2^2 is not zero on the lattice (about 6% of nu eps^2 at "
-    "core_ratio 1), so the stencil is not exact on x^2 y^2"))
 def test_gaussian4_stencil_is_exact_on_all_quartics():
     stencil = lattice_stencil(PSE_KERNELS["gaussian4"], NU, H, 1.0)
     x, y = _points()

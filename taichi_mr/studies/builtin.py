@@ -1,0 +1,48 @@
+"""The built-in studies: perlman, lamb-oseen, taylor-green, elliptical-vortex."""
+
+from __future__ import annotations
+
+import math
+
+from ..kernels.registry import Registry
+from .study import Method, Study
+
+STUDIES = Registry("study")
+
+_PERLMAN = {"time": {"end": 1.0, "dt": 0.05}, "initial": {"vortex": [{"kind": "perlman"}]},
+            "discretization": {"h": 0.1}}
+STUDIES.register(Study(
+    "perlman", "Perlman patch (steady Euler solution) at t = 1 against the exact vorticity.",
+    _PERLMAN,
+    [Method(f"{k}-{s}", {"discretization.remesh_kernel": k, "time.scheme": s}, order)
+     for k, order in (("mp4", 2.0), ("mp6", 4.0)) for s in ("rk2", "rk4")],
+    spacings=[0.1, 0.05, 0.025, 0.0125], quick_spacings=[0.1, 0.05, 0.025]))
+
+_LAMB = {"time": {"end": 1.0, "dt": 0.1}, "flow": {"viscosity": 0.01},
+         "discretization": {"h": 0.1},
+         "initial": {"vortex": [{"kind": "lamb-oseen", "core": 0.3}]}}
+STUDIES.register(Study(
+    "lamb-oseen", "Viscous Lamb-Oseen vortex (nu = 0.01) at t = 1 against the exact vorticity.",
+    _LAMB,
+    [Method(k, {"discretization.pse_kernel": k, "discretization.pse_core_ratio": r}, 2.0)
+     for k, r in (("gaussian2", 1.0), ("gaussian4", 1.5))],
+    spacings=[0.1, 0.05, 0.025, 0.0125], quick_spacings=[0.1, 0.05, 0.025]))
+
+_TG = {"time": {"end": 1.0, "dt": 0.05}, "flow": {"viscosity": 0.05},
+       "domain": {"kind": "periodic"}, "discretization": {"h": 0.1},
+       "initial": {"vortex": [{"kind": "taylor-green"}]}}
+STUDIES.register(Study(
+    "taylor-green", "Taylor-Green cell (nu = 0.05, periodic) at t = 1 against the exact decay.",
+    _TG, [Method("mp4-rk2", {}, 1.0)],
+    spacings=[2 * math.pi / n for n in (16, 32, 64, 128)],
+    quick_spacings=[2 * math.pi / n for n in (16, 32, 64)]))
+
+_ELLIPSE = {"time": {"end": 1.5}, "discretization": {"h": 0.05},
+            "initial": {"vortex": [{"kind": "elliptical"}]}}
+STUDIES.register(Study(
+    "elliptical-vortex",
+    "Inviscid elliptical vortex (Koumoutsakos 1997) at t = 1.5: self-convergence against "
+    "the finest run, and the error of the aspect-ratio history.",
+    _ELLIPSE, [Method("uniform-mp4", {}, 2.0)],
+    spacings=[0.08, 0.04, 0.02, 0.01, 0.005], quick_spacings=[0.1, 0.05, 0.025, 0.0125],
+    reference="finest", quick_end_time=0.5, history="aspect_ratio"))

@@ -1,0 +1,209 @@
+"""Convergence and work-precision studies: error against spacing and against run time.
+
+A :class:`Study` is a base scene, a set of methods (each a name and scene overrides), a
+list of spacings, an error functional and a reference: the exact solution where the
+scene has one, otherwise the finest run of each method (self-convergence). For every
+run it records the errors, the wall time of the stepping (Taichi compilation excluded:
+each method is first warmed up with two steps at the coarsest spacing), the peak and
+mean particle count, the steps and the particle-steps per second.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import SceneError
+from ..scenes.schema import Scene
+from ..simulation import Simulation
+from .errors import exact_vorticity_errors, fitted_order
+
+
+@dataclass
+class Method:
+    """One curve of a study: a name, scene overrides and the order it should show."""
+
+    name: str
+    overrides: dict
+    expected_order: float
+
+
+@dataclass
+class Study:
+    """A named sweep of runs and the way their errors are measured."""
+
+    name: str
+    description: str
+    scene: dict
+    methods: list
+    spacings: list
+    quick_spacings: list
+    reference: str = "exact"          # or "finest"
+    end_time: float | None = None
+    quick_end_time: float | None = None
+    history: str | None = field(default=None)   # diagnostic compared along the run
+
+
+def _scene(study: Study, method: Method, h: float, end: float | None) -> Scene:
+    overrides = {"discretization.h": h, **method.overrides}
+    if end is not None:
+        overrides["time.end"] = end
+    return Scene.from_dict(study.scene, study.name).with_overrides(overrides)
+
+
+def _self_errors(sim: Simulation, reference: Simulation) -> dict:
+    x, y, omega = sim.lattice_vorticity()
+    points = np.stack([x.ravel(), y.ravel()], axis=1)
+    exact = reference.vorticity_at(points).reshape(omega.shape)
+    diff = omega - exact
+    return {"l2": float(np.sqrt((diff**2).sum()) * sim.h), "max": float(np.abs(diff).max()),
+            "relative_max": float(np.abs(diff).max() / np.abs(exact).max())}
+
+
+def _history_error(series, reference_series) -> float:
+    times, values = np.array(series).T
+    ref_t, ref_v = np.array(reference_series).T
+    return float(np.abs(values - np.interp(times, ref_t, ref_v)).max())
+
+
+def _run(scene: Scene, history: str | None):
+    sim = Simulation(scene)
+    series = []
+    record = None
+    if history:
+        series.append((sim.time, sim.diagnostics()[history]))
+
+        def record(s):
+            series.append((s.time, s.diagnostics()[history]))
+    from ..simulation import Callback
+    callbacks = [Callback(record, every=5)] if record else []
+    sim.run(callbacks=callbacks)
+    if history:
+        series.append((sim.time, sim.diagnostics()[history]))
+    return sim, series
+
+
+def run_study(study: Study, quick: bool = False, progress=print) -> list:
+    """Run every method at every spacing; returns one result row (dict) per run."""
+    spacings = study.quick_spacings if quick else study.spacings
+    end = study.quick_end_time if quick else study.end_time
+    rows = []
+    for method in study.methods:
+        warm = _scene(study, method, max(spacings), end)
+        with Simulation(warm) as sim:
+            sim.step()
+            sim.step()
+        reference = reference_series = None
+        if study.reference == "finest":
+            finest = min(spacings)
+            reference, reference_series = _run(_scene(study, method, finest, end), study.history)
+            spacings_run = [h for h in spacings if h != finest]
+        else:
+            spacings_run = list(spacings)
+        try:
+            for h in sorted(spacings_run, reverse=True):
+                sim, series = _run(_scene(study, method, h, end), study.history)
+                with sim:
+                    errors = (exact_vorticity_errors(sim) if reference is None
+                              else _self_errors(sim, reference))
+                    row = {
+                        "study": study.name, "method": method.name, "h": h,
+                        "reference": "exact" if reference is None else f"finest (h = {min(spacings):g})",
+                        "error_l2": errors["l2"], "error_max": errors["max"],
+                        "wall_time": sim.wall_time, "steps": sim.step_count,
+                        "peak_particles": sim.peak_particles,
+                        "mean_particles": sim.particle_steps / max(sim.step_count, 1),
+                        "particle_steps_per_second": sim.particle_steps / max(sim.wall_time, 1e-12),
+                    }
+                    if study.history:
+                        row[f"error_{study.history}"] = _history_error(series, reference_series)
+                rows.append(row)
+                if progress:
+                    progress(f"{study.name} {method.name} h={h:g}: L2 error {row['error_l2']:.3e}, "
+                             f"{row['wall_time']:.2f} s")
+        finally:
+            if reference is not None:
+                reference.close()
+    return rows
+
+
+def fitted_orders(study: Study, rows: list) -> dict:
+    """Fitted L2 order per method (None with fewer than three resolutions)."""
+    orders = {}
+    for method in study.methods:
+        mine = [r for r in rows if r["method"] == method.name]
+        if len(mine) >= 3:
+            orders[method.name] = fitted_order([r["h"] for r in mine],
+                                               [r["error_l2"] for r in mine])
+        else:
+            orders[method.name] = None
+    return orders
+
+
+def write_results(study: Study, rows: list, out: Path) -> dict:
+    """Write results.csv, results.md and the two PNG figures; returns the fitted orders."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    orders = fitted_orders(study, rows)
+    columns = list(rows[0])
+    with open(out / "results.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=columns)
+        writer.writeheader()
+        writer.writerows(rows)
+    lines = [f"# Study `{study.name}`", "", study.description, "",
+             "Wall time excludes Taichi compilation (each method is warmed up first).", "",
+             "| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    for r in rows:
+        lines.append("| " + " | ".join(
+            f"{v:.4g}" if isinstance(v, float) else str(v) for v in r.values()) + " |")
+    lines += ["", "| method | fitted L2 order | expected |", "|---|---|---|"]
+    for m in study.methods:
+        o = orders[m.name]
+        lines.append(f"| {m.name} | {'n/a' if o is None else f'{o:.2f}'} | {m.expected_order:g} |")
+    (out / "results.md").write_text("\n".join(lines) + "\n")
+    _figures(study, rows, orders, out)
+    return orders
+
+
+def _figures(study: Study, rows: list, orders: dict, out: Path) -> None:
+    try:
+        import matplotlib
+    except ImportError:
+        return
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4), dpi=100)
+    for method in study.methods:
+        mine = [r for r in rows if r["method"] == method.name]
+        if not mine:
+            continue
+        h = np.array([r["h"] for r in mine])
+        e = np.array([r["error_l2"] for r in mine])
+        t = np.array([r["wall_time"] for r in mine])
+        o = orders[method.name]
+        label = method.name + ("" if o is None else f" (rate {o:.2f})")
+        left.loglog(h, e, "o-", label=label)
+        slope = h.max() ** -method.expected_order * e[np.argmax(h)]
+        left.loglog(h, slope * h ** method.expected_order, ":", color="grey")
+        right.loglog(t, e, "o-", label=method.name)
+    left.set_xlabel("spacing h")
+    left.set_ylabel("L2 vorticity error")
+    left.set_title(f"{study.name}: error against spacing (dotted: expected slope)")
+    left.legend(fontsize=7)
+    right.set_xlabel("wall time [s] (compilation excluded)")
+    right.set_ylabel("L2 vorticity error")
+    right.set_title("work-precision")
+    right.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / f"{study.name}.png")
+    plt.close(fig)
+
+
+def _check_orders(orders: dict) -> None:
+    for name, order in orders.items():
+        if order is not None and not math.isfinite(order):
+            raise SceneError(f"the fitted order of {name} is not finite.")

@@ -1,0 +1,35 @@
+"""A quick built-in study writes its tables and figures and fits sensible orders."""
+
+import csv
+import math
+
+from taichi_mr.studies.builtin import STUDIES
+from taichi_mr.studies.study import run_study, write_results
+
+COLUMNS = {"study", "method", "h", "reference", "error_l2", "error_max", "wall_time",
+           "steps", "peak_particles", "mean_particles", "particle_steps_per_second"}
+
+
+def test_quick_perlman_study(tmp_path):
+    study = STUDIES["perlman"]
+    rows = run_study(study, quick=True, progress=None)
+    orders = write_results(study, rows, tmp_path)
+    with open(tmp_path / "results.csv") as handle:
+        table = list(csv.DictReader(handle))
+    assert COLUMNS <= set(table[0])
+    assert len(table) == len(study.methods) * len(study.quick_spacings)
+    assert (tmp_path / "results.md").read_text().count("| mp4-rk2 |") == 1
+    assert (tmp_path / "perlman.png").stat().st_size > 10_000
+    for method in study.methods:
+        order = orders[method.name]
+        print(f"{method.name}: rate = {order:.2f} (expected {method.expected_order})")
+        assert math.isfinite(order)
+        assert method.expected_order - 0.3 <= order <= method.expected_order + 1.0
+
+
+def test_study_errors_reproduce_exactly():
+    study = STUDIES["perlman"]
+    first = run_study(study, quick=True, progress=None)[:2]
+    second = run_study(study, quick=True, progress=None)[:2]
+    for a, b in zip(first, second):
+        assert abs(a["error_l2"] - b["error_l2"]) <= 1e-14 * a["error_l2"]
