@@ -154,7 +154,6 @@ class Simulation:
 
     def _initialize(self) -> None:
         level = self.level
-        h = self.h
         if self.periodic:
             nx, ny = level.shape
             i = np.arange(nx + 1)

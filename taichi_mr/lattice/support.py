@@ -12,7 +12,6 @@ iteration per active block, no atomics on the nodes.
 import numpy as np
 import taichi as ti
 
-from ..backend import real_dtype
 from ..kernels.finite import is_finite
 
 

@@ -3,23 +3,21 @@
 A :class:`Study` is a base scene, a set of methods (each a name and scene overrides), a
 list of spacings, an error functional and a reference: the exact solution where the
 scene has one, otherwise the finest run of each method (self-convergence). For every
-run it records the errors, the wall time of the stepping (Taichi compilation excluded:
-each method is first warmed up with two steps at the coarsest spacing), the peak and
-mean particle count, the steps and the particle-steps per second.
+run it records the errors, the wall time of the stepping (Taichi compilation and FFT
+kernel precomputation excluded: every run follows a two-step warm-up of the same
+scene), the peak and mean particle count, the steps and the particle-steps per second.
 """
 
 from __future__ import annotations
 
 import csv
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import SceneError
 from ..scenes.schema import Scene
-from ..simulation import Simulation
+from ..simulation import Callback, Simulation
 from .errors import exact_vorticity_errors, fitted_order
 
 
@@ -71,19 +69,19 @@ def _history_error(series, reference_series) -> float:
 
 
 def _run(scene: Scene, history: str | None):
+    """Run a scene; with ``history``, sample that diagnostic every 5 steps (outside the
+    timed stepping)."""
     sim = Simulation(scene)
     series = []
-    record = None
-    if history:
-        series.append((sim.time, sim.diagnostics()[history]))
 
-        def record(s):
-            series.append((s.time, s.diagnostics()[history]))
-    from ..simulation import Callback
-    callbacks = [Callback(record, every=5)] if record else []
-    sim.run(callbacks=callbacks)
+    def record(s):
+        series.append((s.time, s.diagnostics()[history]))
+
     if history:
-        series.append((sim.time, sim.diagnostics()[history]))
+        record(sim)
+    sim.run(callbacks=[Callback(record, every=5)] if history else [])
+    if history:
+        record(sim)
     return sim, series
 
 
@@ -93,10 +91,6 @@ def run_study(study: Study, quick: bool = False, progress=print) -> list:
     end = study.quick_end_time if quick else study.end_time
     rows = []
     for method in study.methods:
-        warm = _scene(study, method, max(spacings), end)
-        with Simulation(warm) as sim:
-            sim.step()
-            sim.step()
         reference = reference_series = None
         if study.reference == "finest":
             finest = min(spacings)
@@ -106,7 +100,11 @@ def run_study(study: Study, quick: bool = False, progress=print) -> list:
             spacings_run = list(spacings)
         try:
             for h in sorted(spacings_run, reverse=True):
-                sim, series = _run(_scene(study, method, h, end), study.history)
+                scene = _scene(study, method, h, end)
+                with Simulation(scene) as warm:       # compile kernels, fill FFT caches
+                    warm.step()
+                    warm.step()
+                sim, series = _run(scene, study.history)
                 with sim:
                     errors = (exact_vorticity_errors(sim) if reference is None
                               else _self_errors(sim, reference))
@@ -155,7 +153,7 @@ def write_results(study: Study, rows: list, out: Path) -> dict:
         writer.writeheader()
         writer.writerows(rows)
     lines = [f"# Study `{study.name}`", "", study.description, "",
-             "Wall time excludes Taichi compilation (each method is warmed up first).", "",
+             "Wall time excludes Taichi compilation (every run is preceded by a two-step warm-up).", "",
              "| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for r in rows:
         lines.append("| " + " | ".join(
@@ -202,8 +200,3 @@ def _figures(study: Study, rows: list, orders: dict, out: Path) -> None:
     fig.savefig(out / f"{study.name}.png")
     plt.close(fig)
 
-
-def _check_orders(orders: dict) -> None:
-    for name, order in orders.items():
-        if order is not None and not math.isfinite(order):
-            raise SceneError(f"the fitted order of {name} is not finite.")

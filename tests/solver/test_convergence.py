@@ -6,7 +6,6 @@ them, prints ``rate = x (expected y)`` and asserts fitted >= expected - 0.3.
 
 import math
 
-import numpy as np
 import pytest
 
 from taichi_mr import Simulation
