@@ -56,7 +56,7 @@ SCENE_KEYS = [
        "Side lengths of a periodic box."),
     _k("domain.capacity", "int", 4096,
        "Unbounded lattices: nodes per axis of the index range the support may use.",
-       minimum=32),
+       minimum=32, maximum=32768),
     _k("discretization.h", "float", REQUIRED, "Lattice spacing (particle distance).",
        minimum=0.0, exclusive_minimum=True),
     _k("discretization.remesh_kernel", "str", "mp4", "Remeshing kernel.",
@@ -116,9 +116,17 @@ TABLES = sorted({k.path.split(".")[0] for k in SCENE_KEYS if "." in k.path} | {"
 BY_PATH = {k.path: k for k in SCENE_KEYS}
 
 
-def _suggest(name: str, candidates) -> str:
-    close = difflib.get_close_matches(name, list(candidates), n=1, cutoff=0.6)
+def suggest(name: str, candidates, cutoff: float = 0.6) -> str:
+    """" Did you mean 'x'?" for the closest candidate, or "" when none is close."""
+    close = difflib.get_close_matches(str(name), [str(c) for c in candidates], n=1,
+                                      cutoff=cutoff)
     return f" Did you mean {close[0]!r}?" if close else ""
+
+
+def show(value, limit: int = 60) -> str:
+    """``repr(value)`` shortened to ``limit`` characters, for one-line messages."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def check_value(key: Key, value, where: str):
@@ -128,47 +136,47 @@ def check_value(key: Key, value, where: str):
     kind = key.kind
     if kind == "float":
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise SceneError(f"{where} must be a number, not {value!r}.")
+            raise SceneError(f"{where} must be a number, not {show(value)}.")
         value = float(value)
         if not math.isfinite(value):
-            raise SceneError(f"{where} must be finite, not {value!r}.")
+            raise SceneError(f"{where} must be finite, not {show(value)}.")
     elif kind == "int":
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():
                 value = int(value)
             else:
-                raise SceneError(f"{where} must be an integer, not {value!r}.")
+                raise SceneError(f"{where} must be an integer, not {show(value)}.")
     elif kind == "bool":
         if not isinstance(value, bool):
-            raise SceneError(f"{where} must be true or false, not {value!r}.")
+            raise SceneError(f"{where} must be true or false, not {show(value)}.")
     elif kind == "str":
         if not isinstance(value, str):
-            raise SceneError(f"{where} must be a string, not {value!r}.")
+            raise SceneError(f"{where} must be a string, not {show(value)}.")
     elif kind == "vector2":
         if (not isinstance(value, (list, tuple)) or len(value) != 2
                 or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
-            raise SceneError(f"{where} must be a pair of numbers [x, y], not {value!r}.")
+            raise SceneError(f"{where} must be a pair of numbers [x, y], not {show(value)}.")
         value = [float(v) for v in value]
         if not all(math.isfinite(v) for v in value):
-            raise SceneError(f"{where} must hold finite numbers, not {value!r}.")
+            raise SceneError(f"{where} must hold finite numbers, not {show(value)}.")
     if key.choices and value not in key.choices:
         choices = ", ".join(repr(c) for c in key.choices)
-        hint = _suggest(str(value), [str(c) for c in key.choices]) if isinstance(value, str) else ""
-        raise SceneError(f"{where} must be one of {choices}, not {value!r}.{hint}")
+        hint = suggest(value, key.choices) if isinstance(value, str) else ""
+        raise SceneError(f"{where} must be one of {choices}, not {show(value)}.{hint}")
     if key.minimum is not None and isinstance(value, (int, float)):
         low_bad = value <= key.minimum if key.exclusive_minimum else value < key.minimum
         if low_bad:
             op = ">" if key.exclusive_minimum else ">="
-            raise SceneError(f"{where} must be {op} {key.minimum:g}, not {value!r}.")
+            raise SceneError(f"{where} must be {op} {key.minimum:g}, not {show(value)}.")
     if key.maximum is not None and isinstance(value, (int, float)) and value > key.maximum:
-        raise SceneError(f"{where} must be <= {key.maximum:g}, not {value!r}.")
+        raise SceneError(f"{where} must be <= {key.maximum:g}, not {show(value)}.")
     return value
 
 
 def _resolve_vortex(entry, n: int) -> dict:
     where = f"initial.vortex[{n}]"
     if not isinstance(entry, dict):
-        raise SceneError(f"{where} must be a table, not {entry!r}.")
+        raise SceneError(f"{where} must be a table, not {show(entry)}.")
     if "kind" not in entry:
         raise SceneError(f"{where} needs a 'kind' (one of {', '.join(VORTEX_KINDS)}).")
     kind = check_value(VORTEX_KEYS["kind"], entry["kind"], f"{where}.kind")
@@ -177,12 +185,13 @@ def _resolve_vortex(entry, n: int) -> dict:
     for name, value in entry.items():
         if name not in allowed:
             raise SceneError(
-                f"{where}.{name} is not a key of a {kind!r} vortex (allowed: "
-                f"{', '.join(allowed)}).{_suggest(name, allowed)}")
+                f"{where} has no key {show(name)} for a {kind!r} vortex (allowed: "
+                f"{', '.join(allowed)}).{suggest(name, allowed)}")
     for name in VORTEX_KINDS[kind]:
         key = VORTEX_KEYS[name]
-        value = entry.get(name, copy.deepcopy(key.default))
-        out[name] = check_value(key, value, f"{where}.{name}")
+        value = check_value(key, entry.get(name, copy.deepcopy(key.default)), f"{where}.{name}")
+        if value is not None:
+            out[name] = value
     return out
 
 
@@ -196,17 +205,18 @@ def resolve(data: dict) -> dict:
         if name in top_level:
             continue
         if name not in TABLES:
-            raise SceneError(f"unknown scene table or key {name!r}.{_suggest(name, TABLES + sorted(top_level))}")
+            raise SceneError(f"unknown scene table or key {show(name)}."
+                             f"{suggest(name, TABLES + sorted(top_level))}")
         if not isinstance(value, dict):
-            raise SceneError(f"[{name}] must be a table, not {value!r}.")
+            raise SceneError(f"[{name}] must be a table, not {show(value)}.")
         known = [k.path.split(".", 1)[1] for k in SCENE_KEYS if k.path.startswith(name + ".")]
         if name == "initial":
             known = ["vortex"]
         for sub in value:
             if sub not in known:
                 raise SceneError(
-                    f"unknown key {name}.{sub}.{_suggest(sub, known)} Known keys of [{name}]: "
-                    f"{', '.join(known)}.")
+                    f"unknown key {show(f'{name}.{sub}')}.{suggest(sub, known)} Known keys "
+                    f"of [{name}]: {', '.join(known)}.")
     for key in SCENE_KEYS:
         parts = key.path.split(".")
         table = data if len(parts) == 1 else data.get(parts[0], {})
