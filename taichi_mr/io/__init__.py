@@ -1,0 +1,1 @@
+"""Outputs of a run: field and particle exports, checkpoints, the run folder."""

@@ -1,0 +1,188 @@
+"""Checkpoints: the full state of a simulation in one HDF5 file, written atomically.
+
+A checkpoint holds the resolved scene (as TOML text), the clock (time, step, last
+dt), the cost counters, the margin of the velocity box (it grows with the flow speed
+and never shrinks), the released-circulation ledger, the initial moments, and the
+lattice: the indices of its active blocks and the vorticity on the bounding box of
+those blocks. Nothing else persists between steps (displacements and stage values are
+recomputed at the start of every step), so restoring these is restoring the run.
+
+The file is written under a temporary name in the same folder, flushed to disk, and
+then renamed over the previous checkpoint (``os.replace`` is atomic), so an
+interrupted write leaves the previous checkpoint intact.
+"""
+
+import json
+import os
+import tomllib
+from pathlib import Path
+
+import h5py
+import numpy as np
+import taichi as ti
+import tomli_w
+
+from ..errors import SceneError
+from ..lattice import support
+from ..scenes.schema import Scene
+from ..simulation import Simulation
+from ..versions import versions
+
+FORMAT = "taichi_mr-checkpoint"
+FORMAT_VERSION = 1
+COUNTERS = ("time", "last_dt", "wall_time")
+INTEGER_COUNTERS = ("step_count", "particle_steps", "peak_particles", "margin")
+
+
+@ti.kernel
+def _flag_blocks(omega: ti.template(), flags: ti.types.ndarray(), b0: ti.i32, c0: ti.i32,
+                 block: ti.i32):
+    for i, j in omega:
+        flags[i // block - b0, j // block - c0] = 1
+
+
+@ti.kernel
+def _write_blocks(omega: ti.template(), blocks: ti.types.ndarray(), values: ti.types.ndarray(),
+                  i0: ti.i32, j0: ti.i32, block: ti.i32):
+    for k, a, b in ti.ndrange(blocks.shape[0], block, block):
+        i = blocks[k, 0] * block + a
+        j = blocks[k, 1] * block + b
+        omega[i, j] = values[i - i0, j - j0]
+
+
+def active_blocks(level) -> np.ndarray:
+    """(n, 2) indices of the level's active blocks, in lexicographic order."""
+    bounds = support.active_node_bounds(level)
+    if bounds is None:
+        return np.zeros((0, 2), dtype=np.int32)
+    b0, c0, b1, c1 = (x // level.block for x in bounds)
+    flags = np.zeros((b1 - b0, c1 - c0), dtype=np.int32)
+    _flag_blocks(level.omega, flags, b0, c0, level.block)
+    return (np.argwhere(flags) + (b0, c0)).astype(np.int32)
+
+
+def save_checkpoint(sim, path) -> Path:
+    """Write the state of ``sim`` to ``path`` (HDF5), replacing it atomically."""
+    path = Path(path)
+    partial = path.with_name(path.name + ".partial")
+    try:
+        with h5py.File(partial, "w") as f:
+            _write_state(f, sim)
+        _fsync(partial)
+        os.replace(partial, path)
+        _fsync(path.parent)
+    finally:
+        partial.unlink(missing_ok=True)
+    return path
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _write_state(f: h5py.File, sim) -> None:
+    level = sim.level
+    f.attrs["format"] = FORMAT
+    f.attrs["format_version"] = FORMAT_VERSION
+    f.attrs["scene"] = tomli_w.dumps(sim.scene.data)
+    f.attrs["scene_name"] = sim.scene.name
+    f.attrs["versions"] = json.dumps(versions())
+    for name in COUNTERS + INTEGER_COUNTERS:
+        f.attrs[name] = getattr(sim, name)
+    if sim.diffusion is not None:
+        f.attrs["diffusion_substeps"] = sim.diffusion.last_substeps
+    f.create_group("released").attrs.update(sim.released)
+    f.create_group("initial").attrs.update(sim._initial)
+    g = f.create_group("level")
+    g.attrs.update({"h": level.h, "origin": level.origin, "shape": level.shape,
+                    "block": level.block})
+    blocks = active_blocks(level)
+    g.create_dataset("blocks", data=blocks)
+    bounds = support.active_node_bounds(level) or (0, 0, 0, 0)
+    g.attrs["box"] = bounds
+    values = support.read_dense(level, bounds[0], bounds[1], bounds[2] - bounds[0],
+                                bounds[3] - bounds[1])
+    g.create_dataset("vorticity", data=values)
+
+
+def load_checkpoint(path) -> Simulation:
+    """A :class:`~taichi_mr.simulation.Simulation` in the state saved at ``path``."""
+    path = Path(path)
+    if not path.is_file():
+        raise SceneError(f"checkpoint {str(path)!r} does not exist.")
+    try:
+        with h5py.File(path, "r") as f:
+            state = _read_state(f)
+    except SceneError as err:
+        raise SceneError(f"checkpoint {str(path)!r} {err}") from None
+    except (OSError, KeyError, ValueError, TypeError) as err:
+        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise SceneError(f"{str(path)!r} is not a readable taichi_mr checkpoint "
+                         f"({reason}).") from None
+    sim = Simulation(state["scene"])
+    try:
+        _check_lattice(sim.level, state)
+    except SceneError as err:
+        sim.close()
+        raise SceneError(f"checkpoint {str(path)!r} {err}") from None
+    _restore(sim, state)
+    return sim
+
+
+def _read_state(f: h5py.File) -> dict:
+    if f.attrs.get("format") != FORMAT:
+        raise SceneError("is not a taichi_mr checkpoint (no format mark).")
+    if f.attrs["format_version"] != FORMAT_VERSION:
+        raise SceneError(f"has format version {f.attrs['format_version']}; this taichi_mr "
+                         f"reads version {FORMAT_VERSION}.")
+    g = f["level"]
+    return {
+        "scene": Scene.from_dict(tomllib.loads(f.attrs["scene"]), name=f.attrs["scene_name"]),
+        "counters": {name: float(f.attrs[name]) for name in COUNTERS}
+        | {name: int(f.attrs[name]) for name in INTEGER_COUNTERS},
+        "diffusion_substeps": int(f.attrs.get("diffusion_substeps", 0)),
+        "released": {k: float(v) for k, v in f["released"].attrs.items()},
+        "initial": {k: v.item() for k, v in f["initial"].attrs.items()},
+        "geometry": (float(g.attrs["h"]), tuple(float(x) for x in g.attrs["origin"]),
+                     tuple(int(n) for n in g.attrs["shape"]), int(g.attrs["block"])),
+        "box": tuple(int(b) for b in g.attrs["box"]),
+        "blocks": np.ascontiguousarray(g["blocks"][()], dtype=np.int32),
+        "vorticity": np.ascontiguousarray(g["vorticity"][()], dtype=np.float64),
+    }
+
+
+def _check_lattice(level, state: dict) -> None:
+    """Raise SceneError unless the stored lattice fits the one the scene builds."""
+    geometry = (level.h, level.origin, tuple(level.shape), level.block)
+    if state["geometry"] != geometry:
+        raise SceneError("its lattice (h, origin, shape, block) differs from the one its "
+                         "scene builds.")
+    blocks, (i0, j0, i1, j1) = state["blocks"], state["box"]
+    values = state["vorticity"]
+    if blocks.ndim != 2 or blocks.shape[1] != 2 or values.shape != (i1 - i0, j1 - j0):
+        raise SceneError("its block list and vorticity box have inconsistent shapes.")
+    if len(blocks):
+        low = blocks.min(axis=0) * level.block
+        high = (blocks.max(axis=0) + 1) * level.block
+        if (low < 0).any() or (high > np.asarray(level.shape)).any() \
+                or (tuple(low), tuple(high)) != ((i0, j0), (i1, j1)):
+            raise SceneError("its active blocks do not match its vorticity box.")
+
+
+def _restore(sim: Simulation, state: dict) -> None:
+    """Replace the state of a freshly built simulation by the stored one."""
+    level = sim.level
+    level.storage.clear()
+    if len(state["blocks"]):
+        i0, j0 = state["box"][:2]
+        _write_blocks(level.omega, state["blocks"], state["vorticity"], i0, j0, level.block)
+    for name, value in state["counters"].items():
+        setattr(sim, name, value)
+    if sim.diffusion is not None:
+        sim.diffusion.last_substeps = state["diffusion_substeps"]
+    sim.released = state["released"]
+    sim._initial = state["initial"]

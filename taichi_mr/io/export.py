@@ -1,0 +1,174 @@
+"""Exports for ParaView through meshio: lattice fields as XDMF, particles as VTU.
+
+Fields: the vorticity and the velocity on the nodes of a box of the lattice, as a
+mesh of quadrilaterals (points in the plane z = 0, velocity with a zero third
+component so that ParaView treats it as a vector), written as an XDMF temporal
+series (``<stem>.xdmf`` and its ``<stem>.h5``). A series has one mesh: the box of the
+active blocks at its first export, widened to a square (a rotating vortex stays
+inside it) and padded by ``pad`` of its side and a block on every side (the whole
+box for a periodic domain). When the support outgrows it, the series ends and the
+next one starts in a new file ``<stem>-2.xdmf``, ``<stem>-3.xdmf``, ...
+
+Particles: one VTU point cloud per snapshot (``particles_<step>.vtu``, with the
+circulation and vorticity of every particle), listed with their times in
+``particles.pvd`` so that ParaView plays them against simulated time.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+import h5py
+import meshio
+import numpy as np
+
+from ..lattice import support
+
+
+class _SeriesWriter(meshio.xdmf.TimeSeriesWriter):
+    """meshio's XDMF series writer, with three changes.
+
+    Its HDF5 file is placed beside the XDMF file (meshio 5.3 puts it in the working
+    directory), its datasets are compressed (gzip; mostly zeros outside the support),
+    and the XML is rewritten after every time step, so that a run that is interrupted
+    leaves a readable series of the steps written so far.
+    """
+
+    def __enter__(self):
+        self.h5_filename = str(self.filename.with_suffix(".h5"))
+        self.h5_file = h5py.File(self.h5_filename, "w")
+        return self
+
+    def numpy_to_xml_string(self, data):
+        name = f"data{self.data_counter}"
+        self.data_counter += 1
+        self.h5_file.create_dataset(name, data=data, compression="gzip", shuffle=True)
+        return f"{os.path.basename(self.h5_filename)}:/{name}"
+
+    def write_data(self, t, point_data=None, cell_data=None):
+        super().write_data(t, point_data, cell_data)
+        self.h5_file.flush()
+        _write_xml_atomically(self.filename, self.xdmf_file)
+
+
+def _write_xml_atomically(path: Path, root: ET.Element) -> None:
+    partial = path.with_name(path.name + ".partial")
+    ET.ElementTree(root).write(partial, xml_declaration=True, encoding="utf-8")
+    os.replace(partial, path)
+
+
+def box_mesh(level, box):
+    """(points (n, 3), quads (m, 4)) of the nodes of box = (i0, j0, nx, ny), C order."""
+    i0, j0, nx, ny = box
+    x, y = level.node_positions(np.arange(i0, i0 + nx)[:, None], np.arange(j0, j0 + ny)[None, :])
+    x, y = np.broadcast_arrays(x, y)
+    points = np.column_stack([x.ravel(), y.ravel(), np.zeros(nx * ny)])
+    index = np.arange(nx * ny).reshape(nx, ny)
+    quads = np.stack([index[:-1, :-1], index[1:, :-1], index[1:, 1:], index[:-1, 1:]],
+                     axis=-1).reshape(-1, 4)
+    return points, quads
+
+
+def box_fields(sim, box, points) -> dict:
+    """Vorticity (n,) and velocity (n, 3) of ``sim`` on the box nodes ``points``."""
+    i0, j0, nx, ny = box
+    velocity = np.zeros((len(points), 3))
+    velocity[:, :2] = sim.velocity_at(points[:, :2])
+    return {"vorticity": support.read_dense(sim.level, i0, j0, nx, ny).ravel(),
+            "velocity": velocity}
+
+
+def _contains(outer, inner) -> bool:
+    return (outer[0] <= inner[0] and outer[1] <= inner[1]
+            and inner[0] + inner[2] <= outer[0] + outer[2]
+            and inner[1] + inner[3] <= outer[1] + outer[3])
+
+
+class FieldSeries:
+    """Lattice fields of a run as XDMF time series files in ``folder``."""
+
+    def __init__(self, folder, stem: str = "fields", pad: float = 0.25):
+        self.folder = Path(folder)
+        self.stem = stem
+        self.pad = pad
+        self._writer = None
+        self._box = None
+        self._points = None
+
+    def _next_path(self) -> Path:
+        n = 1
+        path = self.folder / f"{self.stem}.xdmf"
+        while path.exists():
+            n += 1
+            path = self.folder / f"{self.stem}-{n}.xdmf"
+        return path
+
+    def _padded(self, sim, box):
+        """A square about the box, ``pad`` of its longer side wider on every side."""
+        i0, j0, nx, ny = box
+        side = int(max(nx, ny) * (1 + 2 * self.pad)) + 2 * sim.level.block
+        shape = sim.level.shape
+        i0, j0 = max(i0 - (side - nx) // 2, 0), max(j0 - (side - ny) // 2, 0)
+        return i0, j0, min(side, shape[0] - i0), min(side, shape[1] - j0)
+
+    def write(self, sim) -> None:
+        """Append the current fields of ``sim`` (starting a new file when needed)."""
+        bounds = support.active_node_bounds(sim.level)
+        box = sim._box() if sim.periodic or bounds is None else (
+            bounds[0], bounds[1], bounds[2] - bounds[0], bounds[3] - bounds[1])
+        if self._writer is None or not _contains(self._box, box):
+            self.close()
+            self._box = box if sim.periodic else self._padded(sim, box)
+            path = self._next_path()
+            self._writer = _SeriesWriter(path).__enter__()
+            self._points, quads = box_mesh(sim.level, self._box)
+            self._writer.write_points_cells(self._points, [("quad", quads)])
+        self._writer.write_data(sim.time, point_data=box_fields(sim, self._box, self._points))
+
+    def close(self) -> None:
+        """Finish the current file, if any."""
+        if self._writer is not None:
+            self._writer.__exit__(None, None, None)
+            self._writer = None
+
+
+class ParticleSeries:
+    """Particle snapshots of a run: ``particles_<step>.vtu`` and ``particles.pvd``.
+
+    ``until`` (resuming in the same folder) keeps the snapshots of an existing
+    ``particles.pvd`` up to that time.
+    """
+
+    def __init__(self, folder, until: float | None = None):
+        self.folder = Path(folder)
+        self.collection = self.folder / "particles.pvd"
+        self.entries: list = []
+        if until is not None and self.collection.exists():
+            for item in ET.parse(self.collection).getroot().iter("DataSet"):
+                if float(item.get("timestep")) <= until:
+                    self.entries.append((float(item.get("timestep")), item.get("file")))
+
+    def write(self, sim) -> Path:
+        """Write the particles of ``sim`` now; returns the VTU path."""
+        path = self.folder / f"particles_{sim.step_count:05d}.vtu"
+        write_particles(sim, path)
+        self.entries.append((sim.time, path.name))
+        root = ET.Element("VTKFile", type="Collection", version="0.1")
+        collection = ET.SubElement(root, "Collection")
+        for time, name in self.entries:
+            ET.SubElement(collection, "DataSet", timestep=repr(time), part="0", file=name)
+        _write_xml_atomically(self.collection, root)
+        return path
+
+
+def write_particles(sim, path) -> None:
+    """The particles of ``sim`` (positions, circulation, vorticity) as a VTU point cloud."""
+    positions, circulation = sim.particles()
+    n = len(positions)
+    points = np.column_stack([positions, np.zeros(n)])
+    mesh = meshio.Mesh(points, [("vertex", np.arange(n).reshape(-1, 1))],
+                       point_data={"circulation": circulation,
+                                   "vorticity": circulation / sim.h**2})
+    mesh.write(path, file_format="vtu")
