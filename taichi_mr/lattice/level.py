@@ -13,7 +13,6 @@ the PSE stage rates and an activity mask; a second sparse field ``scratch`` rece
 remeshed values. The storage is taken from a pool (see :mod:`taichi_mr.backend`).
 """
 
-from __future__ import annotations
 
 from dataclasses import dataclass
 
@@ -24,6 +23,23 @@ from ..backend import ensure_initialized, real_dtype, tree_pool
 from ..errors import SceneError
 
 MAX_STAGES = 4
+
+
+@ti.kernel
+def _deactivate_cells(pointer: ti.template()):
+    ti.loop_config(serialize=True)
+    for bi, bj in pointer:
+        ti.deactivate(pointer, [bi, bj])
+
+
+def deactivate_blocks(block_pointer) -> None:
+    """Free every leaf block under a block pointer.
+
+    Coarse pointer cells stay allocated (a few hundred bytes each): deactivating them
+    too crashes Taichi 1.7.4 with a segmentation fault after many reuse cycles
+    (reproduced by tests/test_backend.py after the solver tests).
+    """
+    _deactivate_cells(block_pointer)
 
 
 def _group(blocks: tuple) -> int:
@@ -64,8 +80,8 @@ class LatticeStorage:
 
     def clear(self) -> None:
         """Deactivate every block (values of pointer leaves are freed, not kept)."""
-        self.coarse_pointer.deactivate_all()
-        self.scratch_coarse_pointer.deactivate_all()
+        deactivate_blocks(self.pointer)
+        deactivate_blocks(self.scratch_pointer)
 
 
 @dataclass

@@ -12,6 +12,8 @@ iteration per active block, no atomics on the nodes.
 import numpy as np
 import taichi as ti
 
+from .level import deactivate_blocks
+
 from ..kernels.finite import is_finite
 
 
@@ -171,9 +173,9 @@ def _copy_active(source: ti.template(), target: ti.template()):
 def replace_from_scratch(level) -> None:
     """Make the scratch field the level's vorticity (support included); clear scratch."""
     s = level.storage
-    s.coarse_pointer.deactivate_all()
+    deactivate_blocks(s.pointer)
     _copy_active(s.scratch, s.omega)
-    s.scratch_coarse_pointer.deactivate_all()
+    deactivate_blocks(s.scratch_pointer)
 
 
 def copy_field(source, target) -> None:

@@ -13,6 +13,8 @@ requires.
 import numpy as np
 import taichi as ti
 
+from ..lattice.level import deactivate_blocks
+
 from ..kernels.pse import get_pse_kernel, lattice_stencil
 from ..lattice import support
 from ..stepping.runge_kutta import RungeKutta
@@ -96,6 +98,6 @@ class IsotropicPSE:
             coefficients = np.zeros(4)
             coefficients[:self.stepper.stages] = h * b
             _combine(s.omega, s.omega, *rates, coefficients)
-        s.scratch_coarse_pointer.deactivate_all()
+        deactivate_blocks(s.scratch_pointer)
         self.last_substeps = n
         return n

@@ -11,7 +11,7 @@ def lagrangian_dt(velocity_gradient_norm: float, coefficient: float) -> float:
     """dt = C / ||grad u||_inf (seed Eq. 22); independent of the spacing."""
     if not math.isfinite(velocity_gradient_norm):
         raise NumericalError(
-            f"the velocity gradient is not finite ({velocity_gradient_norm}); the "
+            f"the velocity gradient is non-finite ({velocity_gradient_norm}); the "
             "vorticity field has blown up")
     if velocity_gradient_norm <= 0:
         return math.inf

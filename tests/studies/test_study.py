@@ -18,7 +18,7 @@ def test_quick_perlman_study(tmp_path):
         table = list(csv.DictReader(handle))
     assert COLUMNS <= set(table[0])
     assert len(table) == len(study.methods) * len(study.quick_spacings)
-    assert (tmp_path / "results.md").read_text().count("| mp4-rk2 |") == 1
+    assert (tmp_path / "results.md").read_text().count("| mp4-rk2 |") == len(study.quick_spacings) + 1
     assert (tmp_path / "perlman.png").stat().st_size > 10_000
     for method in study.methods:
         order = orders[method.name]

@@ -1,0 +1,167 @@
+"""The ``taichi-mr`` command: list scenes, run one, resume from a checkpoint, show versions.
+
+Every error a user can cause (a bad scene, a bad argument, a numerical stop) ends the
+command with one line ``taichi-mr: error: <reason>`` on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time as wallclock
+from datetime import datetime
+from pathlib import Path
+
+from tqdm import tqdm
+
+from . import backend
+from .errors import TaichiMRError
+from .io.checkpoint import load_checkpoint
+from .io.run_folder import RunFolder
+from .scenes.loader import list_scenes, load_scene, parse_override
+from .simulation import Callback, Simulation
+from .versions import versions
+
+PROG = "taichi-mr"
+
+
+class UsageError(TaichiMRError):
+    """The command line itself is wrong (unknown option, missing argument)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise UsageError(f"{message} (see '{self.prog} --help').")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog=PROG, description="Remeshed vortex particle simulations.")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="command")
+
+    commands.add_parser("scenes", help="list the built-in scenes").set_defaults(main=_scenes)
+
+    run = commands.add_parser("run", help="run a scene into a run folder")
+    run.add_argument("scene", help="a built-in scene name or a TOML file")
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a scene key (dotted, e.g. discretization.h=0.05)")
+    run.add_argument("--out", help="run folder (default: runs/<scene>-<timestamp>)")
+    run.add_argument("--arch", choices=backend.ARCHS, help="override backend.arch")
+    run.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
+    run.set_defaults(main=_run)
+
+    resume = commands.add_parser("resume", help="continue a run from its checkpoint")
+    resume.add_argument("checkpoint", help="a checkpoint.h5 written by a run")
+    resume.add_argument("--until", type=float, help="final time (default: the scene's time.end)")
+    resume.add_argument("--out", help="run folder (default: the checkpoint's folder)")
+    resume.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
+    resume.set_defaults(main=_resume)
+
+    commands.add_parser("info", help="versions, architecture and threads").set_defaults(
+        main=_info)
+    return parser
+
+
+# -- commands -------------------------------------------------------------------
+def _scenes(args) -> int:
+    scenes = list_scenes()
+    width = max(len(name) for name, _ in scenes)
+    for name, description in scenes:
+        print(f"{name:<{width}}  {description}")
+    return 0
+
+
+def _run(args) -> int:
+    overrides = dict(parse_override(text) for text in args.set)
+    if args.arch:
+        overrides["backend.arch"] = args.arch
+    scene = load_scene(args.scene, overrides)
+    out = Path(args.out) if args.out else default_folder(scene.name)
+    sim = Simulation(scene)
+    return _drive(RunFolder(out, sim), sim.end_time, args.quiet)
+
+
+def _resume(args) -> int:
+    sim = load_checkpoint(args.checkpoint)
+    until = sim.end_time if args.until is None else args.until
+    if not until > sim.time:
+        raise UsageError(f"the checkpoint is at t = {sim.time:g}, not before the final time "
+                         f"{until:g}; pass a later --until.")
+    home = Path(args.checkpoint).parent
+    out = Path(args.out) if args.out else home
+    same = out.resolve() == home.resolve()
+    return _drive(RunFolder(out, sim, resume=same), until, args.quiet)
+
+
+def _info(args) -> int:
+    import taichi as ti
+    ti.set_logging_level(ti.ERROR)
+    for name, version in versions().items():
+        print(f"{name} {version}")
+    cuda = "available" if ti.lang.misc.is_arch_supported(ti.cuda) else "not available"
+    print(f"arch: cpu (default); gpu: CUDA {cuda}")
+    print(f"threads: {backend.default_threads()}")
+    return 0
+
+
+# -- running --------------------------------------------------------------------
+def default_folder(name: str) -> Path:
+    """runs/<name>-<timestamp>, with a suffix when that folder exists already."""
+    base = Path("runs") / f"{name}-{datetime.now():%Y%m%d-%H%M%S}"
+    path, n = base, 1
+    while path.exists():
+        n += 1
+        path = base.with_name(f"{base.name}-{n}")
+    return path
+
+
+class Progress:
+    """A progress bar over simulated time, with steps/s and the remaining wall time."""
+
+    def __init__(self, sim, until: float, enabled: bool):
+        self.first_step = sim.step_count
+        self.started = wallclock.perf_counter()
+        self.bar = tqdm(total=until, initial=sim.time, disable=not enabled, file=sys.stderr,
+                        bar_format="{percentage:3.0f}%|{bar}| t = {n:.4g}/{total:.4g} "
+                                   "[{elapsed}<{remaining}{postfix}]")
+
+    def update(self, sim) -> None:
+        rate = (sim.step_count - self.first_step) / (wallclock.perf_counter() - self.started)
+        self.bar.set_postfix_str(f"{rate:.1f} steps/s", refresh=False)
+        self.bar.update(sim.time - self.bar.n)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _drive(folder: RunFolder, until: float, quiet: bool) -> int:
+    sim = folder.sim
+    progress = Progress(sim, until, enabled=not quiet and sys.stderr.isatty())
+    with sim:
+        try:
+            sim.run(until, callbacks=folder.callbacks() + [Callback(progress.update, 1)])
+        except (TaichiMRError, KeyboardInterrupt) as err:
+            progress.close()
+            folder.finish(err)
+            raise
+        progress.close()
+        folder.finish()
+    if not quiet:
+        print(f"{folder.path}: t = {sim.time:g} after {sim.step_count} steps "
+              f"({sim.wall_time:.1f} s of stepping)")
+    return 0
+
+
+def main(argv=None) -> int:
+    """Run the command line ``argv`` (default: sys.argv[1:]); returns the exit code."""
+    try:
+        args = _parser().parse_args(argv)
+        return args.main(args)
+    except TaichiMRError as err:
+        print(f"{PROG}: error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        print(f"{PROG}: error: {err}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
