@@ -16,6 +16,7 @@ checkpoint's step are dropped first, so the file reads as one run.
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
 import math
 import time as wallclock
@@ -29,6 +30,7 @@ from ..simulation import Callback
 from ..versions import versions
 from .checkpoint import save_checkpoint
 from .export import FieldSeries, ParticleSeries
+from .figures import save_vorticity_png
 
 SCENE = "scene.toml"
 DIAGNOSTICS = "diagnostics.csv"
@@ -133,6 +135,8 @@ class RunFolder:
                 self.write_fields(sim)
             if self._last_checkpoint != sim.step_count:
                 self.write_checkpoint(sim)
+            if importlib.util.find_spec("matplotlib") is not None:
+                save_vorticity_png(sim, self.path / "vorticity.png")
         self.close()
         summary = self.summary(error)
         (self.path / SUMMARY).write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
