@@ -176,6 +176,12 @@ def test_undecodable_bytes_name_the_line(tmp_path):
     assert "not UTF-8" in message and "line 3" in message
 
 
+def test_a_folder_named_like_a_builtin_does_not_hide_it(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "perlman").mkdir()
+    assert load_scene("perlman").name == "perlman"
+
+
 def test_a_folder_is_not_a_scene(tmp_path):
     assert "cannot read" in error_of(load_scene, tmp_path)
 

@@ -76,13 +76,13 @@ def load_scene(name_or_path, overrides=None) -> Scene:
     """
     text = str(name_or_path)
     known = builtin_names()
-    if isinstance(name_or_path, Path) or Path(text).exists() or text.endswith(".toml") \
+    if text in known and not isinstance(name_or_path, Path) and not Path(text).is_file():
+        name = label = text
+        path = LIBRARY / f"{name}.toml"
+    elif isinstance(name_or_path, Path) or Path(text).exists() or text.endswith(".toml") \
             or "/" in text:
         path = Path(text)
         name, label = path.stem, text
-    elif text in known:
-        name = label = text
-        path = LIBRARY / f"{name}.toml"
     else:
         raise SceneError(f"unknown scene {show(text)}.{suggest(text, known, cutoff=0.5)} "
                          f"Built-in scenes: {', '.join(known)}.")
