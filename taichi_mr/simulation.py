@@ -103,6 +103,7 @@ class Simulation:
         self.time = 0.0
         self.step_count = 0
         self.last_dt = 0.0
+        self._largest_displacement = 0.0
         self.released = {"circulation": 0.0, "moment_x": 0.0, "moment_y": 0.0,
                          "second_moment": 0.0, "blocks": 0}
         self.wall_time = 0.0
@@ -236,7 +237,7 @@ class Simulation:
         timers = self.timers
         with timers("p2m"):
             work = self.solver.workspace(nx, ny)
-            self.transfer.deposit_level_to_box(s.omega, s.displacement, work, i0, j0, nx, ny)
+            self._deposit_to_box(work, box)
         with timers("fft"):
             u, v = self.solver.velocity(work, nx, ny)
         with timers("m2p"):
@@ -244,12 +245,28 @@ class Simulation:
                                                    s.stage_velocity[stage], u, v, i0, j0, nx, ny)
         return u, v
 
+    def _colour_period(self) -> int:
+        """Colour period for scatters without atomics (0: use atomics, as on the GPU)."""
+        if backend.ensure_initialized().arch != "cpu":
+            return 0
+        return self.transfer.colour_period(self.level, self._largest_displacement)
+
+    def _deposit_to_box(self, work, box) -> None:
+        """P2M of the particles (at their current displacement) onto the dense box."""
+        s = self.level.storage
+        period = self._colour_period()
+        if period:
+            self.transfer.deposit_level_to_box_by_colours(self.level, work, *box, period)
+        else:
+            self.transfer.deposit_level_to_box(s.omega, s.displacement, work, *box)
+
     def _displace(self, coefficients) -> float:
         s = self.level.storage
         c = np.zeros(4)
         c[:len(coefficients)] = coefficients
         with self.timers("push"):
             largest = displace(s.omega, s.displacement, *s.stage_velocity, c)
+        self._largest_displacement = largest
         if not largest <= self._max_displacement():
             if not math.isfinite(largest):
                 raise NumericalError(
@@ -291,7 +308,6 @@ class Simulation:
         """
         started = wallclock.perf_counter()
         level = self.level
-        s = level.storage
         a, b = self.stepper.a, self.stepper.b
         timers = self.timers
         with timers("support"):
@@ -320,9 +336,8 @@ class Simulation:
             self._displace(scale * a[stage, :stage])
             self._stage_velocity(box, stage)
         self._displace(scale * b)
-        nx, ny = level.shape
         with timers("remesh"):
-            self.transfer.remesh_level(s.omega, s.displacement, s.scratch, nx, ny)
+            self._remesh()
             support.replace_from_scratch(level)
         if self.diffusion is not None and dt > 0:
             with timers("diffusion"):
@@ -337,6 +352,17 @@ class Simulation:
         self.particle_steps += particles
         self.wall_time += wallclock.perf_counter() - started
         return dt
+
+    def _remesh(self) -> None:
+        """Remesh into the scratch field: by block colours without atomics on the CPU
+        (faster, and bit-reproducible), with atomics on the GPU or where colours clash."""
+        level = self.level
+        period = self._colour_period()
+        if period:
+            self.transfer.remesh_level_by_colours(level, period)
+        else:
+            s = level.storage
+            self.transfer.remesh_level(s.omega, s.displacement, s.scratch, *level.shape)
 
     def _release(self) -> None:
         if self.periodic:
@@ -409,11 +435,10 @@ class Simulation:
                 if span > 4 * max(bounds[2] - bounds[0], bounds[3] - bounds[1], 256):
                     return self._direct_velocity(points)
         box = self._box(extra)
-        s = level.storage
         self._displace([])
         i0, j0, nx, ny = box
         work = self.solver.workspace(nx, ny)
-        self.transfer.deposit_level_to_box(s.omega, s.displacement, work, i0, j0, nx, ny)
+        self._deposit_to_box(work, box)
         u, v = self.solver.velocity(work, nx, ny)
         out = np.zeros((len(p), 2))
         self.transfer.interpolate_box_to_points(np.ascontiguousarray(p), out, u, v,
@@ -442,11 +467,10 @@ class Simulation:
 
     def streamfunction_energy(self) -> float:
         """E = 1/2 int psi omega (the conserved kinetic energy of the unbounded flow)."""
-        s = self.level.storage
         i0, j0, nx, ny = self._box()
         self._displace([])
         work = self.solver.workspace(nx, ny)
-        self.transfer.deposit_level_to_box(s.omega, s.displacement, work, i0, j0, nx, ny)
+        self._deposit_to_box(work, (i0, j0, nx, ny))
         omega = work[:nx, :ny].copy()
         psi = self.solver.streamfunction(work, nx, ny)[:nx, :ny]
         return 0.5 * float((psi * omega).sum()) * self.h**2

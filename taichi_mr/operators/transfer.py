@@ -13,12 +13,16 @@ sum_n q_n f_n = sum_p w_p f(p).
 
 Targets are a dense box (an ndarray covering nodes [i0, i0 + nx) x [j0, j0 + ny),
 the input of the FFT solvers) or the level's sparse field (indices wrap modulo the
-lattice shape when the level is periodic). All kernels are built once per
+lattice shape when the level is periodic). The remesh onto the sparse field comes in two
+variants: parallel over particles with atomic additions, and in passes over block
+colours without atomics (blocks whose indices agree modulo a period that grows with
+the largest displacement cannot touch the same node). All kernels are built once per
 (remeshing kernel, periodicity) and compiled once per field they are given.
 """
 
 
 import functools
+import math
 
 import numpy as np
 import taichi as ti
@@ -67,11 +71,15 @@ class TransferKernels:
             return ii, jj
 
         @ti.func
-        def deposit(target: ti.template(), strength, p, i0, j0, nx, ny):
+        def deposit(target: ti.template(), strength, p, i0, j0, nx, ny,
+                    atomic: ti.template() = True):
             base, wx, wy = stencil(p)
             for a, b in ti.static(ti.ndrange(width, width)):
                 ii, jj = node(base, a, b, i0, j0, nx, ny)
-                target[ii, jj] += strength * wx[a] * wy[b]
+                if ti.static(atomic):
+                    target[ii, jj] += strength * wx[a] * wy[b]
+                else:   # the caller guarantees no other thread writes here
+                    target[ii, jj] = target[ii, jj] + strength * wx[a] * wy[b]
 
         @ti.func
         def interpolate(source: ti.template(), p, i0, j0, nx, ny):
@@ -107,6 +115,37 @@ class TransferKernels:
                 if w != 0 or not is_finite(w):   # NaN must propagate, not vanish
                     p = ti.Vector([ti.cast(i, real), ti.cast(j, real)]) + displacement[i, j]
                     deposit(target, w, p, 0, 0, nx, ny)
+
+        @ti.func
+        def deposit_block(bi, bj, omega: ti.template(), displacement: ti.template(),
+                          target: ti.template(), i0, j0, nx, ny, block: ti.template()):
+            """Deposit one block's particles, serially and without atomics."""
+            for a, b in ti.ndrange(block, block):
+                i = bi * block + a
+                j = bj * block + b
+                w = omega[i, j]
+                if w != 0 or not is_finite(w):
+                    p = ti.Vector([ti.cast(i, real), ti.cast(j, real)]) + displacement[i, j]
+                    deposit(target, w, p, i0, j0, nx, ny, False)
+
+        @ti.kernel
+        def remesh_level_coloured(pointer: ti.template(), omega: ti.template(),
+                                  displacement: ti.template(), target: ti.template(),
+                                  nx: ti.i32, ny: ti.i32, block: ti.template(),
+                                  period: ti.i32, ci: ti.i32, cj: ti.i32):
+            for bi, bj in pointer:
+                if bi % period == ci and bj % period == cj:
+                    deposit_block(bi, bj, omega, displacement, target, 0, 0, nx, ny, block)
+
+        @ti.kernel
+        def deposit_level_to_box_coloured(pointer: ti.template(), omega: ti.template(),
+                                          displacement: ti.template(),
+                                          box: ti.types.ndarray(), i0: ti.i32, j0: ti.i32,
+                                          nx: ti.i32, ny: ti.i32, block: ti.template(),
+                                          period: ti.i32, ci: ti.i32, cj: ti.i32):
+            for bi, bj in pointer:
+                if bi % period == ci and bj % period == cj:
+                    deposit_block(bi, bj, omega, displacement, box, i0, j0, nx, ny, block)
 
         @ti.kernel
         def interpolate_box_to_level(omega: ti.template(), displacement: ti.template(),
@@ -150,11 +189,42 @@ class TransferKernels:
 
         self.deposit_level_to_box = deposit_level_to_box
         self.remesh_level = remesh_level
+        self._remesh_level_coloured = remesh_level_coloured
+        self._deposit_level_to_box_coloured = deposit_level_to_box_coloured
+
         self.interpolate_box_to_level = interpolate_box_to_level
         self.interpolate_box_to_points = interpolate_box_to_points
         self.interpolate_field_to_points = interpolate_field_to_points
         self.deposit_points_to_field = deposit_points_to_field
 
+    def colour_period(self, level, max_displacement: float) -> int:
+        """Blocks per colour period k such that blocks whose indices agree modulo k never
+        write to the same node after moving up to ``max_displacement`` nodes; 0 when
+        a periodic lattice's block count is not a multiple of k (use atomics then)."""
+        reach = 2 * (math.ceil(max_displacement) + self.kernel.support) - 2
+        period = 2 + reach // level.block
+        if level.periodic and (level.blocks[0] % period or level.blocks[1] % period):
+            return 0
+        return period
+
+    def remesh_level_by_colours(self, level, period: int) -> None:
+        """Remesh a level into its scratch field in period^2 passes over block colours,
+        without atomics and in a fixed summation order (so bit-reproducibly)."""
+        s = level.storage
+        for ci in range(period):
+            for cj in range(period):
+                self._remesh_level_coloured(s.pointer, s.omega, s.displacement, s.scratch,
+                                            level.shape[0], level.shape[1], level.block,
+                                            period, ci, cj)
+
+    def deposit_level_to_box_by_colours(self, level, box, i0, j0, nx, ny, period) -> None:
+        """P2M of a level's particles onto a dense box, by block colours (no atomics)."""
+        s = level.storage
+        for ci in range(period):
+            for cj in range(period):
+                self._deposit_level_to_box_coloured(s.pointer, s.omega, s.displacement, box,
+                                                    i0, j0, nx, ny, level.block, period,
+                                                    ci, cj)
 
 def _real(array) -> np.ndarray:
     return np.ascontiguousarray(array, dtype=np.float64)
