@@ -1,5 +1,9 @@
 """taichi_mr: multiresolution remeshed vortex particle methods on Taichi."""
 
+import os as _os
+
+_os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "False")   # keep stdout for results
+
 __version__ = "0.1.0"
 
 from .errors import CapacityError, NumericalError, SceneError, TaichiMRError  # noqa: E402

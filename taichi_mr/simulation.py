@@ -55,7 +55,7 @@ def box_size(nodes: int) -> int:
 
 @dataclass
 class Callback:
-    """A function of the simulation called every ``every`` steps (and at the end)."""
+    """A function of the simulation, called after every ``every``-th step."""
 
     function: Callable
     every: int = 1

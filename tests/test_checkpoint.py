@@ -51,14 +51,8 @@ def test_checkpoint_restores_the_state_exactly(tmp_path, name, half):
 
 
 def test_restart_continues_like_the_uninterrupted_run(tmp_path):
-    """Run to 2t vs run to t, checkpoint, resume to 2t, with the process's threads.
-
-    On several threads the remesh scatter and the velocity deposit add with parallel
-    atomics, in an order that varies from run to run, so two uninterrupted runs differ
-    too: by up to 5e-13 relative after these six steps (measured over 40 repeats).
-    The bound is loose enough for that and tight enough for any restore error; the
-    bit-identical check is the one-thread test below.
-    """
+    """Run to 2t vs run to t, checkpoint, resume to 2t, with the process's threads:
+    bit-identical, because the CPU scatters run by block colours without atomics."""
     t = 0.05
     whole = Simulation(load_scene("elliptical-vortex", TINY))
     whole.run(until=t)
@@ -74,7 +68,7 @@ def test_restart_continues_like_the_uninterrupted_run(tmp_path):
     whole.close()
     resumed.close()
     assert o1 == o2
-    assert np.abs(v1 - v2).max() <= 1e-10 * np.abs(v1).max()
+    assert np.array_equal(v1, v2)
 
 
 RESTART_SCRIPT = """

@@ -121,11 +121,13 @@ def _flag_neighbours(pointer: ti.template(), flag: ti.template(), nbx: ti.i32, n
 
 
 @ti.kernel
-def _activate_flagged(pointer: ti.template(), flag: ti.template(), b0: ti.i32, b1: ti.i32,
-                      c0: ti.i32, c1: ti.i32):
+def _activate_flagged(mask: ti.template(), flag: ti.template(), b0: ti.i32, b1: ti.i32,
+                      c0: ti.i32, c1: ti.i32, block: ti.template()):
     for bi, bj in ti.ndrange((b0, b1), (c0, c1)):
         if flag[bi, bj] == 1:
-            ti.activate(pointer, [bi, bj])
+            # a store activates the block and its coarse parent (ti.activate on the
+            # block pointer does not activate an inactive parent)
+            mask[bi * block, bj * block] = 0
             flag[bi, bj] = 0
 
 
@@ -137,20 +139,20 @@ def dilate_support(level) -> None:
     s = level.storage
     _flag_neighbours(s.pointer, s.block_flag, *level.blocks)
     b = [x // level.block for x in bounds]
-    _activate_flagged(s.pointer, s.block_flag, max(b[0] - 1, 0),
+    _activate_flagged(s.mask, s.block_flag, max(b[0] - 1, 0),
                       min(b[2] + 1, level.blocks[0]), max(b[1] - 1, 0),
-                      min(b[3] + 1, level.blocks[1]))
+                      min(b[3] + 1, level.blocks[1]), level.block)
 
 
 @ti.kernel
-def _activate_all(pointer: ti.template()):
-    for bi, bj in ti.ndrange(pointer.shape[0], pointer.shape[1]):
-        ti.activate(pointer, [bi, bj])
+def _activate_all(mask: ti.template(), nbx: ti.i32, nby: ti.i32, block: ti.template()):
+    for bi, bj in ti.ndrange(nbx, nby):
+        mask[bi * block, bj * block] = 0     # a store activates the block and its parents
 
 
 def activate_all_blocks(level) -> None:
     """Activate every block (periodic levels are dense)."""
-    _activate_all(level.storage.pointer)
+    _activate_all(level.storage.mask, level.blocks[0], level.blocks[1], level.block)
 
 
 @ti.kernel

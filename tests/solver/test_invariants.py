@@ -125,3 +125,17 @@ def test_diagnostics_have_the_contract_names():
         d1 = sim.diagnostics()
         assert abs(d1["energy"] - d0["energy"]) / abs(d0["energy"]) < 1e-3
         assert d1["aspect_ratio"] < d0["aspect_ratio"]
+
+
+def test_support_dilation_and_full_activation_activate_blocks():
+    from taichi_mr.lattice.level import Level
+    level = Level(0.1, (0.0, 0.0), (512, 512))
+    try:
+        support.write_dense(level, np.ones((1, 1)), 200, 200)
+        assert support.active_block_count(level) == 1
+        support.dilate_support(level)
+        assert support.active_block_count(level) == 9
+        support.activate_all_blocks(level)
+        assert support.active_block_count(level) == level.blocks[0] * level.blocks[1]
+    finally:
+        level.close()
