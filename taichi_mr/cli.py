@@ -1,4 +1,4 @@
-"""The ``taichi-mr`` command: list scenes, run one, resume from a checkpoint, show versions.
+"""The ``taichi-mr`` command: scenes, runs, restarts, versions and studies.
 
 Every error a user can cause (a bad scene, a bad argument, a numerical stop) ends the
 command with one line ``taichi-mr: error: <reason>`` on stderr and exit code 2.
@@ -58,6 +58,16 @@ def _parser() -> argparse.ArgumentParser:
 
     commands.add_parser("info", help="versions, architecture and threads").set_defaults(
         main=_info)
+
+    commands.add_parser("studies", help="list the built-in studies").set_defaults(
+        main=_studies)
+
+    study = commands.add_parser("study", help="run a convergence / work-precision study")
+    study.add_argument("name", help="a built-in study (see 'taichi-mr studies')")
+    study.add_argument("--quick", action="store_true", help="three coarse resolutions")
+    study.add_argument("--out", help="output folder (default: studies/<name>)")
+    study.add_argument("--quiet", action="store_true", help="no line per run")
+    study.set_defaults(main=_study)
     return parser
 
 
@@ -100,6 +110,30 @@ def _info(args) -> int:
     cuda = "available" if ti.lang.misc.is_arch_supported(ti.cuda) else "not available"
     print(f"arch: cpu (default); gpu: CUDA {cuda}")
     print(f"threads: {backend.default_threads()}")
+    return 0
+
+
+def _studies(args) -> int:
+    from .studies.builtin import STUDIES
+    width = max(len(name) for name in STUDIES)
+    for name, study in STUDIES.items():
+        print(f"{name:<{width}}  {study.description}")
+    return 0
+
+
+def _study(args) -> int:
+    from .studies.builtin import STUDIES
+    from .studies.study import run_study, write_results
+    study = STUDIES.get_named(args.name)
+    out = Path(args.out) if args.out else Path("studies") / study.name
+    started = wallclock.perf_counter()
+    rows = run_study(study, quick=args.quick, progress=None if args.quiet else print)
+    orders = write_results(study, rows, out)
+    for method in study.methods:
+        order = orders[method.name]
+        shown = "n/a" if order is None else f"{order:.2f}"
+        print(f"{study.name} {method.name}: rate = {shown} (expected {method.expected_order:g})")
+    print(f"results in {out} ({wallclock.perf_counter() - started:.0f} s)")
     return 0
 
 

@@ -3,19 +3,23 @@
 import csv
 import math
 
+from taichi_mr.cli import main
 from taichi_mr.studies.builtin import STUDIES
-from taichi_mr.studies.study import run_study, write_results
+from taichi_mr.studies.study import fitted_orders, run_study
 
 COLUMNS = {"study", "method", "h", "reference", "error_l2", "error_max", "wall_time",
            "steps", "peak_particles", "mean_particles", "particle_steps_per_second"}
 
 
-def test_quick_perlman_study(tmp_path):
+def test_quick_perlman_study(tmp_path, capsys):
+    """`taichi-mr study perlman --quick`: tables, figure, and orders in range."""
     study = STUDIES["perlman"]
-    rows = run_study(study, quick=True, progress=None)
-    orders = write_results(study, rows, tmp_path)
+    assert main(["study", "perlman", "--quick", "--quiet", "--out", str(tmp_path)]) == 0
+    assert capsys.readouterr().out.count("rate = ") == len(study.methods)
     with open(tmp_path / "results.csv") as handle:
         table = list(csv.DictReader(handle))
+    rows = [{**r, "h": float(r["h"]), "error_l2": float(r["error_l2"])} for r in table]
+    orders = fitted_orders(study, rows)
     assert COLUMNS <= set(table[0])
     assert len(table) == len(study.methods) * len(study.quick_spacings)
     assert (tmp_path / "results.md").read_text().count("| mp4-rk2 |") == len(study.quick_spacings) + 1
