@@ -36,7 +36,7 @@ from .operators.transfer import interpolate_vorticity, transfer_kernels
 from .scenes.initial import build_vortices, total_vorticity
 from .scenes.schema import Scene
 from .stepping.runge_kutta import get_runge_kutta
-from .stepping.timestep import lagrangian_dt
+from .stepping.timestep import check_lagrangian_cfl, lagrangian_dt
 from .timing import StageTimers
 from .velocity.freespace import FreeSpaceSolver
 from .velocity.nbody import biot_savart
@@ -286,15 +286,11 @@ class Simulation:
         box = self._box()
         self._displace([])
         u, v = self._stage_velocity(box, 0)
-        return self._cfl_dt(u, v, box)
+        gradient, _ = velocity_bounds(u, v, box[2], box[3], self.h, self.periodic)
+        return lagrangian_dt(gradient, self.scene.get("time.lagrangian_cfl"))
 
-    def _cfl_dt(self, u, v, box) -> float:
-        grad, _ = velocity_bounds(u, v, box[2], box[3], self.h, self.periodic)
-        return lagrangian_dt(grad, self.scene.get("time.lagrangian_cfl"))
-
-    def _margin_for(self, u, v, box, dt: float) -> int:
+    def _margin_for(self, speed: float, dt: float) -> int:
         """Box margin (nodes, whole blocks) holding every stage position of a step of dt."""
-        _, speed = velocity_bounds(u, v, box[2], box[3], self.h, self.periodic)
         travel = 1.5 * speed * dt / self.h if math.isfinite(speed) else 0.0
         needed = math.ceil(travel) + self.kernel.support + 2
         block = self.level.block
@@ -314,18 +310,20 @@ class Simulation:
             box = self._box()
         self._displace([])
         u, v = self._stage_velocity(box, 0)
+        with timers("cfl"):
+            gradient, speed = velocity_bounds(u, v, box[2], box[3], self.h, self.periodic)
         if dt is None:
             dt = self.scene.get("time.dt")
             if dt is None:
-                with timers("cfl"):
-                    dt = self._cfl_dt(u, v, box)
+                dt = lagrangian_dt(gradient, self.scene.get("time.lagrangian_cfl"))
         if until is not None:
             remaining = until - self.time
             dt = remaining if dt >= remaining * (1 - 1e-12) else dt
         if not (dt >= 0 and math.isfinite(dt)):
             raise SceneError(f"the time step must be a finite number >= 0, not {dt!r}.")
+        check_lagrangian_cfl(dt, gradient, self.step_count, self.time)
         if not self.periodic:
-            margin = self._margin_for(u, v, box, dt)
+            margin = self._margin_for(speed, dt)
             if margin > self.margin:
                 self.margin = margin
                 with timers("support"):

@@ -6,6 +6,10 @@ import math
 
 from ..errors import NumericalError
 
+# Above this Lagrangian CFL number the remeshed scheme loses its accuracy (measured:
+# docs/stability.md); the solver refuses such steps instead of returning garbage.
+MAX_LAGRANGIAN_CFL = 1.0
+
 
 def lagrangian_dt(velocity_gradient_norm: float, coefficient: float) -> float:
     """dt = C / ||grad u||_inf (seed Eq. 22); independent of the spacing."""
@@ -16,6 +20,17 @@ def lagrangian_dt(velocity_gradient_norm: float, coefficient: float) -> float:
     if velocity_gradient_norm <= 0:
         return math.inf
     return coefficient / velocity_gradient_norm
+
+
+def check_lagrangian_cfl(dt: float, velocity_gradient_norm: float, step: int,
+                         time: float) -> None:
+    """Refuse a step whose Lagrangian CFL number dt ||grad u|| exceeds the limit."""
+    number = dt * velocity_gradient_norm
+    if number > MAX_LAGRANGIAN_CFL * (1 + 1e-12):
+        raise NumericalError(
+            f"the step dt = {dt:.4g} at step {step}, t = {time:.6g} has Lagrangian CFL "
+            f"number {number:.3g} (dt ||grad u||), above the stable limit "
+            f"{MAX_LAGRANGIAN_CFL:g}; lower time.dt or time.lagrangian_cfl.")
 
 
 def diffusion_substeps(dt: float, max_rate: float, stability_bound: float,
