@@ -119,14 +119,21 @@ def thin_core():
                 "stable (under-resolved)", "finite; circulation drift < 1e-12", run)
 
 
-def _conserves(scene):
+def _run_to_end(scene):
+    """Run a scene; returns (steps, time, first and last diagnostics, circulation drift
+    relative to the initial circulation, released circulation included)."""
     with Simulation(scene) as sim:
-        gamma0 = sim.diagnostics()["circulation"]
+        d0 = sim.diagnostics()
         sim.run()
         d = sim.diagnostics()
-        drift = abs(d["circulation"] + sim.released["circulation"] - gamma0) / abs(gamma0)
+        drift = abs(d["circulation"] + sim.released["circulation"] - d0["circulation"])
+        return sim.step_count, sim.time, d0, d, drift / abs(d0["circulation"])
+
+
+def _conserves(scene):
+    steps, _, _, d, drift = _run_to_end(scene)
     ok = math.isfinite(d["enstrophy"]) and drift < 1e-12
-    return ok, f"{sim.step_count} steps; circulation drift {drift:.1e}"
+    return ok, f"{steps} steps; circulation drift {drift:.1e}"
 
 
 def travelling_pair():
@@ -171,14 +178,9 @@ def thin_ellipse():
         scene = {"discretization": {"h": 0.05 if quick else 0.025},
                  "time": {"end": 0.5 if quick else 2.0},
                  "initial": {"vortex": [{"kind": "elliptical", "semi_axes": [0.25, 2.5]}]}}
-        with Simulation(scene) as sim:
-            d0 = sim.diagnostics()
-            sim.run()
-            d = sim.diagnostics()
-            drift = abs(d["circulation"] + sim.released["circulation"] - d0["circulation"])
-            drift /= abs(d0["circulation"])
+        steps, _, d0, d, drift = _run_to_end(scene)
         ok = d["enstrophy"] <= d0["enstrophy"] * (1 + 1e-3) and drift < 1e-12
-        return ok, (f"{sim.step_count} steps; enstrophy {d['enstrophy'] / d0['enstrophy']:.3f} "
+        return ok, (f"{steps} steps; enstrophy {d['enstrophy'] / d0['enstrophy']:.3f} "
                     f"of initial; min vorticity {d['min_vorticity']:.2f}; drift {drift:.1e}")
     return Case("10:1 ellipse", "elliptical mmz, semi-axes 0.25 x 2.5, peak 20",
                 "violent filamentation, stable", "enstrophy does not grow; drift < 1e-12", run)
@@ -188,15 +190,10 @@ def long_inviscid():
     def run(quick):
         turnovers = 10 if quick else 100
         scene = _ellipse(0.1, turnovers * 4 * math.pi / 20)
-        with Simulation(scene) as sim:
-            d0 = sim.diagnostics()
-            sim.run()
-            d = sim.diagnostics()
-            drift = abs(d["circulation"] + sim.released["circulation"] - d0["circulation"])
-            drift /= abs(d0["circulation"])
+        steps, end, d0, d, drift = _run_to_end(scene)
         ok = (math.isfinite(d["enstrophy"]) and d["enstrophy"] <= d0["enstrophy"] * (1 + 1e-6)
               and drift < 1e-10)
-        return ok, (f"{sim.step_count} steps to t = {sim.time:.1f}; enstrophy "
+        return ok, (f"{steps} steps to t = {end:.1f}; enstrophy "
                     f"{d['enstrophy'] / d0['enstrophy']:.3f} of initial; drift {drift:.1e}; "
                     f"aspect ratio {d['aspect_ratio']:.3f}")
     return Case("long inviscid run", "elliptical vortex, h = 0.1, 10 (100) turnovers T_p",
