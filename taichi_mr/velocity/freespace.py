@@ -12,8 +12,10 @@ Sampling G_L^ on a periodic grid of period P > L + box size and transforming bac
 gives the lattice kernel (spectrally accurate for smooth vorticity: the quadrature
 converges like the Fourier transform of omega decays). That kernel, and its spectral
 derivatives for the velocity u = d psi/dy, v = -d psi/dx, are then applied by Hockney
-and Eastwood's zero-padded convolution on a grid of about 2 nx x 2 ny. Kernels are
-precomputed once per box shape and cached.
+and Eastwood's zero-padded convolution on a grid of about 2 nx x 2 ny, with the
+transforms pruned to the nonzero rows of the input and the wanted rows of the output
+(three quarters of the work of full 2D transforms). Kernels are precomputed once per
+box shape and cached.
 """
 
 from __future__ import annotations
@@ -62,9 +64,9 @@ class FreeSpaceSolver:
                 sfft.next_fast_len(2 * ny - 1, real=True))
 
     def workspace(self, nx: int, ny: int) -> np.ndarray:
-        """A zeroed, C-contiguous work array (reused between calls); the box occupies
-        [:nx, :ny]."""
-        shape = self.padded_shape(nx, ny)
+        """A zeroed, C-contiguous (nx, ny) array for the box's vorticity (reused between
+        calls): the zero padding is left to the pruned transforms."""
+        shape = (nx, ny)
         if self._work is None or self._work.shape != shape:
             self._work = np.zeros(shape)
         else:
@@ -110,17 +112,27 @@ class FreeSpaceSolver:
             self._cache.popitem(last=False)
         return kernels
 
+    def _forward(self, work: np.ndarray, nx: int, ny: int) -> np.ndarray:
+        """rfft2 of the zero-padded box, pruned: the padding rows and columns are zeros,
+        so the row transforms run on the nx box rows only."""
+        mx, my = self.padded_shape(nx, ny)
+        rows = sfft.rfft(work, n=my, axis=1, workers=self.workers)
+        return sfft.fft(rows, n=mx, axis=0, workers=self.workers)
+
+    def _inverse(self, spectrum: np.ndarray, nx: int, ny: int) -> np.ndarray:
+        """irfft2 pruned to the box rows: an (nx, my) array whose [:, :ny] is the box."""
+        _, my = self.padded_shape(nx, ny)
+        columns = sfft.ifft(spectrum, axis=0, workers=self.workers)[:nx]
+        return sfft.irfft(columns, n=my, axis=1, workers=self.workers)
+
     def velocity(self, work: np.ndarray, nx: int, ny: int):
-        """(u, v) on the padded grid for vorticity ``work`` (box at [:nx, :ny])."""
+        """(u, v) for the box vorticity ``work`` (nx, ny): arrays whose [:nx, :ny] is the box."""
         kernels = self._kernels(nx, ny)
-        what = sfft.rfft2(work, workers=self.workers)
-        shape = work.shape
-        u = sfft.irfft2(what * kernels["u"], s=shape, workers=self.workers)
-        v = sfft.irfft2(what * kernels["v"], s=shape, workers=self.workers)
-        return u, v
+        what = self._forward(work, nx, ny)
+        return (self._inverse(what * kernels["u"], nx, ny),
+                self._inverse(what * kernels["v"], nx, ny))
 
     def streamfunction(self, work: np.ndarray, nx: int, ny: int) -> np.ndarray:
-        """psi on the padded grid for vorticity ``work`` (box at [:nx, :ny])."""
+        """psi for the box vorticity ``work`` (nx, ny): an array whose [:nx, :ny] is the box."""
         kernels = self._kernels(nx, ny)
-        what = sfft.rfft2(work, workers=self.workers)
-        return sfft.irfft2(what * kernels["psi"], s=work.shape, workers=self.workers)
+        return self._inverse(self._forward(work, nx, ny) * kernels["psi"], nx, ny)
