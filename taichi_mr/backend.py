@@ -7,11 +7,27 @@ trees are destroyed repeatedly (taichi-dev/taichi#5777; reproduced here after ab
 fifty build/destroy cycles), so a closed lattice returns its tree to a pool and the
 next lattice of the same shape reuses it. Reuse has a second benefit: kernels compile
 once per distinct field, so a reused tree costs no recompilation.
+
+On the CPU, everything the sparse runtime allocates (pointer blocks, element lists,
+allocator bookkeeping) comes from one host pool made of 1 GiB ``mmap`` chunks. Taichi
+1.7.4 opens a new chunk with ``tail = data + size + chunk size`` instead of ``data +
+chunk size`` (``UnifiedAllocator::allocate``), so a chunk opened by a request of ``size``
+bytes claims ``size`` bytes it does not own. The first chunk is opened by a few bytes
+at ``ti.init``; the second one, when the first 1 GiB is used up, by a 128 MiB block
+chunk of a pointer SNode: from then on blocks are handed out past the end of the
+mapping, onto unmapped pages (a segmentation fault, typically in a struct-for) or onto
+other memory (silent corruption). A lattice tree takes about 200 MiB of that pool, so
+a process holding a handful of pooled trees, or one large support, crossed it.
+:func:`init` therefore enlarges the chunk size before ``ti.init`` on the CPU
+(:func:`_enlarge_host_pool`), so that the first chunk holds the whole run.
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
+import struct
+import sys
 from dataclasses import dataclass
 
 import taichi as ti
@@ -71,6 +87,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
     kwargs = dict(default_fp=fp, default_ip=ti.i32, debug=bool(debug), log_level=ti.ERROR,
                   unrolling_limit=0)
     if arch == "cpu":
+        _enlarge_host_pool()
         ti.init(arch=ti.cpu, cpu_max_num_threads=threads, **kwargs)
     else:
         ti.init(arch=ti.cuda, **kwargs)
@@ -99,6 +116,107 @@ def numpy_real():
     """The NumPy floating-point type matching :func:`real_dtype`."""
     import numpy as np
     return np.float64 if ensure_initialized().precision == "f64" else np.float32
+
+
+# -- the host memory pool of the LLVM runtime (see the module docstring) -----------
+
+_CHUNK_SYMBOL = b"_ZN6taichi4lang16UnifiedAllocator22default_allocator_sizeE"
+_ANCHOR_SYMBOL = b"PyInit_taichi_python"
+_DEFAULT_CHUNK = 1 << 30
+_MAX_CHUNK = 64 << 30
+host_pool_chunk_bytes: int | None = None   # what _enlarge_host_pool set, None if untouched
+
+
+def _elf_symbols(path: str, names) -> dict:
+    """{name: (value, size)} of the named symbols in the .symtab of an ELF64 file."""
+    import numpy as np
+    with open(path, "rb") as f:
+        header = f.read(64)
+        if header[:4] != b"\x7fELF" or header[4] != 2 or header[5] != 1:
+            return {}
+        shoff, = struct.unpack_from("<Q", header, 0x28)
+        shentsize, shnum = struct.unpack_from("<HH", header, 0x3A)
+        f.seek(shoff)
+        table = f.read(shentsize * shnum)
+        sections = [struct.unpack_from("<IIQQQQIIQQ", table, k * shentsize)
+                    for k in range(shnum)]
+        symtab = next((sec for sec in sections if sec[1] == 2), None)   # SHT_SYMTAB
+        if symtab is None:
+            return {}
+        strtab = sections[symtab[6]]
+        f.seek(strtab[4])
+        strings = f.read(strtab[5])
+        f.seek(symtab[4])
+        dtype = np.dtype([("name", "<u4"), ("info", "u1"), ("other", "u1"),
+                          ("shndx", "<u2"), ("value", "<u8"), ("size", "<u8")])
+        symbols = np.frombuffer(f.read(symtab[5]), dtype=dtype)
+    found = {}
+    for name in names:
+        at = strings.find(b"\0" + name + b"\0")
+        if at < 0:
+            continue
+        hit = np.nonzero(symbols["name"] == at + 1)[0]
+        if len(hit) == 1:
+            found[name] = (int(symbols["value"][hit[0]]), int(symbols["size"][hit[0]]))
+    return found
+
+
+def _meminfo() -> dict:
+    """/proc/meminfo in bytes."""
+    out = {}
+    with open("/proc/meminfo") as f:
+        for line in f:
+            key, _, rest = line.partition(":")
+            parts = rest.split()
+            if parts:
+                out[key] = int(parts[0]) * (1024 if parts[1:] == ["kB"] else 1)
+    return out
+
+
+def _host_pool_chunk_target() -> int:
+    """The chunk size to ask for: as large as the address-space accounting allows."""
+    import resource
+    info = _meminfo()
+    with open("/proc/sys/vm/overcommit_memory") as f:
+        mode = int(f.read())
+    target = min(_MAX_CHUNK, info.get("MemTotal", 0) + info.get("SwapTotal", 0))
+    if mode == 2:       # strict accounting: the whole mapping is charged
+        free = info.get("CommitLimit", 0) - info.get("Committed_AS", 0)
+        target = min(target, free // 2)
+    limit = resource.getrlimit(resource.RLIMIT_AS)[0]
+    if limit != resource.RLIM_INFINITY:
+        target = min(target, limit // 4)
+    return target // (1 << 30) * (1 << 30)
+
+
+def _enlarge_host_pool() -> int | None:
+    """Raise Taichi 1.7's host pool chunk size (a global in its core library) so that the
+    runtime never opens a second chunk (see the module docstring). Only done where the
+    library is exactly what is expected: Linux x86-64, Taichi 1.7, the global found by
+    name in the symbol table, holding the stock 1 GiB. Returns the new size, or None."""
+    global host_pool_chunk_bytes
+    if not (sys.platform.startswith("linux") and ti.__version__[:2] == (1, 7)
+            and struct.calcsize("P") == 8):
+        return None
+    try:
+        from taichi._lib import core
+        path = core.__file__
+        symbols = _elf_symbols(path, (_CHUNK_SYMBOL, _ANCHOR_SYMBOL))
+        if set(symbols) != {_CHUNK_SYMBOL, _ANCHOR_SYMBOL} or symbols[_CHUNK_SYMBOL][1] != 8:
+            return None
+        anchor = ctypes.cast(getattr(ctypes.CDLL(path), _ANCHOR_SYMBOL.decode()),
+                             ctypes.c_void_p).value
+        base = anchor - symbols[_ANCHOR_SYMBOL][0]
+        cell = ctypes.c_size_t.from_address(base + symbols[_CHUNK_SYMBOL][0])
+        target = _host_pool_chunk_target()
+    except (OSError, ValueError, AttributeError, ImportError):
+        return None
+    if cell.value != _DEFAULT_CHUNK and cell.value != host_pool_chunk_bytes:
+        return None
+    if target > _DEFAULT_CHUNK:
+        cell.value = target
+        host_pool_chunk_bytes = target
+    return host_pool_chunk_bytes
 
 
 def live_tree_count() -> int:

@@ -37,12 +37,10 @@ def test_init_is_idempotent_and_refuses_conflicts():
         backend.init("tpu")
 
 
-@pytest.mark.slow
 def test_many_levels_reuse_pooled_trees():
-    """600 close/reuse cycles. Known failure: after the solver tests have run in the same
-    process, Taichi 1.7.4 segfaults inside block deactivation in this loop (a bug in its
-    pointer-SNode allocator, like taichi-dev/taichi#5777); kept apart so the crash is
-    reproducible on demand (pytest -m slow) until the pool no longer deactivates."""
+    """600 close/reuse cycles over three shapes. After the solver tests this used to
+    segfault: the trees pushed Taichi's host pool past its first 1 GiB chunk, and Taichi
+    1.7.4 hands out memory past the end of the next chunk (see taichi_mr.backend)."""
     # warm up: two levels of each shape open at once, then closed
     for shape in SHAPES:
         pair = [Level(0.1, (0.0, 0.0), shape) for _ in range(2)]
@@ -67,6 +65,51 @@ def test_many_levels_reuse_pooled_trees():
             level.close()
     assert backend.live_tree_count() == trees
     assert backend.tree_pool.built == built
+
+
+POOL_RUN = textwrap.dedent("""
+    import numpy as np
+    from taichi_mr import backend
+    backend.init("cpu", "f64")
+    import taichi as ti
+    from taichi_mr.lattice import support
+    from taichi_mr.lattice.level import Level
+
+    # every block of a 4096^2 lattice: 2 GiB of blocks (32 KiB each), far past the
+    # stock 1 GiB host pool chunk, where blocks used to land outside the mapping
+    level = Level(0.1, (0.0, 0.0), (4096, 4096))
+    nb = level.blocks[0]
+    for bi in range(nb):
+        row = np.zeros((1, 4096))
+        row[0, ::16] = bi * nb + np.arange(nb) + 1.0
+        support.write_dense(level, row, bi * 16, 0)
+    assert support.active_block_count(level) == nb * nb
+
+    @ti.kernel
+    def wrong(omega: ti.template(), nb: ti.i32) -> ti.i32:
+        bad = 0
+        for bi, bj in ti.ndrange(nb, nb):     # one node per block: no block is read whole
+            if omega[bi * 16, bj * 16] != bi * nb + bj + 1.0 or omega[bi * 16 + 1, bj * 16] != 0:
+                bad += 1
+        return bad
+
+    assert wrong(level.omega, nb) == 0, "blocks overlap"
+    # no level.close(): freeing zero-fills every block, touching all 2 GiB
+    print("pool ok", backend.host_pool_chunk_bytes)
+""")
+
+
+def test_host_pool_outgrows_one_gib(tmp_path):
+    """More than 1 GiB of sparse blocks in one process (its own: the pool is never given
+    back). Without the chunk-size workaround in taichi_mr.backend this segfaults."""
+    script = tmp_path / "pool_run.py"        # a file: Taichi reads kernels' source
+    script.write_text(POOL_RUN)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(ROOT), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
+    result = subprocess.run([sys.executable, str(script)], cwd=ROOT, env=env,
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    assert "pool ok" in result.stdout
 
 
 def test_closed_level_releases_its_storage_once():

@@ -33,11 +33,13 @@ def _deactivate_cells(pointer: ti.template()):
 
 
 def deactivate_blocks(block_pointer) -> None:
-    """Free every leaf block under a block pointer.
+    """Free every leaf block under a block pointer (Taichi zero-fills them for reuse).
 
-    Coarse pointer cells stay allocated (a few hundred bytes each): deactivating them
-    too crashes Taichi 1.7.4 with a segmentation fault after many reuse cycles
-    (reproduced by tests/test_backend.py after the solver tests).
+    Coarse pointer cells stay allocated (a few hundred bytes each): deactivating a
+    coarse cell only recycles the cell itself, so the blocks it points to would never
+    return to Taichi's free list and the pool would grow with every reuse. (The
+    segmentation faults once blamed on deactivation came from the host pool
+    outgrowing 1 GiB; see taichi_mr.backend.)
     """
     _deactivate_cells(block_pointer)
 
