@@ -77,11 +77,16 @@ def level_moments(level) -> dict:
 
 
 def aspect_ratio(j20: float, j11: float, j02: float) -> float:
-    """Effective aspect ratio lambda from the centroid second moments."""
-    J = j20 + j02
+    """Effective aspect ratio lambda from the centroid second moments.
+
+    The moments carry the sign of the circulation, so |J| is used. When R >= |J| (only
+    possible for vorticity of both signs) the moments describe no ellipse and the
+    aspect ratio is NaN.
+    """
+    J = abs(j20 + j02)
     R = math.sqrt((j20 - j02) ** 2 + 4 * j11**2)
-    if J - R <= 0:
-        return math.inf
+    if not J - R > 0:
+        return math.nan
     return math.sqrt((J + R) / (J - R))
 
 

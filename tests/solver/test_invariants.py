@@ -139,3 +139,10 @@ def test_support_dilation_and_full_activation_activate_blocks():
         assert support.active_block_count(level) == level.blocks[0] * level.blocks[1]
     finally:
         level.close()
+
+
+def test_aspect_ratio_is_independent_of_the_sign_of_the_vorticity():
+    from taichi_mr.diagnostics import aspect_ratio
+    assert aspect_ratio(4.0, 0.0, 1.0) == pytest.approx(2.0)
+    assert aspect_ratio(-4.0, 0.0, -1.0) == pytest.approx(2.0)
+    assert np.isnan(aspect_ratio(1.0, 0.0, -1.0))
