@@ -1,12 +1,19 @@
 """The ``taichi-mr`` command: scenes, runs, restarts, versions and studies.
 
-Every error a user can cause (a bad scene, a bad argument, a numerical stop) ends the
-command with one line ``taichi-mr: error: <reason>`` on stderr and exit code 2.
+Every error a user can cause (a bad scene, a bad argument, a numerical stop, an
+output that cannot be written) ends the command with one line
+``taichi-mr: error: <reason>`` on stderr and exit code 2. ``run`` and ``resume``
+stop on SIGINT (Ctrl-C) or SIGTERM after the step in progress: they write a
+checkpoint of that state and summary.json, print one line, and exit with 130 or 143
+(128 + the signal number); a second signal stops at once, without a checkpoint.
+See the Faults section of ``docs/outputs.md``.
 """
 
 from __future__ import annotations
 
 import argparse
+import re
+import signal
 import sys
 import time as wallclock
 from datetime import datetime
@@ -15,9 +22,9 @@ from pathlib import Path
 from tqdm import tqdm
 
 from . import backend
-from .errors import TaichiMRError
+from .errors import NumericalError, TaichiMRError
 from .io.checkpoint import load_checkpoint
-from .io.run_folder import RunFolder
+from .io.run_folder import Interrupted, RunFolder
 from .scenes.loader import list_scenes, load_scene, parse_override
 from .simulation import Callback, Simulation
 from .versions import versions
@@ -81,25 +88,29 @@ def _scenes(args) -> int:
 
 
 def _run(args) -> int:
-    overrides = dict(parse_override(text) for text in args.set)
-    if args.arch:
-        overrides["backend.arch"] = args.arch
-    scene = load_scene(args.scene, overrides)
-    out = Path(args.out) if args.out else default_folder(scene.name)
-    sim = Simulation(scene)
-    return _drive(RunFolder(out, sim), sim.end_time, args.quiet)
+    with StopSignals() as stop:
+        overrides = dict(parse_override(text) for text in args.set)
+        if args.arch:
+            overrides["backend.arch"] = args.arch
+        scene = load_scene(args.scene, overrides)
+        out = Path(args.out) if args.out else default_folder(scene.name)
+        with Simulation(scene) as sim:
+            stop.check()
+            return _drive(RunFolder(out, sim), sim.end_time, args.quiet, stop)
 
 
 def _resume(args) -> int:
-    sim = load_checkpoint(args.checkpoint)
-    until = sim.end_time if args.until is None else args.until
-    if not until > sim.time:
-        raise UsageError(f"the checkpoint is at t = {sim.time:g}, not before the final time "
-                         f"{until:g}; pass a later --until.")
-    home = Path(args.checkpoint).parent
-    out = Path(args.out) if args.out else home
-    same = out.resolve() == home.resolve()
-    return _drive(RunFolder(out, sim, resume=same), until, args.quiet)
+    with StopSignals() as stop:
+        with load_checkpoint(args.checkpoint) as sim:
+            until = sim.end_time if args.until is None else args.until
+            if not until > sim.time:
+                raise UsageError(f"the checkpoint is at t = {sim.time:g}, not before the "
+                                 f"final time {until:g}; pass a later --until.")
+            home = Path(args.checkpoint).parent
+            out = Path(args.out) if args.out else home
+            same = out.resolve() == home.resolve()
+            stop.check()
+            return _drive(RunFolder(out, sim, resume=same), until, args.quiet, stop)
 
 
 def _info(args) -> int:
@@ -167,18 +178,81 @@ class Progress:
         self.bar.close()
 
 
-def _drive(folder: RunFolder, until: float, quiet: bool) -> int:
+class StopSignals:
+    """``with StopSignals() as stop:`` SIGINT and SIGTERM set a flag instead of
+    stopping the process; :meth:`check` (a callback between two steps) raises
+    :class:`~taichi_mr.io.run_folder.Interrupted` once one has arrived, so a run
+    stops on a completed step and is never checkpointed mid-step. A second signal
+    raises at once (``graceful=False``). The previous handlers come back on exit.
+    Outside the main thread (where Python allows no handlers) nothing is changed.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.received = None
+        self._previous = {}
+
+    def __enter__(self) -> "StopSignals":
+        try:
+            for signum in self.SIGNALS:
+                self._previous[signum] = signal.signal(signum, self._handle)
+        except ValueError:         # not the main thread
+            self._restore()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._restore()
+
+    def _restore(self) -> None:
+        while self._previous:
+            signum, handler = self._previous.popitem()
+            signal.signal(signum, handler)
+
+    def _handle(self, signum, frame) -> None:
+        if self.received is not None:
+            raise Interrupted(signum, graceful=False)
+        self.received = signum
+
+    def check(self, sim=None) -> None:
+        """Raise Interrupted when a signal has arrived (call between steps)."""
+        if self.received is not None:
+            raise Interrupted(self.received)
+
+
+def _located(err: NumericalError, sim) -> NumericalError:
+    """The error, one line, naming the step and time where the run stopped (the
+    core's messages do; this covers any that does not). For the command's stderr
+    line; summary.json keeps the message as raised, beside its own step and time."""
+    message = " ".join(str(err).split())
+    if not re.search(r"\bstep \d+", message):
+        message = (f"{message.rstrip('.;')} (the run stopped at step {sim.step_count}, "
+                   f"t = {sim.time:.6g}).")
+    elif message == str(err):
+        return err
+    located = type(err)(message)
+    located.__cause__ = err.__cause__
+    return located
+
+
+def _drive(folder: RunFolder, until: float, quiet: bool, stop: StopSignals | None = None) -> int:
     sim = folder.sim
     progress = Progress(sim, until, enabled=not quiet and sys.stderr.isatty())
-    with sim:
-        try:
-            sim.run(until, callbacks=folder.callbacks() + [Callback(progress.update, 1)])
-        except (TaichiMRError, KeyboardInterrupt) as err:
-            progress.close()
-            folder.finish(err)
-            raise
+    callbacks = folder.callbacks() + [Callback(progress.update, 1)]
+    if stop is not None:
+        callbacks.append(Callback(stop.check, 1))     # last: after the step's outputs
+    try:
+        if stop is not None:
+            stop.check()
+        sim.run(until, callbacks=callbacks)
+    except (TaichiMRError, KeyboardInterrupt) as err:
         progress.close()
-        folder.finish()
+        folder.finish(err)        # raises instead when the final outputs fail
+        if isinstance(err, NumericalError):   # summary.json has the step and time
+            raise _located(err, sim) from None
+        raise
+    progress.close()
+    folder.finish()
     if not quiet:
         print(f"{folder.path}: t = {sim.time:g} after {sim.step_count} steps "
               f"({sim.wall_time:.1f} s of stepping)")
@@ -196,6 +270,9 @@ def main(argv=None) -> int:
     except OSError as err:
         print(f"{PROG}: error: {err}", file=sys.stderr)
         return 1
+    except Interrupted as stop:
+        print(f"{PROG}: {stop.describe()}", file=sys.stderr)
+        return stop.exit_code
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130

@@ -7,13 +7,14 @@ lattice: the indices of its active blocks and the vorticity on the bounding box 
 those blocks. Nothing else persists between steps (displacements and stage values are
 recomputed at the start of every step), so restoring these is restoring the run.
 
-The file is written under a temporary name in the same folder, flushed to disk, and
-then renamed over the previous checkpoint (``os.replace`` is atomic), so an
-interrupted write leaves the previous checkpoint intact.
+The file is built in memory, written under a temporary name in the same folder,
+flushed to disk, and then renamed over the previous checkpoint (``os.replace`` is atomic), so an
+interrupted or failed write leaves the previous checkpoint intact (see
+:mod:`taichi_mr.io.files`).
 """
 
+import io
 import json
-import os
 import tomllib
 from pathlib import Path
 
@@ -27,6 +28,7 @@ from ..lattice import support
 from ..scenes.schema import Scene
 from ..simulation import Simulation
 from ..versions import versions
+from .files import fsync_path, replacing, write_failure
 
 FORMAT = "taichi_mr-checkpoint"
 FORMAT_VERSION = 1
@@ -62,26 +64,27 @@ def active_blocks(level) -> np.ndarray:
 
 
 def save_checkpoint(sim, path) -> Path:
-    """Write the state of ``sim`` to ``path`` (HDF5), replacing it atomically."""
+    """Write the state of ``sim`` to ``path`` (HDF5), replacing it atomically.
+
+    A write that fails (a full disk, ...) removes the temporary file, keeps the
+    previous checkpoint and raises :class:`~taichi_mr.io.files.OutputError` (one line
+    naming the file and the reason).
+    """
     path = Path(path)
-    partial = path.with_name(path.name + ".partial")
+    with replacing(path, "the checkpoint") as partial:
+        with open(partial, "wb") as out:
+            # HDF5 builds the file in memory and Python writes it: h5py 3.16 / HDF5
+            # 2.0 crash (segmentation fault) closing a file whose disk write failed,
+            # while a failed Python write is a plain OSError.
+            image = io.BytesIO()
+            with h5py.File(image, "w") as f:
+                _write_state(f, sim)
+            out.write(image.getbuffer())
     try:
-        with h5py.File(partial, "w") as f:
-            _write_state(f, sim)
-        _fsync(partial)
-        os.replace(partial, path)
-        _fsync(path.parent)
-    finally:
-        partial.unlink(missing_ok=True)
+        fsync_path(path.parent)
+    except OSError as err:
+        raise write_failure(path, err, "the checkpoint") from None
     return path
-
-
-def _fsync(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def _write_state(f: h5py.File, sim) -> None:

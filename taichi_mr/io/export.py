@@ -25,6 +25,7 @@ import meshio
 import numpy as np
 
 from ..lattice import support
+from .files import ensure_free_space, replacing
 
 
 class _SeriesWriter(meshio.xdmf.TimeSeriesWriter):
@@ -54,9 +55,8 @@ class _SeriesWriter(meshio.xdmf.TimeSeriesWriter):
 
 
 def _write_xml_atomically(path: Path, root: ET.Element) -> None:
-    partial = path.with_name(path.name + ".partial")
-    ET.ElementTree(root).write(partial, xml_declaration=True, encoding="utf-8")
-    os.replace(partial, path)
+    with replacing(path) as partial:
+        ET.ElementTree(root).write(partial, xml_declaration=True, encoding="utf-8")
 
 
 def box_mesh(level, box):
@@ -122,10 +122,19 @@ class FieldSeries:
             self.close()
             self._box = box if sim.periodic else self._padded(sim, box)
             path = self._next_path()
+            self._ensure_space(path.with_suffix(".h5"), mesh=True)
             self._writer = _SeriesWriter(path).__enter__()
             self._points, quads = box_mesh(sim.level, self._box)
             self._writer.write_points_cells(self._points, [("quad", quads)])
+        else:
+            self._ensure_space(Path(self._writer.h5_filename), mesh=False)
         self._writer.write_data(sim.time, point_data=box_fields(sim, self._box, self._points))
+
+    def _ensure_space(self, path: Path, mesh: bool) -> None:
+        """Refuse an export the disk has no room for (before HDF5 writes any of it):
+        vorticity and velocity (4 values a node), with the mesh (3 + 4) for a new file."""
+        nodes = self._box[2] * self._box[3]
+        ensure_free_space(path, 8 * nodes * (4 + 7 * mesh), "the field export")
 
     def close(self) -> None:
         """Finish the current file, if any."""
@@ -171,4 +180,5 @@ def write_particles(sim, path) -> None:
     mesh = meshio.Mesh(points, [("vertex", np.arange(n).reshape(-1, 1))],
                        point_data={"circulation": circulation,
                                    "vorticity": circulation / sim.h**2})
-    mesh.write(path, file_format="vtu")
+    with replacing(path) as partial:
+        mesh.write(partial, file_format="vtu")

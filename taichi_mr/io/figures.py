@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import SceneError
+from .files import replacing
 
 
 def _pyplot():
@@ -36,8 +36,9 @@ def save_vorticity_png(sim, path, title: str | None = None) -> Path:
     ax.set_title(title or f"{sim.scene.name}, t = {sim.time:.3g}")
     fig.tight_layout()
     path = Path(path)
-    temporary = path.with_name(path.name + ".tmp.png")
-    fig.savefig(temporary)
-    plt.close(fig)
-    os.replace(temporary, path)
+    try:
+        with replacing(path) as partial:
+            fig.savefig(partial, format="png")
+    finally:
+        plt.close(fig)
     return path

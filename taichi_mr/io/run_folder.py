@@ -11,14 +11,25 @@ See ``docs/outputs.md``.
 
 A run resumed in its own folder appends to it: diagnostics rows after the
 checkpoint's step are dropped first, so the file reads as one run.
+
+Faults: no file of the folder is ever half-written. ``scene.toml``, ``summary.json``
+and ``checkpoint.h5`` are written under a temporary name and renamed over the old
+file; a diagnostics row is appended with one write (undone if the write fails). No
+checkpoint of a state holding NaN or Inf is written. A failed write raises
+:class:`~taichi_mr.io.files.OutputError`. A run stopped by :class:`Interrupted`
+(the command's SIGINT / SIGTERM handler) writes a checkpoint of its last completed
+step before the summary.
 """
 
 from __future__ import annotations
 
 import csv
 import importlib.util
+import io
 import json
 import math
+import os
+import signal
 import time as wallclock
 from pathlib import Path
 
@@ -31,6 +42,7 @@ from ..versions import versions
 from .checkpoint import save_checkpoint
 from .export import FieldSeries, ParticleSeries
 from .figures import save_vorticity_png
+from .files import OutputError, atomic_write_text, write_failure
 
 SCENE = "scene.toml"
 DIAGNOSTICS = "diagnostics.csv"
@@ -53,6 +65,79 @@ class Schedule:
             return False
         self.next = self._after(t)
         return True
+
+
+class Interrupted(KeyboardInterrupt):
+    """A run asked to stop by a signal (the command's SIGINT / SIGTERM handler).
+
+    ``graceful``: raised between two steps, so the state is a good one and
+    :meth:`RunFolder.finish` writes a checkpoint of it; False for a second signal,
+    raised wherever Python was (no checkpoint). :meth:`RunFolder.finish` fills in
+    ``step``, ``time`` and ``checkpoint`` (the path written, or None).
+    """
+
+    def __init__(self, signum: int, graceful: bool = True):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+        self.graceful = graceful
+        self.step = self.time = self.checkpoint = None
+
+    @property
+    def name(self) -> str:
+        return signal.Signals(self.signum).name
+
+    @property
+    def exit_code(self) -> int:
+        """128 + the signal number, as a shell reports a process killed by it."""
+        return 128 + self.signum
+
+    def describe(self) -> str:
+        """One line: where the run stopped and how to continue it."""
+        if self.step is None:
+            return f"interrupted by {self.name} before the run started."
+        where = f"interrupted by {self.name} at step {self.step}, t = {self.time:.6g}"
+        if self.checkpoint is None:
+            return f"{where}; no checkpoint of this state was written."
+        return (f"{where}; checkpoint written to {str(self.checkpoint)!r} "
+                f"(continue with 'taichi-mr resume {self.checkpoint}').")
+
+
+class _Rows:
+    """``diagnostics.csv``: the header and ``rows`` written atomically, then one row
+    per call of :meth:`write`, appended with one unbuffered write (on disk at once;
+    cut back if the write fails, so the file never ends in half a row)."""
+
+    def __init__(self, path: Path, columns: list, rows=()):
+        self.path = path
+        self.columns = columns
+        atomic_write_text(path, self._render(dict(zip(columns, columns)), *rows))
+        self._fd = os.open(path, os.O_WRONLY | os.O_APPEND)
+
+    def _render(self, *rows) -> str:
+        text = io.StringIO()
+        writer = csv.DictWriter(text, self.columns, extrasaction="ignore")
+        writer.writerows(rows)
+        return text.getvalue()
+
+    def write(self, row: dict) -> None:
+        data = memoryview(self._render(row).encode("utf-8"))
+        size = None
+        try:
+            size = os.fstat(self._fd).st_size
+            while data:
+                data = data[os.write(self._fd, data):]
+        except OSError as err:
+            if size is not None:
+                try:
+                    os.ftruncate(self._fd, size)
+                except OSError:
+                    pass
+            raise write_failure(self.path, err) from None
+
+    def close(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
 
 
 class RunFolder:
@@ -79,13 +164,10 @@ class RunFolder:
         self.checkpoint_times = Schedule(out("output.checkpoint_every"), sim.time)
         self._last_row = self._last_fields = self._last_checkpoint = None
         if not (self.path / SCENE).exists():
-            (self.path / SCENE).write_text(tomli_w.dumps(sim.scene.data))
+            atomic_write_text(self.path / SCENE, tomli_w.dumps(sim.scene.data))
         rows = self._kept_rows() if continuing else []
         self._columns = list(rows[0]) if rows else list(sim.diagnostics())
-        self._csv_file = open(self.path / DIAGNOSTICS, "w", newline="")
-        self._csv = csv.DictWriter(self._csv_file, self._columns, extrasaction="ignore")
-        self._csv.writeheader()
-        self._csv.writerows(rows)
+        self._rows = _Rows(self.path / DIAGNOSTICS, self._columns, rows)
         if not continuing:
             self.write_row(sim)
             self.write_fields(sim)
@@ -96,22 +178,29 @@ class RunFolder:
 
     # -- outputs ------------------------------------------------------------------
     def write_row(self, sim) -> None:
-        """Append the current diagnostics to diagnostics.csv."""
-        self._csv.writerow(sim.diagnostics())
-        self._csv_file.flush()
+        """Append the current diagnostics to diagnostics.csv (on disk at once)."""
+        self._rows.write(sim.diagnostics())
         self._last_row = sim.step_count
 
     def write_fields(self, sim) -> None:
         """Export the fields (and the particles, when asked for) now."""
-        self.fields.write(sim)
-        if self.particles is not None:
-            self.particles.write(sim)
+        try:
+            self.fields.write(sim)
+            if self.particles is not None:
+                self.particles.write(sim)
+        except OutputError:
+            raise
+        except OSError as err:
+            raise write_failure(self.path, err, "the field exports in") from None
         self._last_fields = sim.step_count
 
     def write_checkpoint(self, sim) -> Path:
-        """Replace checkpoint.h5 by the current state."""
+        """Replace checkpoint.h5 by the current state; a state holding NaN or Inf
+        raises NumericalError instead (the previous checkpoint stays)."""
+        sim.check_finite()
+        path = save_checkpoint(sim, self.path / CHECKPOINT)
         self._last_checkpoint = sim.step_count
-        return save_checkpoint(sim, self.path / CHECKPOINT)
+        return path
 
     def _on_step(self, sim) -> None:
         if self.field_times.due(sim.time):
@@ -125,22 +214,64 @@ class RunFolder:
                 Callback(self._on_step, 1)]
 
     # -- the end ------------------------------------------------------------------
-    def finish(self, error: Exception | None = None) -> dict:
-        """Final outputs (unless the run failed) and summary.json; returns the summary."""
-        sim = self.sim
-        if error is None:
-            if self._last_row != sim.step_count:
-                self.write_row(sim)
-            if self._last_fields != sim.step_count:
-                self.write_fields(sim)
-            if self._last_checkpoint != sim.step_count:
-                self.write_checkpoint(sim)
-            if importlib.util.find_spec("matplotlib") is not None:
-                save_vorticity_png(sim, self.path / "vorticity.png")
-        self.close()
-        summary = self.summary(error)
-        (self.path / SUMMARY).write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    def finish(self, error: BaseException | None = None) -> dict:
+        """Final outputs and summary.json; returns the summary.
+
+        ``error``: what stopped the run (None: it reached its end). A run that failed
+        gets no final outputs; a graceful :class:`Interrupted` gets a diagnostics
+        row and a checkpoint of the current state. When those final outputs fail
+        (a full disk, a state holding NaN), the summary records that failure and it
+        is raised after summary.json is written. A summary.json that cannot be
+        written raises only when nothing else stopped the run.
+        """
+        failure = None
+        try:
+            if error is None:
+                self._final_outputs()
+            elif isinstance(error, Interrupted) and error.graceful:
+                self._stop_outputs(error)
+        except (TaichiMRError, KeyboardInterrupt) as err:
+            failure = err
+        for stop in (error, failure):
+            if isinstance(stop, Interrupted):
+                stop.step, stop.time = self.sim.step_count, self.sim.time
+        try:
+            self.close()
+        except OSError as err:
+            failure = failure or write_failure(self.path, err)
+        summary = self.summary(failure or error)
+        try:
+            atomic_write_text(self.path / SUMMARY,
+                              json.dumps(summary, indent=2, allow_nan=False) + "\n")
+        except OutputError:
+            if failure is None and error is None:
+                raise
+            # else the run stopped for another reason, which the caller reports
+        if failure is not None:
+            raise failure
         return summary
+
+    def _final_outputs(self) -> None:
+        sim = self.sim
+        if self._last_row != sim.step_count:
+            self.write_row(sim)
+        if self._last_fields != sim.step_count:
+            self.write_fields(sim)
+        if self._last_checkpoint != sim.step_count:
+            self.write_checkpoint(sim)
+        if importlib.util.find_spec("matplotlib") is not None:
+            try:
+                save_vorticity_png(sim, self.path / "vorticity.png")
+            except OSError as err:
+                raise write_failure(self.path / "vorticity.png", err) from None
+
+    def _stop_outputs(self, stop: Interrupted) -> None:
+        sim = self.sim
+        if self._last_row != sim.step_count:
+            self.write_row(sim)
+        if self._last_checkpoint != sim.step_count:
+            self.write_checkpoint(sim)
+        stop.checkpoint = self.path / CHECKPOINT
 
     def summary(self, error: Exception | None = None) -> dict:
         """The content of summary.json."""
@@ -169,8 +300,10 @@ class RunFolder:
 
     def close(self) -> None:
         """Close the open files (the run folder stays valid up to the last output)."""
-        self.fields.close()
-        self._csv_file.close()
+        try:
+            self.fields.close()
+        finally:
+            self._rows.close()
 
 
 def _status(error) -> str:
