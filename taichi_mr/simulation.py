@@ -91,7 +91,18 @@ class Simulation:
         self.stepper = get_runge_kutta(s.get("time.scheme"))
         self.vortices = build_vortices(s.vortices)
         self.periodic = s.get("domain.kind") == "periodic"
+        self._closed = True
         self.level = self._build_level()
+        self._closed = False
+        try:
+            self._assemble()
+        except BaseException:
+            self.close()        # a refused scene gives its pooled lattice back
+            raise
+
+    def _assemble(self) -> None:
+        """Everything after the lattice: operators, counters, the initial field."""
+        s = self.scene
         self.transfer = transfer_kernels(self.kernel.name, self.periodic)
         self.solver = self._build_solver()
         self.diffusion = None
@@ -112,7 +123,6 @@ class Simulation:
         self.peak_particles = 0
         self._initialize()
         self._initial = level_moments(self.level)
-        self._closed = False
 
     # -- assembly -------------------------------------------------------------
     def _build_level(self) -> Level:
@@ -184,6 +194,11 @@ class Simulation:
             highs.append(c + extent)
         low = level.to_index_units(np.min(lows, axis=0)[None])[0]
         high = level.to_index_units(np.max(highs, axis=0)[None])[0]
+        if not (low.min() >= 0 and high.max() <= max(level.shape)):   # also catches inf/NaN
+            raise CapacityError(
+                "the initial vorticity does not fit the lattice's index range "
+                f"(domain.capacity = {level.shape[0]} nodes per axis, h = {self.h:g}); "
+                "raise domain.capacity or shrink the vortices.")
         i0, j0 = np.floor(low).astype(int) - 1
         i1, j1 = np.ceil(high).astype(int) + 2
         self._check_capacity((i0, j0, i1, j1))
@@ -319,6 +334,11 @@ class Simulation:
         if until is not None:
             remaining = until - self.time
             dt = remaining if dt >= remaining * (1 - 1e-12) else dt
+        if dt == math.inf:
+            raise NumericalError(
+                f"the velocity is zero everywhere at step {self.step_count}, t = "
+                f"{self.time:.6g}, so the Lagrangian CFL step is unbounded; set time.dt or "
+                "run with an end time.")
         if not (dt >= 0 and math.isfinite(dt)):
             raise SceneError(f"the time step must be a finite number >= 0, not {dt!r}.")
         check_lagrangian_cfl(dt, gradient, self.step_count, self.time)

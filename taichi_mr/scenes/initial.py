@@ -29,6 +29,11 @@ class Vortex:
         return self.params.get("center", [0.0, 0.0])
 
     # -- profiles -------------------------------------------------------------
+    def _peak(self, default: float) -> float:
+        """The entry's peak vorticity, or ``default`` when it gives none (0 is a peak)."""
+        peak = self.params.get("peak")
+        return default if peak is None else peak
+
     def _gaussian_amplitude(self, s2):
         peak = self.params.get("peak")
         if peak is not None:
@@ -42,7 +47,7 @@ class Vortex:
         k = self.kind
         if k == "taylor-green":
             kw = self.params["wavenumber"]
-            peak = self.params.get("peak") or 2 * kw
+            peak = self._peak(2 * kw)
             return peak * np.sin(kw * x) * np.sin(kw * y) * math.exp(-2 * nu * kw**2 * t)
         cx, cy = self.center
         dx, dy = x - cx, y - cy
@@ -51,12 +56,12 @@ class Vortex:
             return self._gaussian_amplitude(s2) * np.exp(-(dx**2 + dy**2) / s2)
         if k == "perlman":
             R = self.params["radius"]
-            peak = self.params.get("peak") or 1.0
+            peak = self._peak(1.0)
             r2 = (dx**2 + dy**2) / R**2
             return peak * np.where(r2 < 1, np.clip(1 - r2, 0, None) ** 7, 0.0)
         if k == "elliptical":
             ax, ay = self.params["semi_axes"]
-            peak = self.params.get("peak") or 20.0
+            peak = self._peak(20.0)
             r = np.sqrt((dx / ax) ** 2 + (dy / ay) ** 2)
             if self.params["profile"] == "quartic":
                 return peak * np.where(r < 1, 1 - r**4, 0.0)
@@ -78,12 +83,12 @@ class Vortex:
             ut = gamma / (2 * math.pi * safe) * (1 - np.exp(-r2 / s2))
         elif self.kind == "perlman":
             R = self.params["radius"]
-            peak = self.params.get("peak") or 1.0
+            peak = self._peak(1.0)
             q = np.clip(1 - r2 / R**2, 0, None)
             ut = peak * R**2 * (1 - q**8) / (16 * safe)
         elif self.kind == "taylor-green":
             kw = self.params["wavenumber"]
-            peak = self.params.get("peak") or 2 * kw
+            peak = self._peak(2 * kw)
             decay = math.exp(-2 * nu * kw**2 * t)
             amp = peak / (2 * kw) * decay
             return (amp * np.sin(kw * x) * np.cos(kw * y),

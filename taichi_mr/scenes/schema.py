@@ -42,7 +42,7 @@ SCENE_KEYS = [
     _k("description", "str", "", "One line saying what the scene shows."),
     _k("time.end", "float", 1.0, "Final time of a run.", minimum=0.0),
     _k("time.dt", "float", None, "Fixed time step; absent: Lagrangian CFL step.",
-       minimum=0.0, optional=True),
+       minimum=0.0, exclusive_minimum=True, optional=True),
     _k("time.lagrangian_cfl", "float", 0.25,
        "C in dt = C / ||grad u||_inf (seed Eq. 22); above 1 the step is refused.",
        minimum=0.0, exclusive_minimum=True, maximum=1.0),

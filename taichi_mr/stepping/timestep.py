@@ -18,13 +18,17 @@ def lagrangian_dt(velocity_gradient_norm: float, coefficient: float) -> float:
             f"the velocity gradient is non-finite ({velocity_gradient_norm}); the "
             "vorticity field has blown up")
     if velocity_gradient_norm <= 0:
-        return math.inf
+        return math.inf         # a field at rest: the caller bounds the step
     return coefficient / velocity_gradient_norm
 
 
 def check_lagrangian_cfl(dt: float, velocity_gradient_norm: float, step: int,
                          time: float) -> None:
     """Refuse a step whose Lagrangian CFL number dt ||grad u|| exceeds the limit."""
+    if not math.isfinite(velocity_gradient_norm):
+        raise NumericalError(
+            f"the velocity gradient is non-finite at step {step}, t = {time:.6g}: the "
+            "vorticity field has blown up.")
     number = dt * velocity_gradient_norm
     if number > MAX_LAGRANGIAN_CFL * (1 + 1e-12):
         raise NumericalError(
@@ -33,9 +37,22 @@ def check_lagrangian_cfl(dt: float, velocity_gradient_norm: float, step: int,
             f"{MAX_LAGRANGIAN_CFL:g}; lower time.dt or time.lagrangian_cfl.")
 
 
+MAX_DIFFUSION_SUBSTEPS = 100_000
+
+
 def diffusion_substeps(dt: float, max_rate: float, stability_bound: float,
                        safety: float = 0.9) -> int:
-    """Number of equal explicit sub-steps keeping dt_sub * max_rate within the bound."""
-    if dt <= 0 or max_rate <= 0:
+    """Number of equal explicit sub-steps keeping dt_sub * max_rate within the bound.
+
+    More than MAX_DIFFUSION_SUBSTEPS (or a non-finite rate) is refused: such a step
+    would run for hours, and says the scene is not what its author meant.
+    """
+    if dt <= 0 or max_rate == 0:
         return 1
-    return max(1, math.ceil(dt * max_rate / (safety * stability_bound)))
+    needed = dt * max_rate / (safety * stability_bound)
+    if not needed <= MAX_DIFFUSION_SUBSTEPS:
+        raise NumericalError(
+            f"a diffusion step of dt = {dt:.4g} needs {needed:.3g} explicit sub-steps "
+            f"(more than {MAX_DIFFUSION_SUBSTEPS}); lower time.dt (or time.lagrangian_cfl "
+            "for a weak field) or the viscosity.")
+    return max(1, math.ceil(needed))

@@ -9,23 +9,11 @@ The strategies keep the Taichi work small: h in [0.1, 0.3], three steps, and few
 lattice layouts (a layout is a Taichi tree, and each new one compiles the kernels
 again), so that the 120 examples take well under a minute once compiled.
 
-Core bugs the property found, each excluded where it strikes and pinned by a strict
-xfail test below (remove the exclusion and the marker with the fix):
-
-1. a weak field with viscosity and the CFL step takes a step of ~1/strength whole,
-   with as many PSE sub-steps: a hang (weak_viscous_field; no test, it would hang);
-2. a scene refused by Simulation.__init__ keeps its pooled lattice (build());
-3. aspect_ratio was inf for a clockwise elliptical vortex (fixed in 11f4f88; the
-   test below stays as a regression test);
-4. an explicit peak = 0 is replaced by the kind's default peak (perlman,
-   elliptical, taylor-green): `params.get("peak") or default` in scenes/initial.py;
-5. a vortex larger than the int64 index range (core = 1e100, valid for the schema)
-   wraps the integer bounds of the initial support, passes the capacity check, and
-   crashes the process in support.write_dense (segmentation fault), or with core >
-   1.3e154 raises a bare OverflowError (beyond_index_range);
-6. a huge viscosity (1e308, valid for the schema) makes the PSE rate NaN and
-   diffusion_substeps raises a bare ValueError (math.ceil of NaN); a large one
-   (1e6 at h = 0.1) asks for millions of sub-steps a step: a hang (huge_viscosity).
+Core bugs the property found, now fixed and kept as regression tests below: a weak
+viscous field asking for unbounded PSE sub-steps (now refused above 1e5 sub-steps), a
+refused scene keeping its pooled lattice, peak = 0 replaced by the default peak, a
+vortex larger than the index range crashing the process, a huge viscosity giving a
+bare ValueError, and a clockwise ellipse with an infinite aspect ratio.
 """
 
 import math
@@ -36,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, note, settings
+from hypothesis import HealthCheck, given, note, settings
 from hypothesis import strategies as st
 
 from taichi_mr import Simulation, TaichiMRError, backend
@@ -153,92 +141,6 @@ def _number(value):
     return value if isinstance(value, (int, float)) and not isinstance(value, bool) else None
 
 
-def weak_viscous_field(scene) -> bool:
-    """Core bug 1: a weak field (every vortex
-    of strength |peak| or |circulation| below 1e-3), a positive viscosity and the CFL
-    step (no time.dt). The Lagrangian CFL step C / ||grad u|| grows as 1 / strength
-    and Simulation.step() takes it whole, so PSE needs ~1/strength sub-steps: at
-    circulation 1e-4 one step takes 17 s, at 1e-6 about half an hour, at 1e-267
-    (drawn by hypothesis) forever. Nothing caps dt (by time.end or by the diffusion
-    time scale) and nothing refuses an absurd number of sub-steps."""
-    viscosity = _number(scene["flow"].get("viscosity"))
-    if not viscosity or viscosity <= 0 or "dt" in scene["time"]:
-        return False
-    defaults = {"perlman": 1.0, "elliptical": 20.0, "taylor-green": 2.0}
-    strengths = []
-    for entry in scene["initial"]["vortex"]:
-        value = entry.get("peak")
-        if value is None:
-            value = entry.get("circulation", defaults.get(entry["kind"], 1.0))
-        value = _number(value)
-        if value is None:
-            return False
-        strengths.append(abs(value))
-    return 0 < max(strengths) < 1e-3
-
-
-def huge_viscosity(scene) -> bool:
-    """Core bug 6: flow.viscosity above 10. At 1e308 the PSE stencil's max_rate is
-    NaN (inf * 0 in kernels/pse.py) and stepping/timestep.diffusion_substeps raises
-    'ValueError: cannot convert float NaN to integer'; at 1e6 (h = 0.1) a step of 0.1
-    needs 2e7 sub-steps. Nothing refuses a non-finite rate or an absurd sub-step
-    count (with bug 1: the sub-step count has no bound)."""
-    viscosity = _number(scene["flow"].get("viscosity"))
-    return viscosity is not None and viscosity > 10
-
-
-def beyond_index_range(scene) -> bool:
-    """Core bug 5: a vortex whose size or centre, in units of h, passes 1e15 (near the
-    int64 range of the node indices). Simulation._initialize converts the bounds of
-    the initial support with astype(int), which wraps (inf and values past 2^63 give
-    -2^63); _check_capacity then passes, and write_dense writes far outside the
-    lattice: a segmentation fault (core = 1e100) or, for core > 1.3e154, an
-    OverflowError from core ** 2 in scenes/initial.py. Fix: check the extents in
-    floating point (or cap core, radius, semi_axes and centre in the schema)."""
-    h = _number(scene["discretization"].get("h"))
-    if not h or not h > 0:
-        return False
-    for entry in scene["initial"]["vortex"]:
-        if not isinstance(entry, dict):
-            continue
-        sizes = [entry.get("core"), entry.get("radius")]
-        for pair in (entry.get("semi_axes"), entry.get("center")):
-            if isinstance(pair, list):
-                sizes += pair
-        if any(_number(x) is not None and abs(x) / h > 1e15 for x in sizes):
-            return True
-    return False
-
-
-def build(scene) -> Simulation:
-    """Simulation(scene); when the constructor refuses the scene, the lattice it took
-    goes back to the pool here.
-
-    Core bug 2: Simulation.__init__ takes a pooled lattice (a Taichi tree) in
-    _build_level and does not give it back when a later check refuses the scene
-    (CapacityError of the initial support, a field-filling vortex on an unbounded
-    domain, a non-periodic initial field): every refusal leaks a tree, the next
-    simulation builds and compiles a new one, and the leaked trees fill Taichi's host
-    pool. test_a_refused_scene_gives_its_lattice_back pins it."""
-    pool = backend.tree_pool
-    taken = []
-
-    def acquire(key, make):
-        tree = type(pool).acquire(pool, key, make)
-        taken.append((key, tree))
-        return tree
-
-    pool.acquire = acquire
-    try:
-        return Simulation(scene)
-    except BaseException:
-        for key, tree in taken:
-            pool.release(key, tree)
-        raise
-    finally:
-        del pool.acquire
-
-
 def finite(value) -> bool:
     return isinstance(value, (int, np.integer)) or math.isfinite(value)
 
@@ -248,11 +150,8 @@ def finite(value) -> bool:
 @given(scenes())
 def test_a_scene_runs_three_steps_or_is_refused_in_one_line(scene):
     note(repr(scene))
-    assume(not weak_viscous_field(scene))      # core bug 1: see weak_viscous_field
-    assume(not beyond_index_range(scene))      # core bug 5: see beyond_index_range
-    assume(not huge_viscosity(scene))          # core bug 6: see huge_viscosity
     try:
-        with build(scene) as sim:
+        with Simulation(scene) as sim:
             for _ in range(3):
                 sim.step()
             sim.check_finite()
@@ -270,8 +169,6 @@ def test_a_scene_runs_three_steps_or_is_refused_in_one_line(scene):
     assert diagnostics["step"] == 3
 
 
-@pytest.mark.xfail(strict=True, reason="core bug 2: Simulation.__init__ keeps the pooled "
-                   "lattice of a scene it refuses (see build())")
 def test_a_refused_scene_gives_its_lattice_back():
     too_small = {"discretization": {"h": 0.2}, "domain": {"capacity": 64},
                  "initial": {"vortex": [{"kind": "lamb-oseen", "core": 0.5}]}}
@@ -293,8 +190,6 @@ def test_a_clockwise_ellipse_has_the_aspect_ratio_of_the_anticlockwise_one():
     assert ratios[1] == pytest.approx(ratios[0], rel=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason="core bug 4: peak = 0 is replaced by the default "
-                   "peak (scenes/initial.py, 'or')")
 @pytest.mark.parametrize("kind", ["perlman", "elliptical"])
 def test_a_zero_peak_gives_a_zero_field(kind):
     with Simulation({"discretization": {"h": 0.1},
@@ -314,8 +209,6 @@ for core in (1e100, 1e300):
 """
 
 
-@pytest.mark.xfail(strict=True, reason="core bug 5: a vortex past the int64 index range "
-                   "crashes the process (see beyond_index_range)")
 def test_a_vortex_larger_than_the_index_range_is_refused():
     root = Path(__file__).resolve().parents[2]
     result = subprocess.run([sys.executable, "-W", "ignore", "-c", HUGE_VORTEX],
@@ -325,8 +218,6 @@ def test_a_vortex_larger_than_the_index_range_is_refused():
     assert result.stdout.count("refused:") == 2, result.stdout
 
 
-@pytest.mark.xfail(strict=True, reason="core bug 6: a huge viscosity gives a NaN PSE rate "
-                   "and a bare ValueError (see huge_viscosity)")
 def test_a_huge_viscosity_is_refused_in_one_line():
     scene = {"discretization": {"h": 0.2}, "flow": {"viscosity": 1e308},
              "initial": {"vortex": [{"kind": "lamb-oseen", "core": 0.5}]}}
