@@ -50,10 +50,13 @@ class TransferKernels:
         weight = kernel.weight
 
         @ti.func
-        def stencil(p):
-            """Base node and per-axis weights of position p (index units)."""
-            base = ti.cast(ti.floor(p), ti.i32) - (support - 1)
-            frac = p - ti.cast(base, real)
+        def stencil(origin, offset):
+            """Base node and per-axis weights of the position origin + offset (index
+            units; origin integer). Splitting off the integer node keeps the fraction
+            exact: no digits are lost to the node index."""
+            whole = ti.floor(offset)
+            base = origin + ti.cast(whole, ti.i32) - (support - 1)
+            frac = (offset - whole) + (support - 1)
             wx = ti.Vector.zero(real, width)
             wy = ti.Vector.zero(real, width)
             for a in ti.static(range(width)):
@@ -71,9 +74,9 @@ class TransferKernels:
             return ii, jj
 
         @ti.func
-        def deposit(target: ti.template(), strength, p, i0, j0, nx, ny,
+        def deposit(target: ti.template(), strength, origin, offset, i0, j0, nx, ny,
                     atomic: ti.template() = True):
-            base, wx, wy = stencil(p)
+            base, wx, wy = stencil(origin, offset)
             for a, b in ti.static(ti.ndrange(width, width)):
                 ii, jj = node(base, a, b, i0, j0, nx, ny)
                 if ti.static(atomic):
@@ -82,9 +85,9 @@ class TransferKernels:
                     target[ii, jj] = target[ii, jj] + strength * wx[a] * wy[b]
 
         @ti.func
-        def interpolate(source: ti.template(), p, i0, j0, nx, ny):
-            base, wx, wy = stencil(p)
-            value = 0.0 * p[0]
+        def interpolate(source: ti.template(), origin, offset, i0, j0, nx, ny):
+            base, wx, wy = stencil(origin, offset)
+            value = 0.0 * offset[0]
             for a, b in ti.static(ti.ndrange(width, width)):
                 ii, jj = node(base, a, b, i0, j0, nx, ny)
                 value += source[ii, jj] * wx[a] * wy[b]
@@ -104,8 +107,7 @@ class TransferKernels:
             for i, j in omega:
                 w = omega[i, j]
                 if w != 0 or not is_finite(w):   # NaN must propagate, not vanish
-                    p = ti.Vector([ti.cast(i, real), ti.cast(j, real)]) + displacement[i, j]
-                    deposit(box, w, p, i0, j0, nx, ny)
+                    deposit(box, w, ti.Vector([i, j]), displacement[i, j], i0, j0, nx, ny)
 
         @ti.kernel
         def remesh_level(omega: ti.template(), displacement: ti.template(),
@@ -113,8 +115,7 @@ class TransferKernels:
             for i, j in omega:
                 w = omega[i, j]
                 if w != 0 or not is_finite(w):   # NaN must propagate, not vanish
-                    p = ti.Vector([ti.cast(i, real), ti.cast(j, real)]) + displacement[i, j]
-                    deposit(target, w, p, 0, 0, nx, ny)
+                    deposit(target, w, ti.Vector([i, j]), displacement[i, j], 0, 0, nx, ny)
 
         @ti.func
         def deposit_block(bi, bj, omega: ti.template(), displacement: ti.template(),
@@ -125,8 +126,8 @@ class TransferKernels:
                 j = bj * block + b
                 w = omega[i, j]
                 if w != 0 or not is_finite(w):
-                    p = ti.Vector([ti.cast(i, real), ti.cast(j, real)]) + displacement[i, j]
-                    deposit(target, w, p, i0, j0, nx, ny, False)
+                    deposit(target, w, ti.Vector([i, j]), displacement[i, j], i0, j0, nx, ny,
+                            False)
 
         @ti.kernel
         def remesh_level_coloured(pointer: ti.template(), omega: ti.template(),
@@ -153,9 +154,9 @@ class TransferKernels:
                                      v: ti.types.ndarray(), i0: ti.i32, j0: ti.i32,
                                      nx: ti.i32, ny: ti.i32):
             for i, j in omega:
-                p = ti.Vector([ti.cast(i, real), ti.cast(j, real)]) + displacement[i, j]
-                velocity[i, j] = ti.Vector([interpolate(u, p, i0, j0, nx, ny),
-                                            interpolate(v, p, i0, j0, nx, ny)])
+                node, offset = ti.Vector([i, j]), displacement[i, j]
+                velocity[i, j] = ti.Vector([interpolate(u, node, offset, i0, j0, nx, ny),
+                                            interpolate(v, node, offset, i0, j0, nx, ny)])
 
         @ti.kernel
         def interpolate_box_to_points(points: ti.types.ndarray(), out: ti.types.ndarray(),
@@ -163,17 +164,19 @@ class TransferKernels:
                                       i0: ti.i32, j0: ti.i32, nx: ti.i32, ny: ti.i32):
             for k in range(points.shape[0]):
                 p = ti.Vector([points[k, 0], points[k, 1]])
-                out[k, 0] = interpolate(u, p, i0, j0, nx, ny)
-                out[k, 1] = interpolate(v, p, i0, j0, nx, ny)
+                zero = ti.Vector([0, 0])
+                out[k, 0] = interpolate(u, zero, p, i0, j0, nx, ny)
+                out[k, 1] = interpolate(v, zero, p, i0, j0, nx, ny)
 
         @ti.kernel
         def interpolate_field_to_points(points: ti.types.ndarray(), out: ti.types.ndarray(),
                                         source: ti.template(), nx: ti.i32, ny: ti.i32):
             for k in range(points.shape[0]):
                 p = ti.Vector([points[k, 0], points[k, 1]])
+                zero = ti.Vector([0, 0])
                 out[k] = 0.0
                 if ti.static(periodic) or inside(p, nx, ny):
-                    out[k] = interpolate(source, p, 0, 0, nx, ny)
+                    out[k] = interpolate(source, zero, p, 0, 0, nx, ny)
 
         @ti.kernel
         def deposit_points_to_field(points: ti.types.ndarray(), strengths: ti.types.ndarray(),
@@ -181,8 +184,9 @@ class TransferKernels:
             missed = 0
             for k in range(points.shape[0]):
                 p = ti.Vector([points[k, 0], points[k, 1]])
+                zero = ti.Vector([0, 0])
                 if ti.static(periodic) or inside(p, nx, ny):
-                    deposit(target, strengths[k], p, 0, 0, nx, ny)
+                    deposit(target, strengths[k], zero, p, 0, 0, nx, ny)
                 else:
                     missed += 1
             return missed
