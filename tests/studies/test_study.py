@@ -36,4 +36,4 @@ def test_study_errors_reproduce_exactly():
     first = run_study(study, quick=True, progress=None)[:2]
     second = run_study(study, quick=True, progress=None)[:2]
     for a, b in zip(first, second):
-        assert abs(a["error_l2"] - b["error_l2"]) <= 1e-14 * a["error_l2"]
+        assert a["error_l2"] == b["error_l2"]      # the CPU scatters use no atomics
