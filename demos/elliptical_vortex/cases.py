@@ -66,9 +66,22 @@ CASES = [
          {"discretization.h": 0.005}),
     Case("uniform-mp6-h0.01-quartic", "uniform", "elliptical-vortex-quartic", _uniform(0.01),
          reference=True),
-    # the prescription the CFL scan points to (not yet measured: about 15 minutes)
+    # the finest spacing at the smaller steps of the CFL scan (section "Why"): run only
+    # when named, about 15 and 30 minutes on 2 idle cores
     Case("uniform-mp6-cfl0.05-h0.005", "uniform", "elliptical-vortex",
          _uniform(0.005, **{"time.lagrangian_cfl": 0.05}), in_default_set=False),
+    Case("uniform-mp6-cfl0.025-h0.005", "uniform", "elliptical-vortex",
+         _uniform(0.005, **{"time.lagrangian_cfl": 0.025}), in_default_set=False),
+    # AMR (docs/amr.md): the built-in scene elliptical-vortex-amr, levels h = 0.04, 0.02,
+    # 0.01 refined by wavelet detail (tolerance 1e-3), to t = 1.5; compared with the
+    # uniform reference (report.py). About 3 minutes.
+    Case("amr-mp6-l3-h0.01", "amr", "elliptical-vortex-amr", {}, end=SPLIT_TIME),
+    # two levels (h = 0.02, 0.01), blocks of 8, tolerance 5e-3 (docs/amr.md's cheaper
+    # hierarchy), to t = 8: run only when named, about 10 minutes
+    Case("amr-mp6-l2-b8-h0.01", "amr", "elliptical-vortex-amr",
+         {"discretization.h": 0.02, "multiresolution.levels": 2, "discretization.block": 8,
+          "multiresolution.refine_tolerance": 5e-3, "multiresolution.coarsen_tolerance": 1.25e-3},
+         in_default_set=False),
     Case("uniform-mp6-h0.01-t24", "uniform", "elliptical-vortex", _uniform(0.01), end=24.0,
          in_default_set=False),
 ]

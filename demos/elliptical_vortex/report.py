@@ -14,9 +14,13 @@ Command (from the repository root, after ``run.py``)::
 
 writes into ``docs/benchmarks/elliptical-vortex/`` (``--out``): ``results.csv`` (one
 row per run), ``results.md`` (one table per method), ``lambda.png``,
-``conservation.png``, ``initial.png`` and ``vorticity.png``. A fluidsim cross-check
-CSV (``crosscheck_fluidsim.py``) in the output folder is drawn and compared too.
-Expected run time: about 20 s.
+``conservation.png``, ``initial.png``, ``vorticity.png`` and, when an AMR run is
+there, ``amr-closeup.png`` (its filament region at t = 1.5 with the level
+boundaries). A fluidsim cross-check CSV (``crosscheck_fluidsim.py``) in the output
+folder is drawn and compared too. AMR runs are compared with the uniform reference
+(their method has none of its own), from their checkpoint at t = 1.5. Expected run
+time: about 1 minute (most of it reading the h = 0.005 exports and compiling the
+AMR kernels).
 """
 
 from __future__ import annotations
@@ -38,6 +42,12 @@ LANDMARKS = [(1.5, 1.1, "~1.1 by t = 1.5"), (3.75, 1.34, "local max ~1.34, t = 3
 QUARTIC_LEVEL = 1.42
 FLUIDSIM_CSV = "fluidsim-512.csv"
 FLUIDSIM_PUBLISHED = {0.5: 1.776, 1.0: 1.317}     # fluidsim 512^2, 4 pi box (DESIGN.md)
+SPLIT_TIME = 1.5                                   # cases.SPLIT_TIME
+SPLIT_CHECKPOINT = "checkpoint-split.h5"          # run.SPLIT_CHECKPOINT
+# the close-up of the AMR run at t = 1.5 (x0, x1, y0, y1): the outer filament where it
+# leaves the finest level of the built-in hierarchy (amr-mp6-l3-h0.01)
+CLOSEUP = (0.3, 2.0, -1.9, -0.2)
+OVERVIEW = 4.4            # half width of the AMR overview (level 1 reaches |y| = 4.2)
 
 
 def read_rows(path: Path) -> dict:
@@ -47,10 +57,11 @@ def read_rows(path: Path) -> dict:
     return {key: np.array([float(r[key]) for r in rows]) for key in rows[0]}
 
 
-def field_snapshots(folder: Path) -> list:
+def field_snapshots(folder: Path, stem: str = "fields") -> list:
     """(time, points (n, 2), vorticity (n,)) of every field export of a run folder,
-    in time order (the folder's fields.xdmf, fields-2.xdmf, ...)."""
-    series = sorted(folder.glob("fields*.xdmf"),
+    in time order (the folder's fields.xdmf, fields-2.xdmf, ...; ``stem`` names
+    another grid, e.g. an AMR level's ``fields_level_1``)."""
+    series = sorted([*folder.glob(f"{stem}.xdmf"), *folder.glob(f"{stem}-*.xdmf")],
                     key=lambda p: int(p.stem.partition("-")[2] or 1))
     snapshots = []
     for path in series:
@@ -91,15 +102,47 @@ def error_against(snapshot, h, reference, h_ref) -> dict:
 
 
 def load_run(folder: Path) -> dict:
-    """A run folder's case record, summary, diagnostics and scene spacing."""
+    """A run folder's case record, summary, diagnostics and scene; ``h`` is the
+    finest spacing (of the finest level for AMR)."""
     import tomllib
 
     record = json.loads((folder / "benchmark.json").read_text())
     summary = json.loads((folder / "summary.json").read_text())
     scene = tomllib.loads((folder / "scene.toml").read_text())
-    return {"folder": folder, "record": record, "summary": summary,
-            "diagnostics": read_rows(folder / "diagnostics.csv"),
-            "h": scene["discretization"]["h"]}
+    levels = scene.get("multiresolution", {}).get("levels", 1) \
+        if scene.get("multiresolution", {}).get("mode") == "amr" else 1
+    return {"folder": folder, "record": record, "summary": summary, "scene": scene,
+            "diagnostics": read_rows(folder / "diagnostics.csv"), "levels": levels,
+            "h": scene["discretization"]["h"] / 2 ** (levels - 1)}
+
+
+def split_state(folder: Path):
+    """The simulation of a run folder in its state at t = 1.5: the checkpoint the
+    runner kept there (``checkpoint-split.h5``), or the final one of a run that ended
+    there. Close it after use."""
+    from taichi_mr.io.checkpoint import load_checkpoint
+
+    path = folder / SPLIT_CHECKPOINT
+    sim = load_checkpoint(path if path.exists() else folder / "checkpoint.h5")
+    if abs(sim.time - SPLIT_TIME) > 1e-9 * SPLIT_TIME:
+        sim.close()
+        raise ValueError(f"{folder} holds no state at t = {SPLIT_TIME:g} (run it with run.py)")
+    return sim
+
+
+def split_snapshot(run: dict):
+    """(time, points, vorticity) of a run at t = 1.5 on its finest lattice: the field
+    export nearest to it for a uniform run, the composite field of the levels for an
+    AMR run (from its checkpoint at t = 1.5: the exports hold one grid per level)."""
+    if run["levels"] == 1:
+        return snapshot_at(field_snapshots(run["folder"]), SPLIT_TIME)
+    sim = split_state(run["folder"])
+    try:
+        x, y, omega = sim.lattice_vorticity()
+        return (sim.time, np.stack([np.ravel(x), np.ravel(y)], axis=1),
+                np.array(omega).ravel())
+    finally:
+        sim.close()
 
 
 def run_metrics(run: dict) -> dict:
@@ -112,21 +155,27 @@ def run_metrics(run: dict) -> dict:
     impulse = np.hypot(d["linear_impulse_x"] - d["linear_impulse_x"][0],
                        d["linear_impulse_y"] - d["linear_impulse_y"][0])
     bump = local_maximum(t, lam, 3.0, 4.5)
-    record, summary = run["record"], run["summary"]
+    record, summary, scene = run["record"], run["summary"], run["scene"]
     legs = record["legs"]
     end = t[-1]
+    samples = [x for leg in legs for x in leg.get("load_samples", [])]
     out = {
         "case": record["case"], "method": record["method"], "profile": record["profile"],
-        "h": run["h"],
-        "kernel": record["overrides"].get("discretization.remesh_kernel", "mp4"),
-        "cfl": record["overrides"].get("time.lagrangian_cfl", 0.25),
+        "h": run["h"], "levels": run["levels"],
+        "kernel": scene["discretization"]["remesh_kernel"],
+        "cfl": scene["time"]["lagrangian_cfl"],
         "end": end, "steps": summary["steps"],
         "peak_particles": summary["peak_particles"],
         "mean_particles": summary["particle_steps"] / summary["steps"],
         "wall_time": summary["wall_time"],
         "elapsed": sum(leg["elapsed"] for leg in legs) if all("elapsed" in leg for leg in legs)
         else math.nan,
-        "load": max(max(leg["load_before"][0], leg["load_after"][0]) for leg in legs),
+        # the 1-minute load sampled during the run (runs recorded before the runner
+        # sampled it: the mean of the loads before and after the legs)
+        "load_mean": float(np.mean(samples)) if samples else
+        float(np.mean([x for leg in legs for x in (leg["load_before"][0], leg["load_after"][0])])),
+        "load_max": max([*samples, *(x for leg in legs for x in (leg["load_before"][0],
+                                                                   leg["load_after"][0]))]),
         "lambda_1.5": float(np.interp(1.5, t, lam)),
         "lambda_max_time": bump[0] if bump else math.nan,
         "lambda_max": bump[1] if bump else math.nan,
@@ -146,30 +195,32 @@ def run_metrics(run: dict) -> dict:
 
 def add_errors(runs: list, metrics: list) -> None:
     """Error at t = 1.5 of every run against the reference case of its method and
-    profile (NaN for the reference itself)."""
-    for run, row in zip(runs, metrics):
+    profile, or of the uniform method where its own method has none (NaN for the
+    reference itself)."""
+    for row in metrics:
         row["error_l2_1.5"] = row["error_max_1.5"] = math.nan
         row["reference"] = ""
-    for ref, ref_row in zip(runs, metrics):
-        if not ref["record"]["reference"]:
+    references = {(r["record"]["method"], r["record"]["profile"]): r
+                  for r in runs if r["record"]["reference"]}
+    snapshots = {}
+    for run, row in zip(runs, metrics):
+        ref = (references.get((row["method"], row["profile"]))
+               or references.get(("uniform", row["profile"])))
+        if ref is None or ref is run:
             continue
-        ref_snap = snapshot_at(field_snapshots(ref["folder"]), 1.5)
-        for run, row in zip(runs, metrics):
-            if run is ref or row["profile"] != ref_row["profile"]:
-                continue
-            if row["method"] != ref_row["method"]:
-                continue
-            snap = snapshot_at(field_snapshots(run["folder"]), 1.5)
-            errors = error_against(snap, run["h"], ref_snap, ref["h"])
-            row["error_l2_1.5"], row["error_max_1.5"] = errors["error_l2"], errors["error_max"]
-            row["reference"] = ref_row["case"]
+        if id(ref) not in snapshots:
+            snapshots[id(ref)] = split_snapshot(ref)
+        errors = error_against(split_snapshot(run), run["h"], snapshots[id(ref)], ref["h"])
+        row["error_l2_1.5"], row["error_max_1.5"] = errors["error_l2"], errors["error_max"]
+        row["reference"] = ref["record"]["case"]
 
 
-COLUMNS = [("case", "case", "{}"), ("h", "h", "{:g}"), ("kernel", "remesh", "{}"),
+COLUMNS = [("case", "case", "{}"), ("h", "h (finest)", "{:g}"), ("levels", "levels", "{}"),
+           ("kernel", "remesh", "{}"),
            ("cfl", "CFL", "{:g}"), ("end", "t_end", "{:g}"),
            ("peak_particles", "peak particles", "{:,.0f}"), ("steps", "steps", "{}"),
            ("wall_time", "stepping wall (s)", "{:.0f}"), ("elapsed", "command wall (s)", "{:.0f}"),
-           ("load", "load avg", "{:.1f}"),
+           ("load_mean", "load mean", "{:.1f}"), ("load_max", "load max", "{:.1f}"),
            ("error_l2_1.5", "rel. L2 err t=1.5", "{:.2e}"),
            ("error_max_1.5", "max err t=1.5", "{:.2e}"),
            ("lambda_1.5", "λ(1.5)", "{:.3f}"), ("lambda_max", "λ local max (3-4.5)", "{:.3f}"),
@@ -313,6 +364,60 @@ def figures(runs: list, fluidsim: dict | None, out: Path) -> None:
     plt.close(fig)
 
 
+def _draw_levels(ax, outlines) -> None:
+    """The boundary of every refined level (``NestedSimulation.level_outlines``: the
+    blocks of level l - 1 that level l owns, drawn as the 0.5 contour of that flag at
+    the block centres, as ``taichi_mr.io.figures`` does)."""
+    for l, (bx, by, area) in enumerate(outlines, start=1):
+        if area.any() and min(area.shape) > 1:
+            ax.contour(bx, by, area.astype(float), levels=[0.5], colors=f"C{l}",
+                       linewidths=1.0)
+            ax.plot([], [], color=f"C{l}", lw=1.0, label=f"level {l} boundary")
+
+
+def amr_closeup(run: dict, path: Path) -> None:
+    """The AMR run's composite vorticity at t = 1.5 with its level boundaries: the
+    whole vortex (the close-up's window marked) and the filament region (CLOSEUP)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import TwoSlopeNorm
+    from matplotlib.patches import Rectangle
+
+    sim = split_state(run["folder"])
+    try:
+        x, y, omega = (np.array(a) for a in sim.lattice_vorticity())
+        outlines = sim.level_outlines()
+        spacings = [level.h for level in sim.hierarchy.levels]
+        t = sim.time
+    finally:
+        sim.close()
+    x0, x1, y0, y1 = CLOSEUP
+    fig, axes = plt.subplots(1, 2, figsize=(10.5, 4.6))
+    windows = ((-OVERVIEW, OVERVIEW, -OVERVIEW, OVERVIEW), CLOSEUP)
+    # the close-up's colours stretched to the filament's few units of vorticity
+    norms = (TwoSlopeNorm(0.0, -2.0, 20.0), TwoSlopeNorm(0.0, -0.5, 5.0))
+    for ax, window, norm in zip(axes, windows, norms):
+        image = ax.pcolormesh(x, y, omega, shading="nearest", cmap="RdBu_r", norm=norm,
+                              rasterized=True)
+        _draw_levels(ax, outlines)
+        ax.set_xlim(window[0], window[1])
+        ax.set_ylim(window[2], window[3])
+        ax.set_aspect("equal")
+        ax.tick_params(labelsize=7)
+        fig.colorbar(image, ax=ax, shrink=0.8, extend="both")
+    axes[0].add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="k", lw=0.8, ls="--"))
+    axes[0].legend(fontsize=7, loc="upper left")
+    h = ", ".join(f"{s:g}" for s in spacings)
+    axes[0].set_title(f"{run['record']['case']}: composite ω, t = {t:.2f}\n"
+                      f"level spacings h = {h}", fontsize=9)
+    axes[1].set_title("dashed box: the outer filament and the finest level's edge\n"
+                      "(colour scale -0.5 ... 5)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--root", type=Path, default=Path("runs/elliptical-vortex"))
@@ -322,8 +427,8 @@ def main(argv=None) -> None:
     if not folders:
         raise SystemExit(f"no run folders with benchmark.json under {args.root}; run run.py first")
     runs = [load_run(f) for f in folders]
-    runs.sort(key=lambda r: (r["record"]["method"], r["record"]["profile"], r["h"],
-                             r["record"]["case"]))
+    runs.sort(key=lambda r: (r["record"]["method"] != "uniform", r["record"]["method"],
+                             r["record"]["profile"], r["h"], r["record"]["case"]))
     metrics = [run_metrics(r) for r in runs]
     add_errors(runs, metrics)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -333,6 +438,9 @@ def main(argv=None) -> None:
     text = markdown_tables(metrics) + "\n" + fluidsim_comparison(runs, fluidsim)
     (args.out / "results.md").write_text(text)
     figures(runs, fluidsim, args.out)
+    amr = [r for r in runs if r["levels"] > 1 and r["record"]["profile"] == "mmz"]
+    if amr:       # the finest hierarchy
+        amr_closeup(min(amr, key=lambda r: (r["h"], -r["levels"])), args.out / "amr-closeup.png")
     print(text)
 
 

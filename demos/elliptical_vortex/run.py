@@ -20,7 +20,8 @@ Each case (``cases.py``) becomes ``<root>/<case>`` (``--root``, default
 runs/elliptical-vortex); a folder whose run already reached its end time is
 skipped. Next to the run's own files it writes ``benchmark.json``: the case, the
 two command lines, their elapsed time (compilation and outputs included) and the
-load average before and after each leg.
+load average before, during (every 15 s) and after each leg, and keeps the checkpoint at t = 1.5 as
+``checkpoint-split.h5`` (the report's close-ups start from it).
 
 Expected run time on 2 shared CPU cores: the default set about 25 minutes, of which
 the finest run (h = 0.005, about 3-4 x 10^5 particles) about 10; the t = 24 run about
@@ -32,6 +33,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -40,17 +42,27 @@ from pathlib import Path
 from cases import SPLIT_TIME, cases_of
 
 DEFAULT_ROOT = Path("runs/elliptical-vortex")
+SPLIT_CHECKPOINT = "checkpoint-split.h5"     # the checkpoint at SPLIT_TIME
 
 
-def _leg(command: list) -> dict:
-    """Run one command line; return it with its elapsed time and the load averages
-    around it."""
+def _leg(command: list, every: float = 15.0) -> dict:
+    """Run one command line; return it with its elapsed time, the load averages
+    around it and the 1-minute load sampled every ``every`` seconds while it ran."""
     before = os.getloadavg()
     started = time.perf_counter()
-    subprocess.run(command, check=True)
+    samples = []
+    with subprocess.Popen(command) as process:
+        while True:
+            try:
+                process.wait(timeout=every)
+                break
+            except subprocess.TimeoutExpired:
+                samples.append(os.getloadavg()[0])
+    if process.returncode:
+        raise subprocess.CalledProcessError(process.returncode, command)
     return {"command": " ".join(command[2:]).replace("taichi_mr", "taichi-mr", 1),
             "elapsed": time.perf_counter() - started,
-            "load_before": before, "load_after": os.getloadavg()}
+            "load_before": before, "load_after": os.getloadavg(), "load_samples": samples}
 
 
 def finished(folder: Path, end: float) -> bool:
@@ -75,6 +87,9 @@ def run_case(case, root: Path) -> Path:
                         "--set", f"time.end={SPLIT_TIME}", "--set", "output.fields_every=0.5",
                         "--set", "output.diagnostics_every=2", "--quiet", "--out", str(folder)])]
     if case.end > SPLIT_TIME:
+        # the state at SPLIT_TIME, kept for the report's close-ups (the resume leg
+        # replaces checkpoint.h5)
+        shutil.copyfile(folder / "checkpoint.h5", folder / SPLIT_CHECKPOINT)
         legs.append(_leg(cli + ["resume", str(folder / "checkpoint.h5"),
                                 "--until", repr(case.end), "--quiet"]))
     record = {"case": case.name, "method": case.method, "scene": case.scene,
