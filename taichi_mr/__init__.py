@@ -11,6 +11,7 @@ from .scenes.schema import Scene  # noqa: E402
 from .simulation import Simulation  # noqa: E402
 from .nested_simulation import NestedSimulation  # noqa: E402  (mode "amr")
 from .mapped_simulation import MappedSimulation  # noqa: E402  (mode "mapped")
+from .adaptive_simulation import AdaptiveSimulation  # noqa: E402  (mode "agm")
 
 
 def load_scene(name_or_path, overrides=None):
@@ -19,5 +20,6 @@ def load_scene(name_or_path, overrides=None):
     return _load(name_or_path, overrides)
 
 
-__all__ = ["Scene", "Simulation", "NestedSimulation", "MappedSimulation", "load_scene",
+__all__ = ["Scene", "Simulation", "NestedSimulation", "MappedSimulation", "AdaptiveSimulation",
+           "load_scene",
            "SceneError", "NumericalError", "CapacityError", "TaichiMRError", "__version__"]

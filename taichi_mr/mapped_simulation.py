@@ -92,21 +92,22 @@ class MappedSimulation(Simulation):
 
     def _build_level(self) -> MappedLevel:
         s = self.scene
+        mode = s.get("multiresolution.mode")
         if self.periodic:
-            raise SceneError("multiresolution.mode 'mapped' needs domain.kind = "
+            raise SceneError(f"multiresolution.mode {mode!r} needs domain.kind = "
                              "'unbounded' (a polar map gives a periodic angle).")
         if s.get("time.scheme") != "rk2":
-            raise SceneError("multiresolution.mode 'mapped' pushes with Heun's RK2; set "
+            raise SceneError(f"multiresolution.mode {mode!r} pushes with Heun's RK2; set "
                              "time.scheme = 'rk2'.")
         if s.get("velocity.solver") not in ("auto", "direct", "fmm"):
             raise SceneError(f"velocity.solver {s.get('velocity.solver')!r} solves on a "
-                             "uniform lattice; multiresolution.mode 'mapped' takes 'auto', "
+                             f"uniform lattice; multiresolution.mode {mode!r} takes 'auto', "
                              "'direct' or 'fmm'.")
         vortices = self.vortices
-        self.solver = MappedLevelSolver(
-            build_mapping(s), self.h, self.viscosity,
+        self.solver = self._build_solver_of_level(
             lambda x, y: total_vorticity(vortices, x, y),
             velocity_method="direct", accuracy=s.get("velocity.accuracy"),
+            threshold=s.get("discretization.support_threshold"),
             core_ratio=s.get("discretization.pse_core_ratio"),
             remesh_kernel=self.kernel.name, pse_kernel=s.get("discretization.pse_kernel"))
         lattice = self.solver.lattice
@@ -116,9 +117,14 @@ class MappedSimulation(Simulation):
         return MappedLevel(self.h, origin, lattice.shape, block=block,
                            mapping=lattice.mapping, lattice=lattice)
 
+    def _build_solver_of_level(self, vorticity, **options) -> MappedLevelSolver:
+        """The level's particle solver for the initial ``vorticity`` (options as in
+        :class:`MappedLevelSolver`): here on the static map of the scene."""
+        return MappedLevelSolver(build_mapping(self.scene), self.h, self.viscosity,
+                                 vorticity, **options)
+
     def _assemble(self) -> None:
         self._check_edges()
-        self.diffusion = self.solver.diffusion
         self.last_dt = 0.0
         self.wall_time = 0.0
         self.timers = StageTimers()
@@ -144,8 +150,15 @@ class MappedSimulation(Simulation):
 
     def _mirror(self) -> None:
         """Copy the nodal vorticity onto the Taichi level (exports read it there)."""
+        self.level.lattice = self.solver.lattice
+        self.level.mapping = self.solver.lattice.mapping
         self.level.storage.clear()
         support.write_dense(self.level, self.solver.omega, 0, 0, threshold=0.0)
+
+    @property
+    def diffusion(self):
+        """The solver's anisotropic PSE (None when inviscid)."""
+        return self.solver.diffusion
 
     # -- the clock lives in the solver --------------------------------------------
     @property
@@ -217,6 +230,14 @@ class MappedSimulation(Simulation):
         (curvilinear: arrays of the reference lattice's shape)."""
         nodes = self.solver.nodes
         return nodes[..., 0], nodes[..., 1], self.solver.omega
+
+    def lattice_lines(self, every: int = 4) -> list:
+        """(x, y) polylines of every ``every``-th line of the particle lattice in
+        physical space, both families (figures draw them over the vorticity)."""
+        nodes = self.solver.nodes
+        rows = [(nodes[i, :, 0], nodes[i, :, 1]) for i in range(0, nodes.shape[0], every)]
+        return rows + [(nodes[:, j, 0], nodes[:, j, 1])
+                       for j in range(0, nodes.shape[1], every)]
 
     def diagnostics(self) -> dict:
         """The diagnostics of DESIGN.md section 5 (energy NaN, see the module)."""

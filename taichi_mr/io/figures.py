@@ -20,8 +20,11 @@ def _pyplot():
     return plt
 
 
-def save_vorticity_png(sim, path, title: str | None = None) -> Path:
-    """Write a PNG of the lattice vorticity (diverging colours about zero)."""
+def save_vorticity_png(sim, path, title: str | None = None, window=None) -> Path:
+    """Write a PNG of the lattice vorticity (diverging colours about zero).
+
+    AMR runs get their level boundaries drawn, mapped runs every few lines of their
+    particle lattice; ``window`` ((x0, x1), (y0, y1)) shows a close-up."""
     plt = _pyplot()
     x, y, omega = sim.lattice_vorticity()
     peak = float(np.abs(omega).max()) or 1.0
@@ -38,6 +41,12 @@ def save_vorticity_png(sim, path, title: str | None = None) -> Path:
             ax.plot([], [], color=f"C{l % 10}", linewidth=0.8, label=f"level {l}")
     if outlines and ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper right", fontsize="small")
+    lines = getattr(sim, "lattice_lines", None)
+    for line_x, line_y in (lines() if lines else ()):
+        ax.plot(line_x, line_y, color="0.35", linewidth=0.3)
+    if window is not None:
+        ax.set_xlim(*window[0])
+        ax.set_ylim(*window[1])
     ax.set_xlabel("x")
     ax.set_ylabel("y")
     ax.set_aspect("equal")

@@ -21,14 +21,16 @@ tangential components are reflected evenly. Then F(lo) = lo, F is odd about the 
 (F'' = 0 there) and a field extended by odd images beyond a wall in x_hat is the odd
 image of the field in x. Node velocities obey the same rules with wall value 0.
 
-**Adaptation (1D).** :class:`MapAdaptation` gives the node velocity of Eq. 33 as a
+**Adaptation.** :class:`MapAdaptation` gives the node velocity of Eq. 33 as a
 fraction beta of the flow velocity at the node plus a relaxation, on a time scale tau,
 towards control points that equidistribute a monitor M of the solution (arc-length
 sqrt(1 + (alpha u_x)^2) or curvature sqrt(1 + alpha |u_xx|)): one de Boor step on the
 interval averages of M, smoothed in index space and capped at ``max_ratio`` times
-their minimum. :class:`MapGuard` bounds the map: a positive Jacobian, a bounded stretch
-(max F' / min F') and a bounded grading (relative change of F' between neighbouring
-particles); the solver re-initialises the map when a bound would be crossed.
+their minimum (:func:`equidistribute`). In 2D the step is taken along every map line
+of each axis and the targets are filtered across the lines (:meth:`MapAdaptation.
+line_target`). :class:`MapGuard` bounds the map: a positive Jacobian, a bounded
+stretch and a bounded grading of its local scale (det DF)^(1/d); the solvers
+re-initialise the map when a bound would be crossed.
 """
 
 import math
@@ -36,6 +38,7 @@ from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ..errors import SceneError
 from ..kernels.registry import Registry
@@ -121,21 +124,34 @@ class AdaptiveMap:
         return self.with_coefficients(self.coefficients + dt * np.asarray(node_velocity))
 
     # -- evaluation -------------------------------------------------------------
-    def _basis(self, xh, a: int, derivative: bool):
-        s = (xh[..., a, None] - self.nodes[a]) / self.spacing[a]
+    def _stencil(self, flat, a: int, derivative: bool):
+        """The 4 map nodes whose B-splines cover each point along axis a: node indices
+        (m, 4) and basis values (or derivatives) there."""
+        s = (flat[:, a] - self.bounds[a, 0]) / self.spacing[a]
+        first = np.clip(np.floor(s).astype(np.int64), 0, self.cells[a] - 1)
+        nodes = first[:, None] + np.arange(BSPLINE_SUPPORT)
+        offset = s[:, None] - (nodes - 1)                 # node k sits at lo + (k - 1) H
         if derivative:
-            return bspline3_derivative(s) / self.spacing[a]
-        return bspline3(s)
+            return nodes, bspline3_derivative(offset) / self.spacing[a]
+        return nodes, bspline3(offset)
 
     def _combine(self, coefficients, xh, derivative_axis: Optional[int] = None):
-        """sum_j c_j phi_j(x_hat) (or its derivative along one axis), shape (..., d)."""
+        """sum_j c_j phi_j(x_hat) (or its derivative along one axis), shape (..., d).
+
+        Only the 4^d nodes whose splines cover a point contribute: they are gathered
+        per point, so the cost is O(4^d) per point whatever the map lattice."""
         xh = np.asarray(xh, dtype=float)
         flat = xh.reshape(-1, self.dim)
-        operands = []
+        index, weight = [], np.ones((len(flat),) + (1,) * self.dim)
         for a in range(self.dim):
-            operands += [self._basis(flat, a, a == derivative_axis), [0, a + 1]]
-        operands += [coefficients, list(range(1, self.dim + 1)) + [self.dim + 1]]
-        out = np.einsum(*operands, [0, self.dim + 1])
+            nodes, values = self._stencil(flat, a, a == derivative_axis)
+            shape = [len(flat)] + [1] * self.dim
+            shape[a + 1] = BSPLINE_SUPPORT
+            index.append(nodes.reshape(shape))
+            weight = weight * values.reshape(shape)
+        gathered = coefficients[tuple(index)]             # (m, 4, ..., 4, channels)
+        out = (gathered * weight[..., None]).reshape(len(flat), -1,
+                                                     coefficients.shape[-1]).sum(axis=1)
         return out.reshape(xh.shape[:-1] + (coefficients.shape[-1],))
 
     def forward(self, xh):
@@ -170,13 +186,32 @@ class AdaptiveMap:
 
         return get_runge_kutta("rk4").integrate(rate, xh, 0.0, dt, substeps)
 
-    # -- 1D only ----------------------------------------------------------------
+    # -- inverse ------------------------------------------------------------------
     def inverse(self, x, iterations: int = 30):
-        """Reference points x_hat with F(x_hat) = x, for a monotone 1D map (Newton)."""
-        if self.dim != 1:
-            raise NotImplementedError("the adaptive map is inverted in 1D only")
-        lo, hi = self.bounds[0]
+        """Reference points x_hat with F(x_hat) = x (Newton's method).
+
+        1D: x (n,) for a monotone map, from a table lookup. 2D: x (..., 2), from the
+        nearest of F's values on a lattice of 8 samples per map cell (a k-d tree), so
+        Newton starts within a fraction of a map cell of the root.
+        """
         x = np.asarray(x, dtype=float)
+        if self.dim == 1:
+            return self._inverse_1d(x, iterations)
+        axes = [np.linspace(lo, hi, 8 * c + 1) for (lo, hi), c in zip(self.bounds, self.cells)]
+        table = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, self.dim)
+        points = x.reshape(-1, self.dim)
+        xh = table[cKDTree(self.forward(table)).query(points)[1]]
+        scale = float(np.max(self.bounds[:, 1] - self.bounds[:, 0]))
+        for _ in range(iterations):
+            step = np.linalg.solve(self.jacobian(xh), (self.forward(xh) - points)[..., None])
+            xh = np.clip(xh - step[..., 0], self.bounds[:, 0], self.bounds[:, 1])
+            if np.all(np.abs(step) <= 1e-14 * scale):
+                return xh.reshape(x.shape)
+        raise SceneError(f"the adaptive map could not be inverted in {iterations} Newton "
+                         "iterations (is it folded, or are the points outside its box?).")
+
+    def _inverse_1d(self, x, iterations: int):
+        lo, hi = self.bounds[0]
         table = np.linspace(lo, hi, 8 * self.cells[0] + 1)
         xh = np.interp(x, self.forward(table[:, None])[:, 0], table)
         for _ in range(iterations):
@@ -214,6 +249,24 @@ def _smooth(values, passes: int):
         padded = np.concatenate([values[:1], values, values[-1:]])
         values = 0.25 * padded[:-2] + 0.5 * padded[1:-1] + 0.25 * padded[2:]
     return values
+
+
+def equidistribute(mu, x, monitor, smoothing: int, max_ratio: float):
+    """One de Boor step: control points that split int M into equal parts.
+
+    ``mu`` are increasing control points wall to wall, ``x`` increasing physical
+    points covering them and ``monitor`` M there. The interval averages of M over
+    [mu_j, mu_j+1] (trapezoid rule), filtered ``smoothing`` times and capped at
+    ``max_ratio`` times their minimum, define a piecewise constant monitor; the
+    returned points split its integral into len(mu) - 1 equal parts.
+    """
+    cumulative = np.concatenate([[0.0], np.cumsum(0.5 * (monitor[1:] + monitor[:-1])
+                                                  * np.diff(x))])
+    average = np.diff(np.interp(mu, x, cumulative)) / np.diff(mu)
+    average = _smooth(average, smoothing)
+    average = np.minimum(average, max_ratio * average.min())
+    level = np.concatenate([[0.0], np.cumsum(average * np.diff(mu))])
+    return np.interp(np.linspace(0.0, level[-1], len(mu)), level, mu)
 
 
 @dataclass(frozen=True)
@@ -254,37 +307,71 @@ class MapAdaptation:
         return MONITORS.get_named(self.monitor).function(u_x, u_xx, self.alpha)
 
     def target(self, amap: AdaptiveMap, x, monitor):
-        """One equidistribution step: the control points mu* for the current map.
+        """One equidistribution step: the control points mu* for the current 1D map.
 
         ``x`` are increasing physical points covering the domain (walls included),
-        ``monitor`` M there. Interval averages of M over [mu_j, mu_j+1] (trapezoid
-        rule), filtered and capped, define a piecewise constant monitor whose integral
-        mu* splits into equal parts (de Boor's algorithm).
+        ``monitor`` M there (see :func:`equidistribute`).
         """
-        mu = amap.coefficients[1:-1, 0]                 # wall node to wall node
-        cumulative = np.concatenate([[0.0], np.cumsum(0.5 * (monitor[1:] + monitor[:-1])
-                                                      * np.diff(x))])
-        average = np.diff(np.interp(mu, x, cumulative)) / np.diff(mu)
-        average = _smooth(average, self.smoothing)
-        average = np.minimum(average, self.max_ratio * average.min())
-        level = np.concatenate([[0.0], np.cumsum(average * np.diff(mu))])
-        targets = np.interp(np.linspace(0.0, level[-1], len(mu)), level, mu)
         out = amap.coefficients.copy()
-        out[1:-1, 0] = targets
+        out[1:-1, 0] = equidistribute(amap.coefficients[1:-1, 0], x, monitor,
+                                      self.smoothing, self.max_ratio)
+        return amap.reflect(out)
+
+    def line_target(self, amap: AdaptiveMap, monitor: Callable,
+                    samples_per_cell: int = 16):
+        """One equidistribution step of a 2D map, line by line.
+
+        Along every map line of each axis (the reference line through a row of map
+        nodes, wall to wall) the nodes' components along that axis are moved by one
+        de Boor step (:func:`equidistribute`) on the monitor sampled along the line;
+        the targets are then filtered ``smoothing`` times across the lines, which
+        bounds the shear between neighbouring lines. ``monitor(xh)`` gives M at
+        reference points (..., 2) of ``amap``.
+        """
+        out = amap.coefficients.copy()
+        for a in range(2):
+            b = 1 - a
+            along = np.linspace(*amap.bounds[a], samples_per_cell * amap.cells[a] + 1)
+            across = amap.nodes[b][1:-1]                      # wall line to wall line
+            xh = np.empty((len(across), len(along), 2))
+            xh[..., a], xh[..., b] = along[None, :], across[:, None]
+            x = np.maximum.accumulate(amap.forward(xh)[..., a], axis=1)
+            m = monitor(xh)
+            lines = np.moveaxis(out, a, 0)[1:-1, 1:-1, a].T   # (line, node along a)
+            targets = np.stack([equidistribute(mu, xl, ml, self.smoothing, self.max_ratio)
+                                for mu, xl, ml in zip(lines, x, m)])
+            np.moveaxis(out, a, 0)[1:-1, 1:-1, a] = _smooth(targets, self.smoothing).T
         return amap.reflect(out)
 
     def equidistributed(self, amap: AdaptiveMap, monitor_at: Callable,
                         iterations: int = 40) -> AdaptiveMap:
         """A fresh map: de Boor steps from the identity, M re-evaluated by ``monitor_at``.
 
-        ``monitor_at(x)`` returns the monitor at increasing physical points x.
+        ``monitor_at`` returns the monitor at physical points: increasing points x
+        (n,) in 1D, points (..., 2) in 2D (line by line, :meth:`line_target`).
         """
         fresh = AdaptiveMap(amap.bounds, amap.cells)
+        if amap.dim == 2:
+            for _ in range(iterations):
+                fresh = fresh.with_coefficients(self.line_target(
+                    fresh, lambda xh, current=fresh: monitor_at(current.forward(xh))))
+            return fresh
         lo, hi = amap.bounds[0]
         x = np.linspace(lo, hi, 64 * amap.cells[0] + 1)
         for _ in range(iterations):
             fresh = fresh.with_coefficients(self.target(fresh, x, monitor_at(x)))
         return fresh
+
+    def line_node_velocity(self, amap: AdaptiveMap, monitor: Callable, flow=None):
+        """2D: V = beta u(mu) + (mu* - mu) / tau, mu* from :meth:`line_target`.
+
+        ``monitor(xh)`` as in :meth:`line_target`; ``flow`` the flow velocity at the
+        map nodes (coefficient shape), needed when ``flow_fraction`` > 0.
+        """
+        velocity = (self.line_target(amap, monitor) - amap.coefficients) / self.relaxation_time
+        if self.flow_fraction > 0:
+            velocity = velocity + self.flow_fraction * np.asarray(flow, dtype=float)
+        return amap.reflect(velocity, homogeneous=True)
 
     def node_velocity(self, amap: AdaptiveMap, x, u, monitor):
         """V = beta u(mu) + (mu* - mu) / tau at the map nodes (walls and ghosts reflected).
@@ -299,11 +386,12 @@ class MapAdaptation:
 
 @dataclass(frozen=True)
 class MapGuard:
-    """Bounds on a 1D map sampled at the particle lattice.
+    """Bounds on a map sampled at the particle lattice.
 
-    The Jacobian F' must be positive, the stretch max F' / min F' at most
-    ``max_stretch`` and the grading |F'_i+1 - F'_i| / min(F'_i, F'_i+1) between
-    neighbouring particles at most ``max_grading``.
+    With s = (det DF)^(1/d) the local scale of the map (F' in 1D), the Jacobian must
+    be positive, the stretch max s / min s at most ``max_stretch`` and the grading
+    |s_i+1 - s_i| / min(s_i, s_i+1) between neighbouring particles along each axis at
+    most ``max_grading``.
     """
 
     max_stretch: float = 50.0
@@ -316,17 +404,29 @@ class MapGuard:
             raise SceneError(f"guard max_grading must be > 0, not {self.max_grading!r}.")
 
     def violation(self, amap: AdaptiveMap, xh) -> Optional[str]:
-        """None if the map is within bounds at the reference points xh, else why not."""
-        jac = amap.jacobian(np.asarray(xh, dtype=float)[:, None])[:, 0, 0]
-        if not np.all(np.isfinite(jac) & (jac > 0)):
-            k = int(np.argmin(np.where(np.isfinite(jac), jac, -np.inf)))
-            return f"the map Jacobian is {jac[k]:.3g} (not positive) at x_hat = {xh[k]:.4g}"
-        stretch = jac.max() / jac.min()
+        """None if the map is within bounds at the reference lattice xh, else why not.
+
+        ``xh``: reference points (n,) in 1D, a lattice (n0, n1, 2) in 2D.
+        """
+        xh = np.asarray(xh, dtype=float)
+        points = xh[:, None] if amap.dim == 1 else xh
+        det = amap.determinant(points)
+        if not np.all(np.isfinite(det) & (det > 0)):
+            k = np.unravel_index(np.argmin(np.where(np.isfinite(det), det, -np.inf)),
+                                 det.shape)
+            return (f"the map Jacobian is {det[k]:.3g} (not positive) at x_hat = "
+                    f"{np.array2string(points[k], precision=4)}")
+        scale = det ** (1.0 / amap.dim)
+        stretch = scale.max() / scale.min()
         if stretch > self.max_stretch:
-            return f"the map stretch max F'/min F' = {stretch:.3g} exceeds {self.max_stretch:g}"
-        grading = np.abs(np.diff(jac)) / np.minimum(jac[1:], jac[:-1])
-        if grading.max() > self.max_grading:
-            k = int(np.argmax(grading))
-            return (f"the map grading {grading[k]:.3g} at x_hat = {xh[k]:.4g} exceeds "
-                    f"{self.max_grading:g}")
+            return (f"the map stretch (largest over smallest local scale) = {stretch:.3g} "
+                    f"exceeds {self.max_stretch:g}")
+        for axis in range(amap.dim):
+            grading = (np.abs(np.diff(scale, axis=axis))
+                       / np.minimum(np.delete(scale, 0, axis), np.delete(scale, -1, axis)))
+            if grading.max() > self.max_grading:
+                k = np.unravel_index(np.argmax(grading), grading.shape)
+                return (f"the map grading {grading[k]:.3g} at x_hat = "
+                        f"{np.array2string(points[k], precision=4)} exceeds "
+                        f"{self.max_grading:g}")
         return None

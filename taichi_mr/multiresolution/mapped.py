@@ -15,7 +15,10 @@ carries Gamma_p = omega_p v_p with v_p = h^2 / J(x_p). One step of length dt:
    default), which conserves the circulation exactly and the moments of the reference
    density omega / J in x_hat; what lands on nodes beyond a bounded reference box is
    counted in ``lost_circulation``;
-5. for viscosity > 0, the anisotropic PSE of Eq. 31 in x_hat
+5. particles whose |omega| falls below ``threshold`` times max |omega| are released
+   (their circulation is counted in ``lost_circulation`` too), as a uniform level
+   releases its quiet blocks;
+6. for viscosity > 0, the anisotropic PSE of Eq. 31 in x_hat
    (:class:`taichi_mr.operators.anisotropic_diffusion.AnisotropicPSE`).
 
 Remeshing (particle to mesh) and :meth:`MappedLevelSolver.vorticity_at` (mesh to
@@ -58,6 +61,8 @@ class MappedLevelSolver:
         ``"direct"`` (O(N^2) Taichi sum, the reference) or ``"fmm"`` (pyfmmlib).
     accuracy : float
         Relative accuracy asked of the FMM (ignored by ``"direct"``).
+    threshold : float
+        Particles below this fraction of max |omega| are released after each remesh.
     blob_ratio : float
         Blob core delta_p = blob_ratio * sqrt(v_p) of the mollified Biot-Savart kernel.
     core_ratio : float
@@ -69,7 +74,7 @@ class MappedLevelSolver:
 
     def __init__(self, mapping: Mapping, h: float, viscosity: float, vorticity,
                  velocity_method: str = "fmm", accuracy: float = 1e-10,
-                 blob_ratio: float = 1.5, core_ratio: float = 1.0,
+                 threshold: float = 0.0, blob_ratio: float = 1.5, core_ratio: float = 1.0,
                  remesh_kernel: str = "mp4", pse_kernel: str = "gaussian2"):
         if velocity_method not in VELOCITY_METHODS:
             raise SceneError(f"unknown velocity method {velocity_method!r}; known: "
@@ -80,22 +85,29 @@ class MappedLevelSolver:
             raise SceneError(f"the viscosity must be >= 0, not {viscosity!r}.")
         if not blob_ratio > 0:
             raise SceneError(f"the blob ratio must be > 0, not {blob_ratio!r}.")
-        self.lattice = MappedLattice(mapping, h)
-        self.mapping = mapping
+        self.h = float(h)
         self.viscosity = float(viscosity)
         self.velocity_method = velocity_method
         self.accuracy = accuracy
         self.blob_ratio = float(blob_ratio)
+        self.threshold = float(threshold)
         self.kernel = get_remesh_kernel(remesh_kernel)
-        self.diffusion = (AnisotropicPSE(self.lattice, viscosity, pse_kernel, core_ratio)
-                          if viscosity > 0 else None)
-        self.nodes = self.lattice.physical_nodes()
-        self.volumes = self.lattice.volumes()
+        self.pse_kernel, self.core_ratio = pse_kernel, core_ratio
+        self._set_mapping(mapping)
         x, y = self.nodes[..., 0], self.nodes[..., 1]
         self.omega = np.array(np.broadcast_to(vorticity(x, y), self.lattice.shape), dtype=float)
         self.time = 0.0
         self.steps = 0
         self.lost_circulation = 0.0
+
+    def _set_mapping(self, mapping: Mapping) -> None:
+        """Place the lattice under ``mapping``: nodes, volumes and the diffusion operator."""
+        self.mapping = mapping
+        self.lattice = MappedLattice(mapping, self.h)
+        self.nodes = self.lattice.physical_nodes()
+        self.volumes = self.lattice.volumes()
+        self.diffusion = (AnisotropicPSE(self.lattice, self.viscosity, self.pse_kernel,
+                                         self.core_ratio) if self.viscosity > 0 else None)
 
     # -- particles ----------------------------------------------------------------
     def _blobs(self):
@@ -132,10 +144,19 @@ class MappedLevelSolver:
             u1 = self._velocity(x0 + dt * u0, gamma, cores)
             x = x0 + 0.5 * dt * (u0 + u1)
             self.omega = self._remesh(self.mapping.inverse(x), gamma) / self.volumes
+            self.release_quiet()
         if self.diffusion is not None:
             self.omega = self.diffusion.step(self.omega, dt)
         self.time += dt
         self.steps += 1
+
+    def release_quiet(self) -> None:
+        """Zero the particles below ``threshold`` max |omega|; their circulation is
+        counted in ``lost_circulation``."""
+        quiet = np.abs(self.omega) < self.threshold * np.abs(self.omega).max()
+        if quiet.any():
+            self.lost_circulation += float((self.omega[quiet] * self.volumes[quiet]).sum())
+            self.omega[quiet] = 0.0
 
     # -- the P2M / M2P pair in reference coordinates --------------------------------
     def _stencil(self, xh):

@@ -36,7 +36,7 @@ def test_the_clustered_map_beats_the_identity_map_against_the_exact_solution():
             before = sim.diagnostics()
             sim.run()
             after = sim.diagnostics()
-            assert sim.time == 1.0 and after["particles"] == 32 * 32
+            assert sim.time == 1.0 and 0 < after["particles"] <= 32 * 32
             assert (after["circulation"] + after["released_circulation"]
                     == pytest.approx(before["circulation"], abs=1e-13))
             errors[kind] = max_error(sim) / after["max_vorticity"]
