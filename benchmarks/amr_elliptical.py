@@ -10,8 +10,12 @@ runs a few steps to compile its kernels, so the wall times are of the stepping.
 
     python benchmarks/amr_elliptical.py --end 1.5 --tolerances 1e-3,2e-3
     python benchmarks/amr_elliptical.py --h 0.02 --levels 2 --block 8 --tolerances 5e-3
+    python benchmarks/amr_elliptical.py --h 0.02 --levels 2 --block 8 --end 0.5 \
+        --tolerances 5e-3 --solver auto,schwarz
 
-take 7-10 minutes each on 2 cores (about half of it the reference).
+take 7-10 minutes each on 2 cores (about half of it the reference). ``--solver`` names
+the AMR velocity solvers to run (``velocity.solver``: auto, schwarz); a Schwarz run
+also reports its mean iterations per velocity solve.
 """
 
 import argparse
@@ -43,6 +47,7 @@ def main() -> None:
     parser.add_argument("--end", type=float, default=1.5)
     parser.add_argument("--cfl", type=float, default=0.1)
     parser.add_argument("--kernel", default="mp6")
+    parser.add_argument("--solver", default="auto", help="AMR velocity solvers, comma-separated")
     args = parser.parse_args()
     finest = args.h / 2 ** (args.levels - 1)
     common = {"discretization.remesh_kernel": args.kernel, "time.lagrangian_cfl": args.cfl}
@@ -56,8 +61,8 @@ def main() -> None:
     ref.close()
     print(f"elliptical vortex to t = {args.end:g}: {args.kernel}, Lagrangian CFL {args.cfl:g};"
           f" reference h = {finest / 2:g}")
-    print(f"{'run':34s} {'wall s':>7s} {'steps':>5s} {'mean particles':>14s} "
-          f"{'max err':>9s} {'L2 err':>9s} {'lambda':>7s}")
+    print(f"{'run':46s} {'wall s':>7s} {'steps':>5s} {'mean particles':>14s} "
+          f"{'max err':>9s} {'L2 err':>9s} {'lambda':>7s} {'schwarz it':>10s}")
 
     def report(name, sim, seconds):
         got = sim.vorticity_at(points)
@@ -65,22 +70,37 @@ def main() -> None:
         e_l2 = np.sqrt(((got - wanted) ** 2).sum() / (wanted**2).sum())
         d = sim.diagnostics()
         mean = sim.particle_steps / max(sim.step_count, 1)
-        print(f"{name:34s} {seconds:7.1f} {sim.step_count:5d} {mean:14.0f} {e_max:9.3e} "
-              f"{e_l2:9.3e} {d['aspect_ratio']:7.4f}", flush=True)
+        iterations = d.get("schwarz_iterations_mean")
+        print(f"{name:46s} {seconds:7.1f} {sim.step_count:5d} {mean:14.0f} {e_max:9.3e} "
+              f"{e_l2:9.3e} {d['aspect_ratio']:7.4f} "
+              f"{'-' if iterations is None else format(iterations, '.2f'):>10s}", flush=True)
         sim.close()
+        return got
 
     uniform, seconds = run({**common, "discretization.h": finest, "domain.capacity": capacity},
                            args.end)
-    report(f"uniform h = {finest:g}", uniform, seconds)
+    uniform_values = report(f"uniform h = {finest:g}", uniform, seconds)
     for tolerance in (float(t) for t in args.tolerances.split(",")):
-        amr, seconds = run({**common, "multiresolution.mode": "amr", "discretization.h": args.h,
-                            "multiresolution.levels": args.levels, "domain.capacity": 512,
-                            "multiresolution.refine_tolerance": tolerance,
-                            "multiresolution.coarsen_tolerance": tolerance / 4,
-                            "multiresolution.buffer": args.buffer,
-                            "discretization.block": args.block}, args.end)
-        report(f"amr {args.levels} levels, tol {tolerance:g}, block {args.block}", amr,
-               seconds)
+        first = None
+        for solver in args.solver.split(","):
+            amr, seconds = run({**common, "multiresolution.mode": "amr",
+                                "discretization.h": args.h, "velocity.solver": solver,
+                                "multiresolution.levels": args.levels, "domain.capacity": 512,
+                                "multiresolution.refine_tolerance": tolerance,
+                                "multiresolution.coarsen_tolerance": tolerance / 4,
+                                "multiresolution.buffer": args.buffer,
+                                "discretization.block": args.block}, args.end)
+            got = report(f"amr {args.levels} levels, tol {tolerance:g}, block {args.block}, "
+                         f"{solver}", amr, seconds)
+            scale = np.abs(wanted).max()
+            against = np.abs(got - uniform_values).max() / scale
+            line = f"    {solver} against the uniform run: {against:.3e}"
+            if first is None:
+                first = (solver, got)
+            else:
+                line += (f", against amr {first[0]}: "
+                         f"{np.abs(got - first[1]).max() / scale:.3e}")
+            print(line + " (max |omega| difference, relative)", flush=True)
 
 
 if __name__ == "__main__":

@@ -10,7 +10,11 @@ vorticity is the sum of their fields. One step:
    for); its free-space solve gives their velocity exactly at that resolution. The
    particles outside the cut act through the coarser level: their velocity is the
    coarser box's velocity minus that of the cut's particles deposited at the coarser
-   spacing, interpolated onto the box (it is smooth there: its sources are away);
+   spacing, interpolated onto the box (it is smooth there: its sources are away).
+   With ``velocity.solver = "schwarz"`` the levels are instead the subdomains of a
+   Schwarz iteration (:func:`~taichi_mr.velocity.schwarz.solve_nested`): level 0's patch
+   unbounded, each finer one a split patch (free-space solve of its own windowed
+   vorticity plus a sine-transform harmonic rest) with boundary data from its parent;
 2. the push and remesh of each level on its own lattice;
 3. synchronisation: values move to the level owning their node (restriction and
    prolongation, conservative);
@@ -39,6 +43,7 @@ from .scenes.initial import total_vorticity
 from .simulation import Simulation, box_size, register_mode
 from .velocity.freespace import FreeSpaceSolver
 from .velocity.nbody import biot_savart
+from .velocity.schwarz import INTERPOLATION_ORDER, Level as PatchLevel, solve_nested
 
 # Distance (coarsest-level nodes) between a level's support and the edge of its cut.
 CUT_MARGIN = 6
@@ -57,9 +62,21 @@ class NestedSimulation(Simulation):
         if s.get("discretization.remesh_scheme") != "tensor":
             raise SceneError("multiresolution.mode 'amr' remeshes with the tensor-product "
                              "scheme; set discretization.remesh_scheme = 'tensor'.")
-        if s.get("velocity.solver") not in ("auto", "freespace"):
-            raise SceneError("multiresolution.mode 'amr' uses the free-space solver; set "
-                             "velocity.solver = 'auto'.")
+        if s.get("velocity.solver") not in ("auto", "freespace", "schwarz"):
+            raise SceneError("multiresolution.mode 'amr' solves the velocity with 'auto' "
+                             "(free space, level by level) or 'schwarz'; set velocity.solver "
+                             "to one of them.")
+        self.schwarz = None
+        if s.get("velocity.solver") == "schwarz":
+            overlap = s.get("velocity.schwarz_overlap")
+            if overlap <= self.kernel.support:
+                raise SceneError(
+                    f"velocity.schwarz_overlap ({overlap} nodes) must be wider than the "
+                    f"support of the remeshing kernel {self.kernel.name!r} "
+                    f"({self.kernel.support} nodes).")
+            self.schwarz = {"halo": overlap, "mode": s.get("velocity.schwarz_variant"),
+                            "tol": s.get("velocity.schwarz_tolerance"),
+                            "max_iterations": s.get("velocity.schwarz_max_iterations")}
         refine = s.get("multiresolution.refine_tolerance")
         coarsen = s.get("multiresolution.coarsen_tolerance")
         if not coarsen < refine:
@@ -86,10 +103,15 @@ class NestedSimulation(Simulation):
                                             s.get("discretization.pse_core_ratio"), self.stepper)
                                for level in levels]
         self.diffusion = self.diffusions[-1] if self.diffusions else None
-        self.solvers = [FreeSpaceSolver(level.h, cache_size=32) for level in levels]
-        # the hole of level l is solved at the spacing of level l - 1
-        self.hole_solvers = [None] + [FreeSpaceSolver(level.h, cache_size=32)
-                                      for level in levels[:-1]]
+        if self.schwarz is None:
+            self.solvers = [FreeSpaceSolver(level.h, cache_size=32) for level in levels]
+            # the hole of level l is solved at the spacing of level l - 1
+            self.hole_solvers = [None] + [FreeSpaceSolver(level.h, cache_size=32)
+                                          for level in levels[:-1]]
+        self._warm = None           # the last Schwarz result, the next solve's start
+        self._solves = []           # (iterations, residual) of this step's Schwarz solves
+        self.schwarz_last = (0, 0.0)
+        self.schwarz_solves = self.schwarz_iteration_total = 0
         self.margins = [self.level.block] * len(levels)
         self.largest = [0.0] * len(levels)
         self._start_clock()
@@ -114,7 +136,10 @@ class NestedSimulation(Simulation):
 
     # -- boxes ------------------------------------------------------------------------
     def _geometry(self):
-        """Cuts (level-0 units), velocity boxes and hole boxes (level l-1 units)."""
+        """Cuts (level-0 units), velocity boxes and hole boxes (level l-1 units); for the
+        Schwarz solver (None, patches, None)."""
+        if self.schwarz is not None:
+            return None, self._patches(), None
         levels = self.hierarchy.levels
         count = len(levels)
         S = self.kernel.support
@@ -154,6 +179,31 @@ class NestedSimulation(Simulation):
                 hi0, hj0, hnx, hny = holes[l]
                 need = (hi0, hj0, hi0 + hnx, hj0 + hny)
         return cuts, boxes, holes
+
+    def _patches(self):
+        """Schwarz patches (i0, j0, nx, ny) per level, level-l units: each holds its level's
+        and the finer levels' particles with their reach, and the finer patch grown by the
+        overlap with a Lagrange stencil to spare (None: no particles from that level on)."""
+        count = len(self.hierarchy)
+        halo = self.schwarz["halo"]
+        spare = INTERPOLATION_ORDER // 2 + 1
+        patches = [None] * count
+        need = None         # region (level-l units, half open) the finer patch needs
+        for l in range(count - 1, -1, -1):
+            b = self.hierarchy.bounds(l, first=l)
+            if b is None:
+                continue
+            reach = self.margins[l]
+            i0, j0, i1, j1 = b[0] - reach, b[1] - reach, b[2] + reach, b[3] + reach
+            if need is not None:
+                i0, j0 = min(i0, need[0]), min(j0, need[1])
+                i1, j1 = max(i1, need[2]), max(j1, need[3])
+            patches[l] = self._rounded(i0, j0, i1, j1)
+            pi0, pj0, pnx, pny = patches[l]
+            need = ((pi0 - halo) // 2 - spare, (pj0 - halo) // 2 - spare,
+                    -(-(pi0 + pnx - 1 + halo) // 2) + spare + 1,
+                    -(-(pj0 + pny - 1 + halo) // 2) + spare + 1)
+        return patches
 
     @staticmethod
     def _rounded(i0, j0, i1, j1):
@@ -212,7 +262,66 @@ class NestedSimulation(Simulation):
 
     def _solve(self, geometry, stage: int):
         """Velocity boxes of every level for the particles' current displacements, and
-        the stage velocity of each level's particles."""
+        the stage velocity of each level's particles (the finest valid box wins)."""
+        cuts, boxes, _ = geometry
+        levels = self.hierarchy.levels
+        if self.schwarz is None:
+            fields = self._nested_fields(geometry)
+        else:
+            fields = self._schwarz_fields(boxes)
+        with self.timers("m2p"):
+            for k, level in enumerate(levels):
+                if fields[k] is None:
+                    continue
+                s = level.storage
+                i0, j0, nx, ny = boxes[k]
+                self.transfer.interpolate_box_to_level(s.omega, s.displacement,
+                                                       s.stage_velocity[stage], *fields[k],
+                                                       i0, j0, nx, ny)
+                for m in range(k + 1, len(levels)):
+                    if fields[m] is not None:
+                        self.interlevel.interpolate_finer_box(
+                            s.omega, s.displacement, s.stage_velocity[stage], *fields[m],
+                            boxes[m][0], boxes[m][1], 2 ** (m - k),
+                            np.asarray(self._valid_region(m, cuts, boxes), dtype=float))
+        return fields
+
+    def _schwarz_fields(self, patches):
+        """(u, v) on every level's patch from the Schwarz iteration, warm-started from the
+        previous solve where the patches are the same."""
+        everything = (-UNBOUNDED, -UNBOUNDED, UNBOUNDED, UNBOUNDED)
+        halo = self.schwarz["halo"]
+        levels = []
+        with self.timers("p2m"):
+            for l, box in enumerate(patches):
+                if box is None:
+                    break
+                grow = halo if l else 0
+                i0, j0, nx, ny = box
+                grown = (i0 - grow, j0 - grow, nx + 2 * grow, ny + 2 * grow)
+                work = np.zeros(grown[2:])
+                self._deposit(work, l, grown, everything)
+                level = self.hierarchy.levels[l]
+                x0, y0 = level.node_positions(i0, j0)
+                levels.append(PatchLevel(level.h, (float(x0), float(y0)), work, grow))
+        warm = self._warm
+        if warm is not None and ([p.shape for p in warm.streamfunctions]
+                                 != [level.region.shape for level in levels]):
+            warm = None
+        c = self.schwarz
+        with self.timers("schwarz"):
+            velocities, result = solve_nested(
+                levels, halo=halo, mode=c["mode"], tol=c["tol"],
+                max_iterations=c["max_iterations"], initial=warm,
+                min_overlap=self.kernel.support * self.hierarchy.levels[-1].h)
+        self._warm = result
+        self._solves.append((result.schwarz_iterations, result.schwarz_residual))
+        fields = [tuple(np.ascontiguousarray(a) for a in uv) for uv in velocities]
+        return fields + [None] * (len(patches) - len(fields))
+
+    def _nested_fields(self, geometry):
+        """Velocity boxes of every level: free-space solves level by level, the far field
+        of each through its coarser level less the hole."""
         cuts, boxes, holes = geometry
         levels = self.hierarchy.levels
         fields = [None] * len(levels)
@@ -238,28 +347,16 @@ class NestedSimulation(Simulation):
                     self.interlevel.add_coarse_box_to_fine_box(far_u, far_v, hi0, hj0, u, v,
                                                                i0, j0, nx, ny)
             fields[l] = (u, v)
-        with timers("m2p"):
-            for k, level in enumerate(levels):
-                if fields[k] is None:
-                    continue
-                s = level.storage
-                i0, j0, nx, ny = boxes[k]
-                self.transfer.interpolate_box_to_level(s.omega, s.displacement,
-                                                       s.stage_velocity[stage], *fields[k],
-                                                       i0, j0, nx, ny)
-                for m in range(k + 1, len(levels)):    # the finest velocity wins
-                    if fields[m] is not None:
-                        self.interlevel.interpolate_finer_box(
-                            s.omega, s.displacement, s.stage_velocity[stage], *fields[m],
-                            boxes[m][0], boxes[m][1], 2 ** (m - k),
-                            np.asarray(self._valid_region(m, cuts, boxes), dtype=float))
         return fields
 
     def _valid_region(self, m: int, cuts, boxes):
         """Where level m's velocity box is accurate (level-m units): inside its cut, away
-        from the cut's edge where the far field's sources sit, and inside its box."""
+        from the cut's edge where the far field's sources sit, and inside its box (a
+        Schwarz patch: all of it but the interpolation stencil)."""
         S = self.kernel.support
         i0, j0, nx, ny = boxes[m]
+        if self.schwarz is not None:
+            return (i0 + S, j0 + S, i0 + nx - S - 1, j0 + ny - S - 1)
         edge = CUT_MARGIN * 2**m / 2
         c = np.asarray(cuts[m], dtype=float) * 2**m
         return (max(c[0] + edge, i0 + S), max(c[1] + edge, j0 + S),
@@ -292,6 +389,7 @@ class NestedSimulation(Simulation):
         timers = self.timers
         levels = self.hierarchy.levels
         a, b = self.stepper.a, self.stepper.b
+        self._solves = []
         with timers("support"):
             self.hierarchy.check_room(self.margins)
             geometry = self._geometry()
@@ -334,6 +432,11 @@ class NestedSimulation(Simulation):
             self._release()
             particles = self._particle_count()
         self.time += dt
+        if self._solves:
+            iterations, residuals = zip(*self._solves)
+            self.schwarz_last = (max(iterations), max(residuals))
+            self.schwarz_solves += len(iterations)
+            self.schwarz_iteration_total += sum(iterations)
         self._record_step(dt, particles, started)
         return dt
 
@@ -498,17 +601,26 @@ class NestedSimulation(Simulation):
         return 0.5 * float((psi * values).sum()) * level.h**2
 
     def _extra_diagnostics(self) -> dict:
-        return {f"particles_level_{l}": n for l, n in enumerate(self._level_particles())}
+        """Particles per level; with the Schwarz solver, the last step's most iterations
+        and largest final residual over its velocity solves (one per Runge-Kutta stage),
+        and the mean iterations per solve of the run."""
+        out = {f"particles_level_{l}": n for l, n in enumerate(self._level_particles())}
+        if self.schwarz is not None:
+            out["schwarz_iterations"], out["schwarz_residual"] = self.schwarz_last
+            out["schwarz_iterations_mean"] = (self.schwarz_iteration_total
+                                              / max(self.schwarz_solves, 1))
+        return out
 
     # -- checkpoints ------------------------------------------------------------------
     _CLOCK = ("time", "last_dt", "wall_time")
     _COUNTS = ("step_count", "particle_steps", "peak_particles", "adaptations")
+    _SCHWARZ_COUNTS = ("schwarz_solves", "schwarz_iteration_total")
 
     def _save_fields(self, f) -> None:
         """Clock, counters, box margins, ledger, initial moments, and per level its
         blocks, vorticity and refinement flags (see :mod:`taichi_mr.io.checkpoint`)."""
         from .io.checkpoint import write_level
-        for name in self._CLOCK + self._COUNTS:
+        for name in self._CLOCK + self._COUNTS + self._SCHWARZ_COUNTS:
             f.attrs[name] = getattr(self, name)
         f.attrs["levels"] = len(self.hierarchy)
         f.attrs["margins"] = np.asarray(self.margins, dtype=np.int64)
@@ -540,6 +652,8 @@ class NestedSimulation(Simulation):
             setattr(self, name, float(f.attrs[name]))
         for name in self._COUNTS:
             setattr(self, name, int(f.attrs[name]))
+        for name in self._SCHWARZ_COUNTS:        # files of earlier versions have none
+            setattr(self, name, int(f.attrs.get(name, 0)))
         self.margins = [int(m) for m in f.attrs["margins"]]
         self.released = {k: float(v) for k, v in f["released"].attrs.items()}
         self._initial = {k: v.item() for k, v in f["initial"].attrs.items()}

@@ -10,15 +10,16 @@ omega on it:
   given on the patch's boundary nodes;
 - :class:`SplitPatch`, psi = Phi + phi for a nested level: Phi the free-space potential of
   the level's own source chi omega, where omega is the patch's vorticity extended by a
-  halo of the parent's (interpolated) and chi a window, 1 on the patch, falling smoothly
-  to 0 across the halo; phi the harmonic rest, from its boundary values by the
-  Mehrstellen sine transform (sixth order on harmonic functions). The boundary values of
-  phi are the parent's psi less the parent's own potential of chi omega_parent (a
-  free-space solve on the parent's lattice around the patch): linearity cancels whatever
-  the parent's lattice makes of the vorticity inside the patch, so a child does not
-  inherit its parent's under-resolution. What is left, the potential of (1 - chi) times
-  the parent's vorticity, is smooth and harmonic in the patch; its accuracy is set by how
-  well the parent resolves the window (the halo width, in parent spacings).
+  halo (the level's own values where it has them, the parent's interpolated beyond) and
+  chi a window, 1 on the patch, falling smoothly to 0 across the halo; phi the harmonic
+  rest, from its boundary values by the Mehrstellen sine transform (sixth order on
+  harmonic functions). The boundary values of phi are the parent's psi less the
+  parent's own potential of chi omega_parent (a free-space solve on the parent's lattice
+  around the patch): linearity cancels whatever the parent's lattice makes of the
+  vorticity inside the patch, so a child does not inherit its parent's under-resolution.
+  What is left, the potential of (1 - chi) times the parent's vorticity, is smooth and
+  harmonic in the patch; its accuracy is set by how well the parent resolves the window
+  (the halo width, in parent spacings).
 
 The boundary nodes of a Dirichlet patch take their data from another subdomain whose
 interior contains them (the finest one; ties go to the one they lie deepest in), by
@@ -54,6 +55,7 @@ DERIVATIVE_ACCURACY = 8      # finite-difference order of the velocity of Dirich
 EDGE_TOLERANCE = 1e-8        # vorticity allowed on the coarse level's edge, of its maximum
 TAPER_STEEPNESS = 8.5       # erfc(8.5 / 2) / 2 = 9e-10 at the ends of the taper
 _COINCIDE = 1e-9             # a node within this many spacings of another is the same node
+KERNEL_CACHE = 32            # free-space kernels kept (per spacing and box shape)
 
 
 @dataclass(frozen=True)
@@ -156,7 +158,7 @@ def interpolate_points(region: Region, values: np.ndarray, points: np.ndarray) -
 def _free_space(h: float, omega: np.ndarray, workers: int):
     """(psi, u, v) of ``omega`` on its own nodes, unbounded."""
     nx, ny = omega.shape
-    solver = FreeSpaceSolver(h, workers=workers)
+    solver = FreeSpaceSolver(h, workers=workers, cache_size=KERNEL_CACHE)
     work = solver.workspace(nx, ny)
     work[...] = omega
     psi = solver.streamfunction(work, nx, ny)[:nx, :ny].copy()
@@ -486,11 +488,25 @@ def side_by_side_rate(region: Region, split: int, overlap: int, order: int = 4) 
 
 
 class Level(NamedTuple):
-    """One nested level: spacing, origin (x0, y0) of node (0, 0), vorticity on its nodes."""
+    """One nested level: spacing, origin (x0, y0) of its patch's node (0, 0), and vorticity
+    on the patch's nodes grown by ``halo`` nodes on every side (the level's own values in
+    its overlap with the parent; 0: on the patch only)."""
 
     h: float
     origin: tuple
     omega: np.ndarray
+    halo: int = 0
+
+    @property
+    def region(self) -> Region:
+        """The patch."""
+        nx, ny = self.omega.shape
+        return Region(self.h, self.origin, (nx - 2 * self.halo, ny - 2 * self.halo))
+
+    def grown(self, nodes: int) -> np.ndarray:
+        """The level's own vorticity on its patch grown by min(nodes, halo) nodes."""
+        cut = self.halo - min(nodes, self.halo)
+        return self.omega[cut:self.omega.shape[0] - cut, cut:self.omega.shape[1] - cut]
 
 
 def taper(t: np.ndarray) -> np.ndarray:
@@ -510,12 +526,18 @@ def window(region: Region, halo: int, x: np.ndarray, y: np.ndarray) -> np.ndarra
     return wx[:, None] * wy[None, :]
 
 
-def _split_patch(region, omega, parent_region, parent_omega, halo, workers):
-    """A SplitPatch whose source is the patch's vorticity with a halo of the parent's,
-    windowed, and whose offset removes the parent's own version of that source."""
+def _split_patch(region, level, parent_region, parent_omega, halo, workers):
+    """A SplitPatch whose source is the level's vorticity with a halo, its own where it has
+    one and the parent's (interpolated) beyond, windowed; its offset removes the parent's
+    own version of that source."""
     extended = region.grown(halo)
-    values = interpolate_grid(parent_region, parent_omega, extended.x, extended.y)
-    values[halo:halo + region.shape[0], halo:halo + region.shape[1]] = omega
+    own = level.grown(halo)
+    if own.shape == extended.shape:
+        values = own.copy()
+    else:
+        values = interpolate_grid(parent_region, parent_omega, extended.x, extended.y)
+        k = halo - level.halo
+        values[k:k + own.shape[0], k:k + own.shape[1]] = own
     source = values * window(region, halo, extended.x, extended.y)
     hp = parent_region.h
     lo = np.floor((np.array(extended.origin) - parent_region.origin) / hp).astype(int) - 1
@@ -532,24 +554,30 @@ def _split_patch(region, omega, parent_region, parent_omega, halo, workers):
 
 PATCH_SOLVERS = {
     "split": _split_patch,
-    "mehrstellen": lambda region, omega, *_args, workers: DirichletPatch(region, omega, 4, workers),
-    "five-point": lambda region, omega, *_args, workers: DirichletPatch(region, omega, 2, workers),
+    "mehrstellen": lambda region, level, *_args, workers: DirichletPatch(region, level.grown(0),
+                                                                         4, workers),
+    "five-point": lambda region, level, *_args, workers: DirichletPatch(region, level.grown(0),
+                                                                        2, workers),
 }
 
 
 def _as_levels(levels) -> list:
     out = []
     for n, level in enumerate(levels):
-        h, origin, omega = level
+        h, origin, omega, *rest = level
+        halo = int(rest[0]) if rest else 0
         omega = np.ascontiguousarray(omega, dtype=float)
-        if omega.ndim != 2 or min(omega.shape) < 3:
-            raise SceneError(f"level {n}: omega must be a 2D array of at least 3 x 3 nodes, "
-                             f"not of shape {omega.shape}.")
+        if halo < 0 or (n == 0 and halo):
+            raise SceneError(f"level {n}: a halo of {halo} nodes is given, but level 0 takes "
+                             "none and a finer level a halo >= 0.")
+        if omega.ndim != 2 or min(omega.shape) < 3 + 2 * halo:
+            raise SceneError(f"level {n}: omega must be a 2D array of at least 3 x 3 nodes "
+                             f"beyond its halo of {halo}, not of shape {omega.shape}.")
         if not np.all(np.isfinite(omega)):
             raise SceneError(f"level {n}: omega is not finite everywhere.")
         if not h > 0:
             raise SceneError(f"level {n}: the spacing h must be positive, not {h!r}.")
-        out.append(Level(float(h), (float(origin[0]), float(origin[1])), omega))
+        out.append(Level(float(h), (float(origin[0]), float(origin[1])), omega, halo))
     if not out:
         raise SceneError("solve_nested needs at least one level.")
     return out
@@ -559,9 +587,10 @@ def solve_nested(levels, *, patch_solver: str = "split", halo: int = 48,
                  min_overlap: float = 0.0, mode: str = "multiplicative", tol: float = 1e-10,
                  max_iterations: int = 20, initial: SchwarzResult | None = None,
                  workers: int = 1):
-    """Velocity on nested levels, each ``(h, (x0, y0), omega)`` with omega on its nodes: level 0
-    unbounded (it must hold all the vorticity), each further one a finer patch strictly
-    inside the previous one. Returns ([(u, v) per level], SchwarzResult).
+    """Velocity on nested levels, each ``(h, (x0, y0), omega)`` with omega on its nodes, or
+    a :class:`Level` with a halo of its own vorticity: level 0 unbounded (it must hold all
+    the vorticity), each further one a finer patch strictly inside the previous one.
+    Returns ([(u, v) on each level's patch], SchwarzResult).
 
     ``patch_solver`` names the finer levels' local solver (:data:`PATCH_SOLVERS`: "split"
     with a ``halo`` of parent vorticity, or a plain "mehrstellen" / "five-point" Dirichlet
@@ -571,7 +600,7 @@ def solve_nested(levels, *, patch_solver: str = "split", halo: int = 48,
     if patch_solver not in PATCH_SOLVERS:
         raise SceneError(f"unknown patch solver {patch_solver!r}; known: "
                          f"{', '.join(PATCH_SOLVERS)}.")
-    regions = [Region(lv.h, lv.origin, lv.omega.shape) for lv in levels]
+    regions = [lv.region for lv in levels]
     coarse = levels[0].omega
     edge = np.abs(coarse[regions[0].ring()]).max()
     if edge > EDGE_TOLERANCE * np.abs(coarse).max():
@@ -591,8 +620,8 @@ def solve_nested(levels, *, patch_solver: str = "split", halo: int = 48,
                              f" ({parent.describe()}), but reaches [{grown.origin[0]:.4g}, "
                              f"{grown.upper[0]:.4g}] x [{grown.origin[1]:.4g}, {grown.upper[1]:.4g}]"
                              ": leave a wider margin or a smaller halo.")
-        local = PATCH_SOLVERS[patch_solver](region, levels[n].omega, parent,
-                                            levels[n - 1].omega, halo, workers=workers)
+        local = PATCH_SOLVERS[patch_solver](region, levels[n], parent,
+                                            levels[n - 1].grown(0), halo, workers=workers)
         subdomains.append(Subdomain(region, local, f"level {n}"))
     result = schwarz_solve(subdomains, mode=mode, tol=tol, max_iterations=max_iterations,
                            min_overlap=min_overlap, initial=initial)
@@ -605,7 +634,7 @@ def composite_vorticity(levels, h: float):
     over level 0: each level's values interpolated (sixth order) where no finer level
     exists. Returns (Region, omega)."""
     levels = _as_levels(levels)
-    coarse = Region(levels[0].h, levels[0].origin, levels[0].omega.shape)
+    coarse = levels[0].region
     ratio = levels[0].h / h
     if abs(ratio - round(ratio)) > 1e-9:
         raise SceneError(f"the spacing {h:.4g} does not divide level 0's {levels[0].h:.4g}.")
@@ -613,9 +642,10 @@ def composite_vorticity(levels, h: float):
     uniform = Region(h, coarse.origin, shape)
     omega = np.zeros(shape)
     for level in levels:
-        region = Region(level.h, level.origin, level.omega.shape)
+        region = level.region
         (x0, y0), (x1, y1) = region.origin, region.upper
         ix = np.nonzero((uniform.x >= x0 - _COINCIDE * h) & (uniform.x <= x1 + _COINCIDE * h))[0]
         iy = np.nonzero((uniform.y >= y0 - _COINCIDE * h) & (uniform.y <= y1 + _COINCIDE * h))[0]
-        omega[np.ix_(ix, iy)] = interpolate_grid(region, level.omega, uniform.x[ix], uniform.y[iy])
+        omega[np.ix_(ix, iy)] = interpolate_grid(region, level.grown(0), uniform.x[ix],
+                                                 uniform.y[iy])
     return uniform, omega
