@@ -198,7 +198,7 @@ class NestedSimulation(Simulation):
             if need is not None:
                 i0, j0 = min(i0, need[0]), min(j0, need[1])
                 i1, j1 = max(i1, need[2]), max(j1, need[3])
-            patches[l] = self._rounded(i0, j0, i1, j1)
+            patches[l] = self._rounded(i0, j0, i1, j1, nodes=True)
             pi0, pj0, pnx, pny = patches[l]
             need = ((pi0 - halo) // 2 - spare, (pj0 - halo) // 2 - spare,
                     -(-(pi0 + pnx - 1 + halo) // 2) + spare + 1,
@@ -206,8 +206,12 @@ class NestedSimulation(Simulation):
         return patches
 
     @staticmethod
-    def _rounded(i0, j0, i1, j1):
-        nx, ny = box_size(i1 - i0), box_size(j1 - j0)
+    def _rounded(i0, j0, i1, j1, nodes=False):
+        """(i0, j0, nx, ny) of a box holding [i0, i1) x [j0, j1), its sides on the FFT
+        ladder of :func:`box_size`, or (``nodes``) its sides less one node: a sine
+        transform of n nodes is as fast as an FFT of 2 (n - 1) points."""
+        extra = int(nodes)
+        nx, ny = box_size(i1 - i0 - extra) + extra, box_size(j1 - j0 - extra) + extra
         return i0 - (nx - (i1 - i0)) // 2, j0 - (ny - (j1 - j0)) // 2, nx, ny
 
     def _deposit(self, work, target: int, box, cut, exclude=None, below=None) -> None:

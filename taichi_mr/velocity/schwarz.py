@@ -155,12 +155,25 @@ def interpolate_points(region: Region, values: np.ndarray, points: np.ndarray) -
     return np.asarray(wy.multiply(wx @ values).sum(axis=1)).ravel()
 
 
+def _loaded_solver(h: float, omega: np.ndarray, workers: int):
+    """A free-space solver of spacing ``h`` and its workspace holding ``omega``."""
+    solver = FreeSpaceSolver(h, workers=workers, cache_size=KERNEL_CACHE)
+    work = solver.workspace(*omega.shape)
+    work[...] = omega
+    return solver, work
+
+
+def _free_streamfunction(h: float, omega: np.ndarray, workers: int) -> np.ndarray:
+    """psi of ``omega`` on its own nodes, unbounded."""
+    nx, ny = omega.shape
+    solver, work = _loaded_solver(h, omega, workers)
+    return solver.streamfunction(work, nx, ny)[:nx, :ny].copy()
+
+
 def _free_space(h: float, omega: np.ndarray, workers: int):
     """(psi, u, v) of ``omega`` on its own nodes, unbounded."""
     nx, ny = omega.shape
-    solver = FreeSpaceSolver(h, workers=workers, cache_size=KERNEL_CACHE)
-    work = solver.workspace(nx, ny)
-    work[...] = omega
+    solver, work = _loaded_solver(h, omega, workers)
     psi = solver.streamfunction(work, nx, ny)[:nx, :ny].copy()
     u, v = solver.velocity(work, nx, ny)
     return psi, u[:nx, :ny].copy(), v[:nx, :ny].copy()
@@ -547,8 +560,8 @@ def _split_patch(region, level, parent_region, parent_omega, halo, workers):
     parent_share = parent_omega[lo[0]:hi[0], lo[1]:hi[1]] * window(region, halo, box.x, box.y)
     offset = np.zeros(region.shape)
     ring = region.ring()
-    offset[ring] = interpolate_points(box, _free_space(hp, np.ascontiguousarray(parent_share),
-                                                       workers)[0], region.nodes(ring))
+    psi = _free_streamfunction(hp, np.ascontiguousarray(parent_share), workers)
+    offset[ring] = interpolate_points(box, psi, region.nodes(ring))
     return SplitPatch(region, source, halo, offset, workers)
 
 
