@@ -19,9 +19,12 @@ import ast
 import csv
 import time
 
+from pathlib import Path
+
 import numpy as np
 
 import taichi_mr as tm
+from taichi_mr.io.figures import save_vorticity_png
 
 COMMON = {"discretization.remesh_kernel": "mp6"}
 AGM = {"multiresolution.mode": "agm", "multiresolution.map.half_widths": [2.4, 2.4],
@@ -53,6 +56,15 @@ def ladder(args) -> list:
     rows += [("amr", f"amr h = {h:g}, 2 levels", {**AMR, "discretization.h": h})
              for h in args.amr]
     return rows
+
+
+def save_figures(sim, folder: Path, stem: str) -> None:
+    """The run's vorticity at the end, whole and a close-up of the upper right quadrant
+    (AMR level boundaries or the mapped particle lattice drawn over it)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    save_vorticity_png(sim, folder / f"{stem}.png")
+    save_vorticity_png(sim, folder / f"{stem}-closeup.png", window=((0.0, 2.0), (0.0, 2.0)),
+                       title=f"{stem}, t = {sim.time:.3g}, close-up")
 
 
 def plot(rows, path: str) -> None:
@@ -92,6 +104,7 @@ def main() -> None:
     parser.add_argument("--end", type=float, default=1.5)
     parser.add_argument("--csv")
     parser.add_argument("--png")
+    parser.add_argument("--figures", help="folder for each run's vorticity PNGs at the end")
     args = parser.parse_args()
     common = {**COMMON, "time.lagrangian_cfl": args.cfl}
     ref, ref_seconds = run({**common, "discretization.h": args.reference_h,
@@ -117,6 +130,8 @@ def main() -> None:
                "l2_error": float(np.sqrt(((got - wanted) ** 2).sum() / (wanted**2).sum())),
                "aspect_ratio": d["aspect_ratio"],
                "reinitialisations": d.get("map_reinitialisations", 0)}
+        if args.figures:
+            save_figures(sim, Path(args.figures), f"{method}-h{row['h']:g}")
         sim.close()
         rows.append(row)
         print(f"{label:30s} {seconds:7.1f} {row['steps']:5d} {row['particles']:9.0f} "
