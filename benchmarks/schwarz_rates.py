@@ -6,14 +6,30 @@ iteration, multiplicative and additive, against the prediction of the slowest di
 mode, iterations to 1e-10, and warm-started iterations to 1e-8 after the vortex moved by
 1e-3. Table 2: three nested levels (h = 0.05, 0.025, 0.0125) against one uniform
 free-space solve at 0.0125 of the composite vorticity, per patch solver and halo.
+Table 3: what a level's lattice solve of its own particles leaves out, per remeshing
+kernel: a Gaussian of core 0.5 on a lattice of h = 0.04, its free-space velocity from
+the samples against that of their kernel extension sampled at h / 4 (the composite),
+at distance 0.8-1.4 from the centre. Table 4 (``--amr``): the two-vortex scene of
+tests/multiresolution/test_nested.py (3 levels, h = 0.04 to 0.01, two steps; M'6 and
+M'4) and the scene elliptical-vortex-amr (same levels) run to t = 1, with each AMR
+velocity solver and Schwarz overlap: the velocity at the finest occupied level's particles
+against one free-space solve at that level's spacing of the composite vorticity, the
+Schwarz iterations per solve and the wall time of the run.
 
     python benchmarks/schwarz_rates.py
+    PYTHONPATH=. python benchmarks/schwarz_rates.py --amr   # from the repository root
 
-Expected run time on 2 cores: about 10 seconds.
+Expected run time on 2 cores: about 10 seconds, and 6 minutes more with --amr.
 """
+
+import sys
+import time
 
 import numpy as np
 
+import taichi_mr as tm
+from taichi_mr.kernels.remeshing import get_remesh_kernel
+from taichi_mr.lattice import support
 from taichi_mr.velocity.freespace import FreeSpaceSolver
 from taichi_mr.velocity.schwarz import (Region, composite_vorticity, geometric_rate,
                                         schwarz_solve, side_by_side, side_by_side_rate,
@@ -91,6 +107,90 @@ def nested_table():
             print(f"{patch_solver:12s} {halo:5d}   {error:.2e}")
 
 
+def representation_table():
+    h, ratio = 0.04, 4
+    x = -4.0 + h * np.arange(201)
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    samples = np.exp(-((X + 0.5) ** 2 + Y**2) / 0.25)
+    fine = -4.0 + h / ratio * np.arange(200 * ratio + 1)
+    ii = np.nonzero((x >= 0.3) & (x <= 0.9))[0]
+    jj = np.nonzero((x >= -0.2) & (x <= 0.4))[0]
+
+    def velocity(spacing, w):
+        solver = FreeSpaceSolver(spacing)
+        work = solver.workspace(*w.shape)
+        work[...] = w
+        return [a[:w.shape[0], :w.shape[1]] for a in solver.velocity(work, *w.shape)]
+
+    coarse = velocity(h, samples)
+    print("\nkernel   lattice solve against the solve of the kernel extension "
+          "(max |du| / max |u|)")
+    for name in ("mp4", "lambda22", "mp6"):
+        weights = get_remesh_kernel(name).weight_numpy((fine[:, None] - x[None, :]) / h)
+        extended = velocity(h / ratio, weights @ samples @ weights.T)
+        error = max(np.abs(c[np.ix_(ii, jj)] - e[np.ix_(ii * ratio, jj * ratio)]).max()
+                    for c, e in zip(coarse, extended)) / np.abs(extended[0]).max()
+        print(f"{name:8s} {error:.2e}")
+
+
+def finest_velocity_error(sim) -> float:
+    """Max |u - u_uniform| / max |u_uniform| at the particles of the finest level holding
+    any, u_uniform from one free-space solve at that level's spacing of the composite
+    vorticity."""
+    hierarchy = sim.hierarchy
+    l = max(k for k, level in enumerate(hierarchy.levels)
+            if support.active_node_bounds(level) is not None)
+    level = hierarchy.levels[l]
+    b0, c0, nx, ny = hierarchy.block_box(l, margin_blocks=2 + sim.kernel.support * 2**l
+                                         // level.block)
+    w = hierarchy.composite(l, (b0, c0, nx, ny))
+    solver = FreeSpaceSolver(level.h)
+    work = solver.workspace(nx, ny)
+    work[...] = w
+    u, v = solver.velocity(work, nx, ny)
+    i0, j0, i1, j1 = support.active_node_bounds(level)
+    ii, jj = np.nonzero(support.read_dense(level, i0, j0, i1 - i0, j1 - j0))
+    ii, jj = ii + i0, jj + j0
+    want = np.stack([u[ii - b0, jj - c0], v[ii - b0, jj - c0]], axis=1)
+    got = sim.velocity_at(np.stack(level.node_positions(ii, jj), axis=1))
+    return float(np.abs(got - want).max() / np.abs(want).max())
+
+
+def amr_cases():
+    """(name, scene builder of a dotted-key overrides dict) of table 4."""
+    # the tests' scene: importable with the repository root on the path
+    from tests.multiresolution.test_nested import scene as two_vortices
+    two = {"time.end": 0.02}
+    return [("two vortices, M'6, 2 steps",
+             lambda o: two_vortices(**two, **o, **{"discretization.remesh_kernel": "mp6"})),
+            ("two vortices, M'4, 2 steps", lambda o: two_vortices(**two, **o)),
+            ("elliptical-vortex-amr, t = 1",
+             lambda o: tm.load_scene("elliptical-vortex-amr", {"time.end": 1.0, **o}))]
+
+
+def amr_table():
+    print("\nfinest-level velocity against the uniform solve\n"
+          f"{'case':30s} solver   overlap  error     iterations/solve  wall s  "
+          "particles per level")
+    for name, build in amr_cases():
+        for solver, overlap in (("auto", None), ("schwarz", 24), ("schwarz", 48)):
+            overrides = {"velocity.solver": solver}
+            if overlap is not None:
+                overrides["velocity.schwarz_overlap"] = overlap
+            with tm.Simulation(build(overrides)) as sim:
+                started = time.perf_counter()
+                sim.run()
+                seconds = time.perf_counter() - started
+                iterations = sim.diagnostics().get("schwarz_iterations_mean")
+                print(f"{name:30s} {solver:8s} {overlap or '-':>7}  "
+                      f"{finest_velocity_error(sim):.2e}  "
+                      f"{'-' if iterations is None else format(iterations, '.2f'):>10s}"
+                      f"        {seconds:6.1f}  {sim._level_particles()}", flush=True)
+
+
 if __name__ == "__main__":
     rate_table()
     nested_table()
+    representation_table()
+    if "--amr" in sys.argv[1:]:
+        amr_table()

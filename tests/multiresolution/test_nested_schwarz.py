@@ -7,6 +7,7 @@ import pytest
 import taichi_mr as tm
 from taichi_mr.kernels.remeshing import get_remesh_kernel
 from taichi_mr.lattice import support
+from taichi_mr.velocity.freespace import FreeSpaceSolver
 
 from .test_nested import scene
 
@@ -34,18 +35,15 @@ def finest_particles(sim) -> np.ndarray:
 
 
 def uniform_velocity(sim, points) -> np.ndarray:
-    """Velocity at ``points`` of one free-space solve, at the finest spacing, of the
-    simulation's composite vorticity."""
+    """Velocity at the finest level's nodes ``points`` of one free-space solve, at the
+    finest spacing, of the simulation's composite vorticity."""
     x, y, w = sim.composite()
-    hf = sim.hierarchy.levels[-1].h
-    reference = tm.Simulation(scene(**{"multiresolution.mode": "uniform",
-                                       "discretization.h": hf, "domain.capacity": 1024}))
-    with reference:
-        reference.level.storage.clear()
-        i0 = int(round((x[0, 0] - reference.level.origin[0]) / hf))
-        j0 = int(round((y[0, 0] - reference.level.origin[1]) / hf))
-        support.write_dense(reference.level, w, i0, j0)
-        return reference.velocity_at(points)
+    solver = FreeSpaceSolver(sim.hierarchy.levels[-1].h)
+    work = solver.workspace(*w.shape)
+    work[...] = w
+    u, v = solver.velocity(work, *w.shape)
+    i, j = np.rint((points - [x[0, 0], y[0, 0]]) / solver.h).astype(int).T
+    return np.stack([u[i, j], v[i, j]], axis=1)
 
 
 def test_velocity_inside_the_finest_level_matches_a_uniform_fine_solve(nested):
