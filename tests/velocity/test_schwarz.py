@@ -17,7 +17,7 @@ import pytest
 from taichi_mr.errors import NumericalError, SceneError
 from taichi_mr.velocity.dirichlet import DirichletSolver
 from taichi_mr.velocity.freespace import FreeSpaceSolver
-from taichi_mr.velocity.schwarz import (DirichletPatch, Region, composite_vorticity,
+from taichi_mr.velocity.schwarz import (DirichletPatch, Level, Region, composite_vorticity,
                                         geometric_rate, schwarz_solve, side_by_side,
                                         side_by_side_rate, solve_nested)
 
@@ -153,8 +153,8 @@ def uniform_velocity():
     return u[inner, inner], v[inner, inner]
 
 
-def _finest_error(uniform_velocity, **options):
-    velocities, result = solve_nested(_levels(), **options)
+def _finest_error(uniform_velocity, levels=None, **options):
+    velocities, result = solve_nested(levels or _levels(), **options)
     (u, v), (ur, vr) = velocities[-1], uniform_velocity
     scale = max(np.abs(ur).max(), np.abs(vr).max())
     return max(np.abs(u - ur).max(), np.abs(v - vr).max()) / scale, result
@@ -167,6 +167,24 @@ def test_nested_levels_agree_with_uniform_fine_solve(uniform_velocity):
     assert error < 1e-6
     # levels take data from their parent only: one coarse-to-fine sweep is exact
     assert result.converged and result.residuals[-1] == 0.0 and result.schwarz_iterations == 2
+
+
+def _levels_with_halo(halo):
+    """_levels() with each finer level's own vorticity over ``halo`` nodes beyond its patch."""
+    levels = _levels()
+    out = [levels[0]]
+    for h, origin, omega in levels[1:]:
+        x = origin[0] + h * (np.arange(omega.shape[0] + 2 * halo) - halo)
+        X, Y = np.meshgrid(x, x, indexing="ij")
+        out.append(Level(h, origin, _nested_omega(X, Y), halo))
+    return out
+
+
+def test_nested_levels_with_their_own_halo_agree_with_uniform_fine_solve(uniform_velocity):
+    error, result = _finest_error(uniform_velocity, _levels_with_halo(48))
+    assert error < 1e-6 and result.schwarz_iterations == 2
+    with pytest.raises(SceneError, match="level 0 takes none"):
+        solve_nested([Level(*_levels()[0], 2)])
 
 
 def test_nested_plain_dirichlet_solves_fall_short(uniform_velocity):
