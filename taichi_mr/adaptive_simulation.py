@@ -39,11 +39,16 @@ class AdaptiveSimulation(MappedSimulation):
             smoothing=get("multiresolution.agm.smoothing"),
             max_ratio=get("multiresolution.agm.max_ratio"))
         guard = MapGuard(get("multiresolution.agm.max_stretch"),
-                         get("multiresolution.agm.max_grading"))
+                         get("multiresolution.agm.max_grading"),
+                         get("multiresolution.agm.max_aspect"))
         cells = get("multiresolution.agm.cells")
         return AdaptiveLevelSolver(np.stack([origin - half, origin + half], axis=1), self.h,
                                    self.viscosity, vorticity, [cells, cells], adaptation,
                                    guard, **options)
+
+    def _assemble(self) -> None:
+        super()._assemble()
+        self.solver.check_start(self.stable_dt())
 
     def _gradient_bound(self) -> float:
         """max(max |omega|, 1 / tau): the flow's and the map's rates of strain."""

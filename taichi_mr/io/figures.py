@@ -29,9 +29,10 @@ def save_vorticity_png(sim, path, title: str | None = None, window=None) -> Path
     x, y, omega = sim.lattice_vorticity()
     peak = float(np.abs(omega).max()) or 1.0
     fig, ax = plt.subplots(figsize=(5, 5), dpi=110)
-    # the nodes' own coordinates: right for mapped (curvilinear) lattices too
-    image = ax.pcolormesh(x, y, omega, shading="nearest", cmap="RdBu_r", vmin=-peak,
-                          vmax=peak, rasterized=True)
+    lines = getattr(sim, "lattice_lines", None)
+    # the nodes' own coordinates; a mapped (curvilinear) lattice is shaded between them
+    image = ax.pcolormesh(x, y, omega, shading="gouraud" if lines else "nearest",
+                          cmap="RdBu_r", vmin=-peak, vmax=peak, rasterized=True)
     fig.colorbar(image, ax=ax, shrink=0.8, label="vorticity")
     outlines = getattr(sim, "level_outlines", None)
     for l, (bx, by, area) in enumerate(outlines() if outlines else (), start=1):
@@ -41,7 +42,6 @@ def save_vorticity_png(sim, path, title: str | None = None, window=None) -> Path
             ax.plot([], [], color=f"C{l % 10}", linewidth=0.8, label=f"level {l}")
     if outlines and ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper right", fontsize="small")
-    lines = getattr(sim, "lattice_lines", None)
     for line_x, line_y in (lines() if lines else ()):
         ax.plot(line_x, line_y, color="0.35", linewidth=0.3)
     if window is not None:

@@ -38,7 +38,7 @@ import numpy as np
 from scipy.ndimage import map_coordinates
 
 from ..errors import NumericalError, SceneError
-from ..lattice.mapping import CustomMapping
+from ..lattice.mapping import CustomMapping, Identity, MappedLattice
 from .adaptive_map import AdaptiveMap, MapAdaptation, MapGuard
 from .mapped import MappedLevelSolver
 
@@ -46,6 +46,8 @@ log = logging.getLogger(__name__)
 
 # Finite-difference step, in reference spacings, for the monitor of an analytic field.
 _ANALYTIC_STEP = 0.25
+_GENTLER = ("lower multiresolution.agm.alpha, max_ratio or flow_fraction, or raise "
+            "smoothing")
 
 
 def as_mapping(amap: AdaptiveMap) -> CustomMapping:
@@ -78,10 +80,13 @@ class AdaptiveLevelSolver(MappedLevelSolver):
         self.adaptation, self.guard = adaptation, guard
         self.h = float(h)
         self.reinitialisations = 0
+        self.reference = MappedLattice(Identity(identity.bounds), h).reference_nodes()
         self.map = adaptation.equidistributed(identity, self._analytic_monitor(vorticity))
+        why = guard.violation(self.map, self.reference)
+        if why is not None:
+            raise SceneError(f"the adaptation parameters break the map guard at the start: "
+                             f"{why}; {_GENTLER}.")
         super().__init__(as_mapping(self.map), h, viscosity, vorticity, **kwargs)
-        self.reference = self.lattice.reference_nodes()
-        self._check_start()
 
     # -- the map ------------------------------------------------------------------
     def set_map(self, amap: AdaptiveMap) -> None:
@@ -138,16 +143,14 @@ class AdaptiveLevelSolver(MappedLevelSolver):
         return self.adaptation.line_node_velocity(
             self.map, self._reference_monitor(self.lattice_monitor()), flow)
 
-    def _check_start(self) -> None:
-        why = self.guard.violation(self.map, self.reference)
-        if why is None:
-            rate = 1.0 / self.adaptation.relaxation_time
-            why = self.guard.violation(self.map.moved(self.node_velocity(), 0.5 / rate),
-                                       self.reference)
+    def check_start(self, dt: float) -> None:
+        """Refuse (SceneError) adaptation parameters whose first step of length dt would
+        move the map across a guard bound."""
+        why = self.guard.violation(self.map.moved(self.node_velocity(), dt), self.reference)
         if why is not None:
-            raise SceneError(f"the adaptation parameters break the map guard at the start: "
-                             f"{why}; lower multiresolution.agm.alpha or max_ratio, or "
-                             "raise smoothing.")
+            raise SceneError(f"the adaptation parameters break the map guard in the first "
+                             f"step (dt = {dt:.3g}): {why}; {_GENTLER}, or shorten the "
+                             "step.")
 
     def reinitialise(self) -> None:
         """Remesh the particles onto a fresh equidistributed map (conservative)."""

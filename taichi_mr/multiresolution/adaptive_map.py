@@ -384,6 +384,13 @@ class MapAdaptation:
         return amap.reflect(flow + relax, homogeneous=True)
 
 
+def _aspect_ratio(jacobian, det):
+    """s_1 / s_2, the ratio of the singular values of 2x2 matrices of determinant det."""
+    frobenius = (jacobian**2).sum(axis=(-2, -1))
+    largest = 0.5 * (frobenius + np.sqrt(np.maximum(frobenius**2 - 4 * det**2, 0.0)))
+    return largest / np.abs(det)
+
+
 @dataclass(frozen=True)
 class MapGuard:
     """Bounds on a map sampled at the particle lattice.
@@ -391,17 +398,22 @@ class MapGuard:
     With s = (det DF)^(1/d) the local scale of the map (F' in 1D), the Jacobian must
     be positive, the stretch max s / min s at most ``max_stretch`` and the grading
     |s_i+1 - s_i| / min(s_i, s_i+1) between neighbouring particles along each axis at
-    most ``max_grading``.
+    most ``max_grading``. In 2D the aspect ratio of the particles, the ratio of the
+    singular values of DF, must stay at most ``max_aspect``: a shear (a map wound up by
+    a differential rotation) keeps det DF but not the aspect.
     """
 
     max_stretch: float = 50.0
     max_grading: float = 0.35
+    max_aspect: float = 10.0
 
     def __post_init__(self):
         if not (math.isfinite(self.max_stretch) and self.max_stretch > 1):
             raise SceneError(f"guard max_stretch must be > 1, not {self.max_stretch!r}.")
         if not (math.isfinite(self.max_grading) and self.max_grading > 0):
             raise SceneError(f"guard max_grading must be > 0, not {self.max_grading!r}.")
+        if not (math.isfinite(self.max_aspect) and self.max_aspect >= 1):
+            raise SceneError(f"guard max_aspect must be >= 1, not {self.max_aspect!r}.")
 
     def violation(self, amap: AdaptiveMap, xh) -> Optional[str]:
         """None if the map is within bounds at the reference lattice xh, else why not.
@@ -421,6 +433,13 @@ class MapGuard:
         if stretch > self.max_stretch:
             return (f"the map stretch (largest over smallest local scale) = {stretch:.3g} "
                     f"exceeds {self.max_stretch:g}")
+        if amap.dim == 2:
+            aspect = _aspect_ratio(amap.jacobian(points), det)
+            if aspect.max() > self.max_aspect:
+                k = np.unravel_index(np.argmax(aspect), aspect.shape)
+                return (f"the particle aspect ratio {aspect[k]:.3g} at x_hat = "
+                        f"{np.array2string(points[k], precision=4)} exceeds "
+                        f"{self.max_aspect:g}")
         for axis in range(amap.dim):
             grading = (np.abs(np.diff(scale, axis=axis))
                        / np.minimum(np.delete(scale, 0, axis), np.delete(scale, -1, axis)))

@@ -138,6 +138,9 @@ SCENE_KEYS = [
     _k("multiresolution.agm.max_grading", "float", 0.35,
        "AGM guard: relative change of the local scale between neighbouring particles.",
        minimum=0.0, exclusive_minimum=True),
+    _k("multiresolution.agm.max_aspect", "float", 10.0,
+       "AGM guard: largest aspect ratio of a particle (singular values of DF).",
+       minimum=1.0),
     _k("velocity.solver", "str", "auto",
        "Velocity solver: auto picks freespace (unbounded) or periodic; mapped: direct "
        "below a crossover particle count, fmm above; schwarz (amr mode): the Schwarz "

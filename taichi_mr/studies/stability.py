@@ -517,6 +517,68 @@ def mapped_fmm_against_direct():
                 run)
 
 
+# -- multiresolution: an adaptive global map -------------------------------------------
+_AGM = {"multiresolution.mode": "agm", "velocity.solver": "direct",
+        "multiresolution.agm.cells": 8, "multiresolution.agm.smoothing": 1}
+
+
+def _agm_run(scene):
+    """Run an AGM scene: (passed conservation, observations) or a refusal."""
+    try:
+        sim = Simulation(scene)
+    except SceneError as err:
+        return None, f"refused: {err}"
+    with sim:
+        gamma0 = sim.diagnostics()["circulation"]
+        stretch0 = sim.map_stretch()
+        sim.run()
+        d = sim.diagnostics()
+        error = _mapped_error(sim)
+        guard, amap, reference = sim.solver.guard, sim.solver.map, sim.solver.reference
+    drift = abs(d["circulation"] + d["released_circulation"] - gamma0) / gamma0
+    ok = math.isfinite(error) and drift < 1e-12 and guard.violation(amap, reference) is None
+    return (ok, d), (f"{sim.step_count} steps, {d['map_reinitialisations']} "
+                     f"re-initialisations; stretch {stretch0:.2f} -> {d['map_stretch']:.2f}; "
+                     f"max error {error:.1e} of the peak; circulation drift {drift:.1e}")
+
+
+def agm_driven_to_fold():
+    """Map nodes that follow the flow (beta = 1) in the differential rotation of a
+    Lamb-Oseen vortex: the map winds up until the guard re-initialises it."""
+    def run(quick):
+        scene = _mapped(32, 1.0 if quick else 3.0, **{
+            **_AGM, "multiresolution.agm.alpha": 2.0, "multiresolution.agm.flow_fraction": 1.0,
+            "multiresolution.agm.relaxation_time": 10.0, "multiresolution.agm.max_aspect": 6.0})
+        result, observed = _agm_run(scene)
+        if result is None:
+            return False, observed
+        ok, d = result
+        return ok and d["map_reinitialisations"] >= 1, observed
+    return Case("agm: a map driven to fold",
+                "Lamb-Oseen core 0.2, nu = 0.005, 32^2 particles, 8^2 map cells, alpha 2, "
+                "beta = 1 (nodes follow the flow), tau = 10, guard aspect ratio 6, t = 1 (3)",
+                "the winding map is re-initialised before it folds",
+                "finite; >= 1 re-initialisation; the map within the guard; circulation "
+                "drift (released included) < 1e-12", run)
+
+
+def agm_extreme_adaptation(alpha: float):
+    """An aggressive monitor (scale ``alpha``, one smoothing pass, cap 15): refused before
+    the run when the first map breaks the guard, otherwise stable."""
+    def run(quick):
+        scene = _mapped(32, 0.5 if quick else 2.0, **{
+            **_AGM, "multiresolution.agm.alpha": alpha, "multiresolution.agm.max_ratio": 15.0})
+        result, observed = _agm_run(scene)
+        return (result is None and "map guard" in observed) or bool(result and result[0]), \
+            observed
+    return Case(f"agm: monitor scale alpha = {alpha:g}",
+                "Lamb-Oseen core 0.2, 32^2 particles, 8^2 map cells, 1 smoothing pass, cap "
+                "15, t = 0.5 (2)",
+                "refused in one sentence, or stable",
+                "a SceneError naming the map guard, or finite with circulation drift < 1e-12 "
+                "and the map within the guard", run)
+
+
 def multiresolution_matrix() -> list:
     """The rows of nested (AMR) and mapped levels."""
     return ([amr_stiff_diffusion(d) for d in (1, 10, 100)]
@@ -525,7 +587,8 @@ def multiresolution_matrix() -> list:
             + [cfl(c, amr=True) for c in (0.5, 1.0)]
             + [mapped_clustering(s) for s in (2, 4, 6)]
             + [mapped_stiff_diffusion(d) for d in (10, 100)]
-            + [mapped_fmm_against_direct()])
+            + [mapped_fmm_against_direct()]
+            + [agm_driven_to_fold()] + [agm_extreme_adaptation(a) for a in (4, 40)])
 
 
 def uniform_matrix() -> list:
@@ -541,11 +604,6 @@ def matrix() -> list:
     return uniform_matrix() + multiresolution_matrix()
 
 
-PENDING = [
-    ("an adaptive map driven to fold", "adaptive global mappings (AGM) are not a scene mode"),
-]
-
-
 def table(quick: bool = False, cases=None) -> str:
     """Run ``cases`` (default: every case) and return the matrix as a Markdown table."""
     lines = ["| case | parameters | expected | criterion | observed | passed | seconds |",
@@ -557,8 +615,6 @@ def table(quick: bool = False, cases=None) -> str:
         lines.append(f"| {case.name} | {case.parameters} | {case.expected} | {case.criterion} "
                      f"| {observed.replace('|', '/')} | {'yes' if passed else '**no**'} "
                      f"| {seconds:.1f} |")
-    for name, why in PENDING if cases is None else ():
-        lines.append(f"| {name} | | | | not yet: {why} | | |")
     return "\n".join(lines)
 
 

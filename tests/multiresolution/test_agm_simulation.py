@@ -64,6 +64,19 @@ def test_the_2d_guard_finds_a_fold():
     assert "not positive" in MapGuard().violation(amap.with_coefficients(folded), xh)
 
 
+def test_the_2d_guard_bounds_the_aspect_ratio_of_a_shear():
+    """x = x_hat + 0.9 y_hat keeps det DF = 1 (no stretch, no grading) but shears the
+    particles: singular values of [[1, 0.9], [0, 1]] have ratio 2.39. (Sampled where
+    no spline reaches a wall node, whose wall rules undo the shear.)"""
+    amap = AdaptiveMap([(-1, 1), (-1, 1)], [8, 8])
+    sheared = amap.coefficients.copy()
+    sheared[..., 0] += 0.9 * sheared[..., 1]
+    xh = np.stack(np.meshgrid(*[np.linspace(-0.25, 0.25, 9)] * 2, indexing="ij"), axis=-1)
+    assert MapGuard(max_aspect=2.4).violation(amap.with_coefficients(sheared), xh) is None
+    why = MapGuard(max_aspect=2.35).violation(amap.with_coefficients(sheared), xh)
+    assert "aspect ratio 2.39" in why
+
+
 def test_the_map_crowds_the_particles_at_the_core():
     with Simulation(load_scene(SCENE, AGM)) as sim:
         assert isinstance(sim, AdaptiveSimulation)
@@ -138,6 +151,9 @@ def test_the_time_step_respects_the_relaxation_rate():
       "multiresolution.agm.max_ratio": 15.0}, "break the map guard at the start"),
     ({"multiresolution.agm.monitor": "hessian"}, "multiresolution.agm.monitor"),
     ({"multiresolution.agm.relaxation_time": 0.0}, "relaxation_time must be > 0"),
+    ({"multiresolution.agm.max_aspect": 0.5}, "max_aspect must be >= 1"),
+    ({"multiresolution.agm.flow_fraction": 1.0, "multiresolution.agm.relaxation_time": 10.0,
+      "time.dt": 2.0}, "break the map guard in the first step"),
 ])
 def test_bad_input_is_refused_in_one_sentence(overrides, words):
     with pytest.raises(SceneError, match=words) as error:
