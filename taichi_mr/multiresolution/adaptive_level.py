@@ -87,12 +87,14 @@ class AdaptiveLevelSolver(MappedLevelSolver):
             raise SceneError(f"the adaptation parameters break the map guard at the start: "
                              f"{why}; {_GENTLER}.")
         super().__init__(as_mapping(self.map), h, viscosity, vorticity, **kwargs)
+        self.lattice_jacobian = self.map.jacobian(self.reference)
 
     # -- the map ------------------------------------------------------------------
     def set_map(self, amap: AdaptiveMap) -> None:
         """Put the lattice under ``amap`` (the vorticity values stay on their nodes)."""
         self.map = amap
         self._set_mapping(as_mapping(amap))
+        self.lattice_jacobian = amap.jacobian(self.reference)
 
     def _monitor_values(self, gradient, laplacian, peak: float):
         scale = peak if peak > 0 else 1.0
@@ -115,8 +117,8 @@ class AdaptiveLevelSolver(MappedLevelSolver):
     def _physical_gradient(self, values):
         """DF^-T grad_hat(values) on the lattice: the physical gradient (n0, n1, 2)."""
         reference = np.stack(np.gradient(values, self.h), axis=-1)
-        jacobian = self.map.jacobian(self.reference)
-        return np.linalg.solve(np.swapaxes(jacobian, -1, -2), reference[..., None])[..., 0]
+        return np.linalg.solve(np.swapaxes(self.lattice_jacobian, -1, -2),
+                               reference[..., None])[..., 0]
 
     def lattice_monitor(self):
         """The monitor M of the current vorticity at the lattice nodes (n0, n1)."""

@@ -149,9 +149,8 @@ class AdaptiveMap:
             shape[a + 1] = BSPLINE_SUPPORT
             index.append(nodes.reshape(shape))
             weight = weight * values.reshape(shape)
-        gathered = coefficients[tuple(index)]             # (m, 4, ..., 4, channels)
-        out = (gathered * weight[..., None]).reshape(len(flat), -1,
-                                                     coefficients.shape[-1]).sum(axis=1)
+        gathered = coefficients[tuple(index)].reshape(len(flat), -1, coefficients.shape[-1])
+        out = np.einsum("mk,mkc->mc", weight.reshape(len(flat), -1), gathered)
         return out.reshape(xh.shape[:-1] + (coefficients.shape[-1],))
 
     def forward(self, xh):
@@ -422,7 +421,8 @@ class MapGuard:
         """
         xh = np.asarray(xh, dtype=float)
         points = xh[:, None] if amap.dim == 1 else xh
-        det = amap.determinant(points)
+        jacobian = amap.jacobian(points)
+        det = np.linalg.det(jacobian)
         if not np.all(np.isfinite(det) & (det > 0)):
             k = np.unravel_index(np.argmin(np.where(np.isfinite(det), det, -np.inf)),
                                  det.shape)
@@ -434,7 +434,7 @@ class MapGuard:
             return (f"the map stretch (largest over smallest local scale) = {stretch:.3g} "
                     f"exceeds {self.max_stretch:g}")
         if amap.dim == 2:
-            aspect = _aspect_ratio(amap.jacobian(points), det)
+            aspect = _aspect_ratio(jacobian, det)
             if aspect.max() > self.max_aspect:
                 k = np.unravel_index(np.argmax(aspect), aspect.shape)
                 return (f"the particle aspect ratio {aspect[k]:.3g} at x_hat = "

@@ -24,13 +24,12 @@ particle size), so the same correction serves every summation:
   tests/velocity/test_fmm.py and docs/mappings.md.
 """
 
-from __future__ import annotations
 
 import math
 
 import numpy as np
 import pyfmmlib
-from scipy.spatial import cKDTree
+import taichi as ti
 
 from ..errors import SceneError
 from .nbody import biot_savart
@@ -90,30 +89,67 @@ def point_vortex_velocity(sources, circulations, targets=None, method: str = "fm
     return u
 
 
+@ti.kernel
+def _correction(points: ti.types.ndarray(), sources: ti.types.ndarray(),
+                gamma: ti.types.ndarray(), cores: ti.types.ndarray(),
+                starts: ti.types.ndarray(), origin_x: ti.f64, origin_y: ti.f64,
+                cell: ti.f64, kappa: ti.f64, out: ti.types.ndarray()):
+    """Add to ``out`` the correction of the sources binned in cells of side ``cell``
+    (sorted by cell, ``starts`` the offsets of a row-major (nx, ny) cell grid) at every
+    point, from the 3 x 3 cells about the point's cell."""
+    nx = starts.shape[0]
+    ny = starts.shape[1] - 1
+    for t in range(points.shape[0]):
+        cx = int(ti.floor((points[t, 0] - origin_x) / cell))
+        cy = int(ti.floor((points[t, 1] - origin_y) / cell))
+        u = 0.0
+        v = 0.0
+        for ix in range(ti.max(cx - 1, 0), ti.min(cx + 2, nx)):
+            for iy in range(ti.max(cy - 1, 0), ti.min(cy + 2, ny)):
+                for k in range(starts[ix, iy], starts[ix, iy + 1]):
+                    dx = points[t, 0] - sources[k, 0]
+                    dy = points[t, 1] - sources[k, 1]
+                    r2 = dx * dx + dy * dy
+                    core2 = cores[k] * cores[k]
+                    if r2 > 0 and r2 < kappa * kappa * core2:
+                        factor = gamma[k] * ti.exp(-r2 / core2) / (2 * math.pi * r2)
+                        u += factor * dy
+                        v -= factor * dx
+        out[t, 0] += u
+        out[t, 1] += v
+
+
 def mollifier_correction(sources, circulations, cores, targets=None,
                          accuracy: float = ROUND_OFF):
     """-sum_q Gamma_q K(x - x_q) exp(-r^2 / delta_q^2) over pairs with r < kappa delta_q.
 
-    Sources are searched in groups of cores within a factor sqrt(2), each group with
-    its own radius, so that the few large cores of a mapped level do not widen the
-    search for the many small ones."""
-    points = sources if targets is None else targets
+    Sources are taken in groups of cores within a factor sqrt(2), each binned in cells
+    of side kappa times the group's largest core, so that the few large cores of a
+    mapped level do not widen the search for the many small ones; a Taichi kernel then
+    sums, for every point, the sources of the 3 x 3 cells about it (no atomics: the
+    sum is the same run to run)."""
+    points = np.ascontiguousarray(sources if targets is None else targets, dtype=np.float64)
     cores = np.broadcast_to(np.asarray(cores, dtype=float), circulations.shape)
     kappa = correction_radius(accuracy)
     group = np.floor(2 * np.log2(cores / cores.min())).astype(np.int64)
-    tree = cKDTree(points)
     out = np.zeros((len(points), 2))
     for g in np.unique(group):
         members = np.flatnonzero(group == g)
-        pairs = tree.sparse_distance_matrix(cKDTree(sources[members]),
-                                            kappa * cores[members].max(), output_type="ndarray")
-        t, s, r = pairs["i"], members[pairs["j"]], pairs["v"]
-        keep = (r > 0) & (r < kappa * cores[s])
-        t, s, r = t[keep], s[keep], r[keep]
-        d = points[t] - sources[s]
-        factor = circulations[s] * np.exp(-(r / cores[s]) ** 2) / (2 * math.pi * r**2)
-        out[:, 0] += np.bincount(t, factor * d[:, 1], len(points))
-        out[:, 1] -= np.bincount(t, factor * d[:, 0], len(points))
+        cell = kappa * float(cores[members].max())
+        lower = sources[members].min(axis=0)
+        index = np.floor((sources[members] - lower) / cell).astype(np.int64)
+        shape = index.max(axis=0) + 1
+        flat = index[:, 0] * shape[1] + index[:, 1]
+        order = np.argsort(flat, kind="stable")
+        counts = np.bincount(flat, minlength=shape[0] * shape[1]).reshape(shape)
+        starts = np.zeros((shape[0], shape[1] + 1), dtype=np.int32)
+        starts[:, 1:] = np.cumsum(counts, axis=1)
+        starts += np.concatenate([[0], np.cumsum(counts.sum(axis=1))[:-1]])[:, None]
+        chosen = members[order]
+        _correction(points, np.ascontiguousarray(sources[chosen]),
+                    np.ascontiguousarray(circulations[chosen], dtype=np.float64),
+                    np.ascontiguousarray(cores[chosen]), starts, float(lower[0]),
+                    float(lower[1]), cell, kappa, out)
     return out
 
 
