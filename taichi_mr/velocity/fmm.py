@@ -8,7 +8,7 @@ The velocity of blobs of circulation Gamma_q and core delta_q (seed Eqs. 19, 29)
 is split into the point-vortex sum sum_q Gamma_q K(x - x_q), which a far-field
 method evaluates, and the mollifier correction -sum_q Gamma_q K exp(-r^2 / delta_q^2),
 which is local: it is dropped beyond r = kappa delta_q, kappa = sqrt(ln(1 / tol)) + 1
-(there exp(-kappa^2) < tol / e^2), and summed over the pairs k-d trees find.
+(there exp(-kappa^2) < tol / e^2), and summed over cell lists by a Taichi kernel.
 The cores may differ per source, as on a mapped level (delta_q proportional to the
 particle size), so the same correction serves every summation:
 
