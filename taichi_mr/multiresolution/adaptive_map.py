@@ -404,7 +404,7 @@ class MapGuard:
 
     max_stretch: float = 50.0
     max_grading: float = 0.35
-    max_aspect: float = 10.0
+    max_aspect: float = 30.0
 
     def __post_init__(self):
         if not (math.isfinite(self.max_stretch) and self.max_stretch > 1):

@@ -138,7 +138,7 @@ SCENE_KEYS = [
     _k("multiresolution.agm.max_grading", "float", 0.35,
        "AGM guard: relative change of the local scale between neighbouring particles.",
        minimum=0.0, exclusive_minimum=True),
-    _k("multiresolution.agm.max_aspect", "float", 10.0,
+    _k("multiresolution.agm.max_aspect", "float", 30.0,
        "AGM guard: largest aspect ratio of a particle (singular values of DF).",
        minimum=1.0),
     _k("velocity.solver", "str", "auto",
