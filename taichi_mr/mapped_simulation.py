@@ -17,7 +17,7 @@ Choices made here:
   evaluation per step;
 - ``velocity.solver = "auto"`` takes the direct sum up to FMM_CROSSOVER particles and
   the FMM (``velocity.accuracy``) above, re-chosen every step (the crossover measured
-  in docs/mappings.md lies between 1000 and 2300 particles);
+  in docs/mappings.md lies between 4096 and 9216 particles);
 - ``energy`` is NaN: the mapped level has no streamfunction solve yet;
 - the vorticity of the reference lattice is mirrored after every step onto a Taichi
   :class:`MappedLevel`, whose nodes know their physical positions, so that the field
@@ -43,7 +43,7 @@ from .simulation import Simulation, register_mode
 from .stepping.timestep import lagrangian_dt
 from .timing import StageTimers
 
-FMM_CROSSOVER = 2000
+FMM_CROSSOVER = 6000
 # Largest |omega| on the nodes of a bounded edge of the reference box, relative to the
 # peak, that the initial field may have: beyond it vorticity is lost at the edge.
 EDGE_TOLERANCE = 1e-6
