@@ -74,6 +74,8 @@ def main() -> None:
         print(f"{name:46s} {seconds:7.1f} {sim.step_count:5d} {mean:14.0f} {e_max:9.3e} "
               f"{e_l2:9.3e} {d['aspect_ratio']:7.4f} "
               f"{'-' if iterations is None else format(iterations, '.2f'):>10s}", flush=True)
+        print("    stage seconds: " + ", ".join(f"{stage} {spent:.1f}" for stage, spent
+                                              in sim.timers.as_dict().items()))
         sim.close()
         return got
 
