@@ -16,6 +16,10 @@ fourth-order accurate, and on harmonic functions (omega = 0) sixth-order accurat
 boundary values enter through the stencil's reach onto the boundary nodes and are moved
 to the right-hand side. :func:`first_derivative` gives the velocity of a solution by
 high-order finite differences (one-sided near the edges).
+
+:class:`AnnulusSolver` is the same problem on the polar lattice of an annulus, psi given
+on its two circles: Fourier modes in theta (spectral), conservative second-order
+differences in r, one tridiagonal solve per mode.
 """
 
 from __future__ import annotations
@@ -77,6 +81,51 @@ class DirichletSolver:
         rhs += self.stencil(psi)
         spectrum = sfft.dstn(rhs, type=1, workers=self.workers) * self._inverse_eigen
         psi[1:-1, 1:-1] = sfft.idstn(spectrum, type=1, workers=self.workers)
+        return psi
+
+
+class AnnulusSolver:
+    """-Laplace(psi) = omega on the nodes (r_i, theta_j), r_i = inner + dr i (i < nr),
+    theta_j = 2 pi j / ntheta, of an annulus, psi given on the circles i = 0 and nr - 1:
+    -(r_{i+1/2} (psi_{i+1} - psi_i) - r_{i-1/2} (psi_i - psi_{i-1})) / (r_i dr^2)
+    + m^2 psi_i / r_i^2 = omega_i for each Fourier mode m."""
+
+    def __init__(self, inner: float, dr: float, nr: int, ntheta: int):
+        if nr < 3 or ntheta < 4 or not inner > 0:
+            raise ValueError(f"an annulus needs inner > 0, 3 radii and 4 angles, not inner = "
+                             f"{inner!r}, {nr} x {ntheta}")
+        self.shape = (nr, ntheta)
+        self.dr = float(dr)
+        r = inner + dr * np.arange(1, nr - 1)[:, None]
+        self.r = r
+        self.lower = -(r - dr / 2) / (r * dr**2)
+        self.upper = -(r + dr / 2) / (r * dr**2)
+        diagonal = 2 / dr**2 + np.arange(ntheta // 2 + 1)[None, :] ** 2 / r**2
+        # forward sweep of the Thomas algorithm, which depends on the geometry only
+        self._pivot = np.empty_like(diagonal)
+        self._ratio = np.empty_like(diagonal)
+        pivot = diagonal[0]
+        for i in range(nr - 2):
+            if i:
+                pivot = diagonal[i] - self.lower[i] * self._ratio[i - 1]
+            self._pivot[i] = pivot
+            self._ratio[i] = self.upper[i] / pivot
+
+    def solve(self, omega: np.ndarray, boundary: np.ndarray) -> np.ndarray:
+        """psi on all nodes for vorticity ``omega`` (nr, ntheta) and psi on the circles of
+        ``boundary`` (its rows 0 and nr - 1)."""
+        nr, ntheta = self.shape
+        rhs = sfft.rfft(omega[1:-1], axis=1)
+        ends = sfft.rfft(boundary[[0, -1]], axis=1)
+        rhs[0] -= self.lower[0] * ends[0]
+        rhs[-1] -= self.upper[-1] * ends[1]
+        for i in range(nr - 2):
+            previous = rhs[i - 1] if i else 0.0
+            rhs[i] = (rhs[i] - self.lower[i] * previous) / self._pivot[i]
+        for i in range(nr - 4, -1, -1):
+            rhs[i] -= self._ratio[i] * rhs[i + 1]
+        psi = np.array(boundary, dtype=float)
+        psi[1:-1] = sfft.irfft(rhs, n=ntheta, axis=1)
         return psi
 
 

@@ -1,13 +1,15 @@
 """Domain-decomposed velocity solves: overlapping subdomains and the Schwarz iteration.
 
-Each :class:`Subdomain` is a rectangle of nodes of its own lattice (a :class:`Region`:
-spacing h, origin of node (0, 0), shape) with a fast local solver of -Laplace(psi) =
-omega on it:
+Each :class:`Subdomain` is a region of its own lattice (a :class:`Region`, a rectangle of
+nodes: spacing h, origin of node (0, 0), shape; or an :class:`Annulus`) with a fast local
+solver of -Laplace(psi) = omega on it:
 
 - :class:`FreeSpacePatch`, the unbounded FFT solve (the outermost domain; it takes no
   boundary data);
 - :class:`DirichletPatch`, a sine-transform solve (five-point or Mehrstellen) with psi
   given on the patch's boundary nodes;
+- :class:`AnnulusPatch`, a polar Dirichlet solve on an :class:`Annulus` (the polar
+  lattice of a :class:`~taichi_mr.lattice.mapping.Polar` map), psi given on its circles;
 - :class:`SplitPatch`, psi = Phi + phi for a nested level: Phi the free-space potential of
   the level's own source chi omega, where omega is the patch's vorticity extended by a
   halo (the level's own values where it has them, the parent's interpolated beyond) and
@@ -42,12 +44,14 @@ from dataclasses import dataclass
 from typing import Callable, NamedTuple, Sequence
 
 import numpy as np
+import scipy.fft as sfft
 import scipy.sparse as sparse
 from scipy.spatial import cKDTree
 from scipy.special import erfc
 
 from ..errors import NumericalError, SceneError
-from .dirichlet import DirichletSolver, first_derivative
+from ..lattice.mapping import Polar
+from .dirichlet import AnnulusSolver, DirichletSolver, first_derivative
 from .freespace import FreeSpaceSolver
 
 INTERPOLATION_ORDER = 6      # Lagrange points per axis for data passed between lattices
@@ -99,6 +103,11 @@ class Region:
         px, py = points[:, 0], points[:, 1]
         return np.minimum.reduce([px - x0, x1 - px, py - y0, y1 - py])
 
+    def weights(self, points: np.ndarray):
+        """Sparse Lagrange weights (per axis) of the (n, 2) ``points`` from the nodes."""
+        return (lagrange_matrix(self.origin[0], self.h, self.shape[0], points[:, 0]),
+                lagrange_matrix(self.origin[1], self.h, self.shape[1], points[:, 1]))
+
     def grown(self, nodes: int) -> Region:
         """The rectangle with ``nodes`` more nodes on every side."""
         return Region(self.h, (self.origin[0] - nodes * self.h, self.origin[1] - nodes * self.h),
@@ -107,6 +116,63 @@ class Region:
     def describe(self) -> str:
         (x0, y0), (x1, y1) = self.origin, self.upper
         return f"h = {self.h:.4g}, [{x0:.4g}, {x1:.4g}] x [{y0:.4g}, {y1:.4g}]"
+
+
+@dataclass(frozen=True)
+class Annulus:
+    """The polar lattice of a :class:`~taichi_mr.lattice.mapping.Polar` map: nodes at
+    r_i = inner + dr i (i < shape[0], the last on the outer radius), theta_j = 2 pi j /
+    shape[1]; ``h`` is the radial spacing dr."""
+
+    mapping: Polar
+    shape: tuple
+
+    @property
+    def h(self) -> float:
+        (inner, outer), _ = self.mapping.reference_box
+        return (outer - inner) / (self.shape[0] - 1)
+
+    @property
+    def radii(self) -> np.ndarray:
+        return self.mapping.reference_box[0, 0] + self.h * np.arange(self.shape[0])
+
+    @property
+    def angles(self) -> np.ndarray:
+        return 2 * np.pi * np.arange(self.shape[1]) / self.shape[1]
+
+    def ring(self) -> np.ndarray:
+        """Boolean (nr, ntheta) mask of the nodes on the two circles."""
+        mask = np.zeros(self.shape, dtype=bool)
+        mask[[0, -1], :] = True
+        return mask
+
+    def nodes(self, mask: np.ndarray) -> np.ndarray:
+        i, j = np.nonzero(mask)
+        return self.mapping.forward(np.stack([self.radii[i], self.angles[j]], axis=1))
+
+    def depth(self, points: np.ndarray) -> np.ndarray:
+        """Radial distance of each point inside the annulus to its circles (negative
+        outside)."""
+        r = self.mapping.inverse(points)[:, 0]
+        (inner, outer), _ = self.mapping.reference_box
+        return np.minimum(r - inner, outer - r)
+
+    def weights(self, points: np.ndarray):
+        """Sparse Lagrange weights in r and, periodic, in theta of the (n, 2) ``points``."""
+        reference = self.mapping.inverse(points)
+        nr, ntheta = self.shape
+        k = INTERPOLATION_ORDER
+        step = 2 * np.pi / ntheta
+        wr = lagrange_matrix(self.radii[0], self.h, nr, reference[:, 0])
+        around = lagrange_matrix(-k * step, step, ntheta + 2 * k, reference[:, 1]).tocoo()
+        wt = sparse.csr_matrix((around.data, (around.row, (around.col - k) % ntheta)),
+                               shape=(len(points), ntheta))
+        return wr, wt
+
+    def describe(self) -> str:
+        (inner, outer), _ = self.mapping.reference_box
+        return (f"annulus {inner:.4g} <= r <= {outer:.4g} about ({self.mapping.center[0]:.4g}, "
+                f"{self.mapping.center[1]:.4g}), dr = {self.h:.4g}")
 
 
 def lagrange_matrix(x0: float, h: float, n: int, targets: np.ndarray,
@@ -148,10 +214,9 @@ def interpolate_grid(region: Region, values: np.ndarray, x: np.ndarray,
     return np.asarray(wx @ (wy @ values.T).T)
 
 
-def interpolate_points(region: Region, values: np.ndarray, points: np.ndarray) -> np.ndarray:
+def interpolate_points(region, values: np.ndarray, points: np.ndarray) -> np.ndarray:
     """``values`` on the nodes of ``region`` interpolated to the (n, 2) ``points``."""
-    wx = lagrange_matrix(region.origin[0], region.h, region.shape[0], points[:, 0])
-    wy = lagrange_matrix(region.origin[1], region.h, region.shape[1], points[:, 1])
+    wx, wy = region.weights(points)
     return np.asarray(wy.multiply(wx @ values).sum(axis=1)).ravel()
 
 
@@ -248,6 +313,36 @@ class SplitPatch:
         return self._phi0_velocity[0] + du, self._phi0_velocity[1] + dv
 
 
+class AnnulusPatch:
+    """A polar Dirichlet solve of the vorticity on an :class:`Annulus` (spectral in theta,
+    second order in r), psi given on its two circles."""
+
+    needs_boundary = True
+
+    def __init__(self, region: Annulus, omega: np.ndarray):
+        self.region = region
+        self.omega = omega
+        (inner, _), _ = region.mapping.reference_box
+        self._solver = AnnulusSolver(inner, region.h, *region.shape)
+
+    def solve(self, boundary: np.ndarray) -> np.ndarray:
+        """psi on the annulus' nodes for Dirichlet data on the circles of ``boundary``."""
+        return self._solver.solve(self.omega, boundary)
+
+    def velocity(self, psi: np.ndarray):
+        """Cartesian (u, v) on the annulus' nodes: u_r = dpsi/dtheta / r (spectral),
+        u_theta = -dpsi/dr (eighth-order differences)."""
+        ntheta = self.region.shape[1]
+        m = np.arange(ntheta // 2 + 1)
+        if ntheta % 2 == 0:
+            m[-1] = 0                  # no Nyquist derivative
+        u_r = sfft.irfft(1j * m * sfft.rfft(psi, axis=1), n=ntheta, axis=1)
+        u_r /= self.region.radii[:, None]
+        u_theta = -first_derivative(psi, self.region.h, axis=0, accuracy=DERIVATIVE_ACCURACY)
+        c, s = np.cos(self.region.angles), np.sin(self.region.angles)
+        return u_r * c - u_theta * s, u_r * s + u_theta * c
+
+
 @dataclass
 class Subdomain:
     """A region of a lattice with its local solver; ``name`` appears in messages."""
@@ -338,22 +433,21 @@ def _couple(subdomains: Sequence[Subdomain], boundary, min_overlap: float) -> li
             raise SceneError(f"{len(outer)} boundary nodes of {_label(subdomains, i)} "
                              f"({sub.region.describe()}) lie in no other subdomain and no outer "
                              "boundary data were given: the subdomains do not cover the domain.")
-        if len(subdomains) > 1 and len(outer) == len(points):
-            raise SceneError(f"{_label(subdomains, i)} ({sub.region.describe()}) overlaps no "
-                             "other subdomain.")
         outer_values = (np.asarray(boundary(points[outer, 0], points[outer, 1]), dtype=float)
                         if len(outer) else np.zeros(0))
         donors = []
         for j in np.unique(best[best >= 0]):
             nodes = np.nonzero(best == j)[0]
             region = subdomains[j].region
-            donors.append(_Donor(int(j), nodes,
-                                 lagrange_matrix(region.origin[0], region.h, region.shape[0],
-                                                 points[nodes, 0]),
-                                 lagrange_matrix(region.origin[1], region.h, region.shape[1],
-                                                 points[nodes, 1])))
+            donors.append(_Donor(int(j), nodes, *region.weights(points[nodes])))
         receivers.append(_Receiver(mask, donors, outer, outer_values,
                                    points[best >= 0]))
+    donors = {d.index for r in receivers if r is not None for d in r.donors}
+    for i, receiver in enumerate(receivers):
+        if len(subdomains) > 1 and receiver is not None and not receiver.donors \
+                and i not in donors:
+            raise SceneError(f"{_label(subdomains, i)} ({subdomains[i].region.describe()}) "
+                             "overlaps no other subdomain.")
     _check_overlaps(subdomains, receivers, min_overlap)
     return receivers
 

@@ -9,17 +9,24 @@ Nested: three levels (h, h/2, h/4), level 0 unbounded, with a broad vortex cross
 patch edges and a narrow one (core 2 h, under-resolved on level 0) inside the finest
 patch; the finest velocity must agree with one uniform free-space solve at h/4 of the
 composite vorticity to 1e-6 relative in the max norm.
+
+Polar: an annulus of a polar map about a Lamb-Oseen vortex (inner radius half the core)
+inside a Cartesian background; the annulus' velocity converges to the exact one at the
+second order of its radial differences.
 """
 
 import numpy as np
 import pytest
+from scipy.special import exp1
 
 from taichi_mr.errors import NumericalError, SceneError
 from taichi_mr.velocity.dirichlet import DirichletSolver
 from taichi_mr.velocity.freespace import FreeSpaceSolver
-from taichi_mr.velocity.schwarz import (DirichletPatch, Level, Region, composite_vorticity,
-                                        geometric_rate, schwarz_solve, side_by_side,
-                                        side_by_side_rate, solve_nested)
+from taichi_mr.lattice.mapping import Polar
+from taichi_mr.velocity.schwarz import (Annulus, AnnulusPatch, DirichletPatch, Level, Region,
+                                        Subdomain, composite_vorticity, geometric_rate,
+                                        schwarz_solve, side_by_side, side_by_side_rate,
+                                        solve_nested)
 
 N = 33                                   # nodes across the unit height: h = 1/32
 
@@ -210,3 +217,48 @@ def test_nested_bad_input_is_refused():
         solve_nested(levels, min_overlap=1.0)
     with pytest.raises(SceneError, match="2D array"):
         solve_nested([(H0, (0.0, 0.0), np.zeros(5))])
+
+
+# --- a polar annulus in a Cartesian background ----------------------------------------
+
+CENTRE, CORE = np.array([0.1, -0.05]), 0.3       # Lamb-Oseen, circulation 1
+
+
+def _lamb_oseen_psi(x, y):
+    q = ((x - CENTRE[0]) ** 2 + (y - CENTRE[1]) ** 2) / CORE**2
+    return -(np.log(q) + exp1(q)) / (4 * np.pi)
+
+
+def _lamb_oseen_omega(x, y):
+    return np.exp(-((x - CENTRE[0]) ** 2 + (y - CENTRE[1]) ** 2) / CORE**2) / (np.pi * CORE**2)
+
+
+def _annulus_error(n: int):
+    """(max |u - u_exact| / max |u_exact| on the annulus of n radial intervals, result)."""
+    box = Region(1 / 32, (-2.0, -2.0), (129, 129))
+    X, Y = np.meshgrid(box.x, box.y, indexing="ij")
+    disc = Annulus(Polar(CENTRE, 0.5 * CORE, 3 * CORE), (n + 1, 4 * n))
+    points = disc.nodes(np.ones(disc.shape, dtype=bool))
+    omega = _lamb_oseen_omega(points[:, 0], points[:, 1]).reshape(disc.shape)
+    subdomains = [Subdomain(box, DirichletPatch(box, _lamb_oseen_omega(X, Y)), "background"),
+                  Subdomain(disc, AnnulusPatch(disc, omega), "disc")]
+    result = schwarz_solve(subdomains, _lamb_oseen_psi, tol=1e-10)
+    u, v = subdomains[1].local.velocity(result.streamfunctions[1])
+    d = points - CENTRE
+    r2 = (d**2).sum(axis=1)
+    speed = (1 - np.exp(-r2 / CORE**2)) / (2 * np.pi * r2)
+    exact = np.stack([-d[:, 1] * speed, d[:, 0] * speed], axis=1)
+    error = max(np.abs(u.ravel() - exact[:, 0]).max(), np.abs(v.ravel() - exact[:, 1]).max())
+    return error / np.abs(exact).max(), result
+
+
+def test_polar_annulus_in_a_cartesian_background_converges_at_second_order():
+    sizes = [16, 32, 64]
+    errors, results = zip(*(_annulus_error(n) for n in sizes))
+    rate = -np.polyfit(np.log(sizes), np.log(errors), 1)[0]
+    print(f"annulus velocity errors {', '.join(f'{e:.2e}' for e in errors)}: "
+          f"rate = {rate:.2f} (expected 2)")
+    assert 1.9 < rate < 2.1 and errors[-1] < 3e-4
+    # the disc takes data from the background only: one sweep, then a confirming one
+    assert all(r.converged and r.schwarz_iterations == 2 for r in results)
+
