@@ -183,6 +183,11 @@ class Simulation:
         if name == "direct":
             raise SceneError("velocity.solver 'direct' is a reference for velocity_at(); "
                              "choose 'freespace' to run a simulation.")
+        if name not in ("freespace", "periodic"):
+            raise SceneError(f"velocity.solver {name!r} is not a solver of a uniform level "
+                             "(it serves multiresolution.mode 'amr' for 'schwarz', 'mapped' "
+                             "and 'agm' for 'fmm'); choose 'auto', 'freespace' or "
+                             "'periodic'.")
         if name == "periodic":
             return PeriodicSolver(self.h, workers)
         return FreeSpaceSolver(self.h, workers, cache_size=8)

@@ -9,7 +9,7 @@ import tomli_w
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from taichi_mr import SceneError, load_scene
+from taichi_mr import SceneError, Simulation, load_scene
 from taichi_mr.scenes import docs
 from taichi_mr.scenes.loader import LIBRARY, builtin_names, list_scenes, parse_override
 from taichi_mr.scenes.schema import SCENE_KEYS, Scene
@@ -250,3 +250,10 @@ def test_docs_scenes_md_is_generated_from_the_schema():
         "regenerate it: python -m taichi_mr.scenes.docs > docs/scenes.md"
     for key in SCENE_KEYS:
         assert f"`{key.path}`" in committed
+
+
+def test_a_uniform_level_refuses_the_solvers_of_other_modes():
+    for name in ("schwarz", "fmm"):
+        with pytest.raises(SceneError, match=f"velocity.solver '{name}' is not a solver of a "
+                                             "uniform level"):
+            Simulation(load_scene("perlman", {"velocity.solver": name}))
