@@ -66,12 +66,15 @@ CASES = [
          {"discretization.h": 0.005}),
     Case("uniform-mp6-h0.01-quartic", "uniform", "elliptical-vortex-quartic", _uniform(0.01),
          reference=True),
-    # the finest spacing at the smaller steps of the CFL scan (section "Why"): run only
-    # when named, about 15 and 30 minutes on 2 idle cores
+    # the finest spacing at the smaller steps of the CFL scan (docs, "The time step
+    # sets ..."): run only when named, 15-35 minutes each on 2 shared cores
     Case("uniform-mp6-cfl0.05-h0.005", "uniform", "elliptical-vortex",
          _uniform(0.005, **{"time.lagrangian_cfl": 0.05}), in_default_set=False),
     Case("uniform-mp6-cfl0.025-h0.005", "uniform", "elliptical-vortex",
          _uniform(0.005, **{"time.lagrangian_cfl": 0.025}), in_default_set=False),
+    # nu_eff ~ CFL^3: the largest step of the scan's fit with Re_eff(8) near 1.5e7
+    Case("uniform-mp6-cfl0.035-h0.005", "uniform", "elliptical-vortex",
+         _uniform(0.005, **{"time.lagrangian_cfl": 0.035}), in_default_set=False),
     # AMR (docs/amr.md): the built-in scene elliptical-vortex-amr, levels h = 0.04, 0.02,
     # 0.01 refined by wavelet detail (tolerance 1e-3), to t = 1.5; compared with the
     # uniform reference (report.py). About 3 minutes.

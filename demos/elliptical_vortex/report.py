@@ -322,18 +322,23 @@ def figures(runs: list, fluidsim: dict | None, out: Path) -> None:
     fig.savefig(out / "lambda.png", dpi=110)
     plt.close(fig)
 
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.4))
+    fig, (a1, a0, a2) = plt.subplots(1, 3, figsize=(13, 3.6))
     for run in runs:
         d = run["diagnostics"]
         label = run["record"]["case"]
-        a1.plot(d["time"], 100 * (d["max_vorticity"] / d["max_vorticity"][0] - 1), lw=0.9, label=label)
+        for a in (a1, a0):
+            a.plot(d["time"], 100 * (d["max_vorticity"] / d["max_vorticity"][0] - 1), lw=0.9,
+                   label=label)
         a2.plot(d["time"], 100 * (d["enstrophy"] / d["enstrophy"][0] - 1), lw=0.9, label=label)
-    for a, title, limit in ((a1, "max ω change (%)", 0.25), (a2, "enstrophy change (%)", -2.0)):
+    for a, title, limit in ((a1, "max ω change (%)", 0.25),
+                            (a0, "max ω change (%), within ±0.4%", 0.25),
+                            (a2, "enstrophy change (%)", -2.0)):
         a.axhline(limit, color="k", ls="--", lw=0.7)
         if limit > 0:
             a.axhline(-limit, color="k", ls="--", lw=0.7)
         a.set_xlabel("t")
         a.set_title(title, fontsize=9)
+    a0.set_ylim(-0.4, 0.4)
     a1.legend(fontsize=6)
     fig.tight_layout()
     fig.savefig(out / "conservation.png", dpi=110)

@@ -53,6 +53,10 @@ def test_benchmark_axisymmetrises_and_conserves(coarse_runs):
     assert 0 < coarse["error_l2_1.5"] < 1
     tables = report.markdown_tables(metrics)
     assert "### uniform" in tables and "test-h0.08" in tables
+    # the runner records the load during each leg; the report reads spacing and levels
+    assert all("load_samples" in leg for leg in coarse_runs[1]["record"]["legs"])
+    assert fine["load_max"] >= fine["load_mean"] >= 0
+    assert fine["levels"] == 1 and fine["h"] == 0.04 and fine["kernel"] == "mp6"
 
 
 def test_runner_skips_a_finished_run(coarse_runs, capsys):
