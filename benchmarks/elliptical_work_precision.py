@@ -10,39 +10,28 @@ against particles and against wall time, one curve per method.
 
     python benchmarks/elliptical_work_precision.py --csv out.csv --png out.png
 
-runs the default ladder (uniform h = 0.04, 0.03, 0.02; AGM h = 0.04, 0.03; AMR
-h = 0.04 on 2 levels) in about 10 minutes on 2 cores, a third of it the reference.
+runs the default ladder (uniform h = 0.04, 0.03, 0.02; AGM h = 0.04, 0.03, 0.025 with
+the settings of the scene elliptical-vortex-agm; AMR h = 0.04 on 2 levels), the table
+of docs/agm.md, in about 20 minutes on 2 busy cores (the AGM runs take most of it).
 """
 
 import argparse
 import ast
 import csv
-import time
-
 from pathlib import Path
 
 import numpy as np
 
-import taichi_mr as tm
+from amr_elliptical import run        # the same warm-up and timed run
 from taichi_mr.io.figures import save_vorticity_png
 
 COMMON = {"discretization.remesh_kernel": "mp6"}
 AGM = {"multiresolution.mode": "agm", "multiresolution.map.half_widths": [2.4, 2.4],
-       "velocity.solver": "auto", "velocity.accuracy": 1e-6}
+       "multiresolution.agm.smoothing": 2, "velocity.solver": "auto",
+       "velocity.accuracy": 1e-6}
 AMR = {"multiresolution.mode": "amr", "multiresolution.levels": 2,
        "multiresolution.refine_tolerance": 5e-3, "multiresolution.coarsen_tolerance": 1.25e-3,
        "multiresolution.buffer": 2, "discretization.block": 8}
-
-
-def run(overrides: dict, end: float):
-    """(simulation, stepping wall seconds) of the elliptical vortex run to ``end``."""
-    warm = tm.Simulation(tm.load_scene("elliptical-vortex", {**overrides, "time.end": 0.01}))
-    warm.run()
-    warm.close()
-    sim = tm.Simulation(tm.load_scene("elliptical-vortex", {**overrides, "time.end": end}))
-    started = time.perf_counter()
-    sim.run()
-    return sim, time.perf_counter() - started
 
 
 def ladder(args) -> list:
@@ -93,9 +82,9 @@ def main() -> None:
     floats = lambda text: [float(v) for v in text.split(",") if v]  # noqa: E731
     setting = lambda text: (text.split("=")[0], ast.literal_eval(text.split("=")[1]))  # noqa: E731
     parser.add_argument("--uniform", type=floats, default=floats("0.04,0.03,0.02"))
-    parser.add_argument("--agm", type=floats, default=floats("0.04,0.03"))
+    parser.add_argument("--agm", type=floats, default=floats("0.04,0.03,0.025"))
     parser.add_argument("--amr", type=floats, default=floats("0.04"))
-    parser.add_argument("--alpha", type=floats, default=floats("1"),
+    parser.add_argument("--alpha", type=floats, default=floats("3"),
                         help="AGM monitor scales (one AGM run per h and alpha)")
     parser.add_argument("--agm-set", action="append", default=[], type=setting,
                         metavar="KEY=VALUE", help="a scene override of the AGM runs")

@@ -120,24 +120,6 @@ def test_a_map_that_follows_the_flow_is_reinitialised_by_the_guard():
         assert abs(after["circulation"] + after["released_circulation"] - before) < 1e-12
 
 
-def test_checkpoint_round_trip_restores_the_map_and_the_run_continues(tmp_path):
-    sim = Simulation(load_scene(SCENE, AGM))
-    for _ in range(3):
-        sim.step()
-    path = sim.save_checkpoint(tmp_path / "checkpoint.h5")
-    restored = Simulation.from_checkpoint(path)
-    assert isinstance(restored, AdaptiveSimulation)
-    assert np.array_equal(restored.solver.map.coefficients, sim.solver.map.coefficients)
-    assert np.array_equal(restored.solver.omega, sim.solver.omega)
-    a, b = sim.diagnostics(), restored.diagnostics()
-    assert {k: v for k, v in a.items() if k != "energy"} == \
-        {k: v for k, v in b.items() if k != "energy"}
-    assert sim.step() == restored.step()
-    assert np.allclose(restored.solver.omega, sim.solver.omega, rtol=0, atol=1e-12)
-    sim.close()
-    restored.close()
-
-
 def test_the_time_step_respects_the_relaxation_rate():
     with Simulation(load_scene(SCENE, {**AGM, "multiresolution.agm.relaxation_time": 1e-3})) as sim:
         assert sim.stable_dt() == pytest.approx(0.25 * 1e-3)

@@ -10,6 +10,7 @@ import pytest
 
 from taichi_mr import SceneError, Simulation, load_scene
 from taichi_mr.cli import main
+from taichi_mr.adaptive_simulation import AdaptiveSimulation
 from taichi_mr.mapped_simulation import MappedSimulation
 from taichi_mr.scenes.initial import total_vorticity
 
@@ -17,6 +18,9 @@ log = logging.getLogger(__name__)
 
 SCENE = "lamb-oseen-mapped"
 SMALL = {"discretization.h": 3 / 32, "time.end": 1.0}       # 32 x 32 particles
+AGM = {"multiresolution.mode": "agm", "discretization.h": 3 / 32, "velocity.solver": "direct",
+       "multiresolution.agm.cells": 8, "multiresolution.agm.alpha": 2.0,
+       "multiresolution.agm.smoothing": 1}
 POLAR = {"multiresolution.map.kind": "polar", "discretization.h": 2 * math.pi / 32,
          "multiresolution.map.inner_radius": 0.2,
          "multiresolution.map.outer_radius": 0.2 + 8 * 2 * math.pi / 32}
@@ -60,13 +64,19 @@ def test_lagrangian_step_is_the_cfl_over_the_peak_vorticity_and_fmm_agrees_with_
     assert np.abs(runs["fmm"] - runs["direct"]).max() < 1e-9 * np.abs(runs["direct"]).max()
 
 
-def test_checkpoint_round_trip_restores_the_state_and_the_run_continues(tmp_path):
-    sim = Simulation(load_scene(SCENE, SMALL))
+@pytest.mark.parametrize("overrides, kind", [(SMALL, MappedSimulation), (AGM, AdaptiveSimulation)])
+def test_checkpoint_round_trip_restores_the_state_and_the_run_continues(tmp_path, overrides,
+                                                                        kind):
+    """Mapped and adaptive (AGM) levels: the state, the counters and, for the AGM, the
+    map's node values come back; the next step is the same."""
+    sim = Simulation(load_scene(SCENE, overrides))
     for _ in range(3):
         sim.step()
     path = sim.save_checkpoint(tmp_path / "checkpoint.h5")
     restored = Simulation.from_checkpoint(path)
-    assert isinstance(restored, MappedSimulation)
+    assert type(restored) is kind
+    if kind is AdaptiveSimulation:
+        assert np.array_equal(restored.solver.map.coefficients, sim.solver.map.coefficients)
     for attribute in ("time", "step_count", "last_dt", "wall_time", "particle_steps",
                       "peak_particles", "_initial"):
         assert getattr(restored, attribute) == getattr(sim, attribute), attribute
