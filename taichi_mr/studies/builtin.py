@@ -39,10 +39,19 @@ STUDIES.register(Study(
 
 _ELLIPSE = {"time": {"end": 1.5}, "discretization": {"h": 0.05},
             "initial": {"vortex": [{"kind": "elliptical"}]}}
+# Two nested levels on blocks of 8 (the AMR issue's best setting, docs/amr.md): the
+# ladder sweeps level 0, so its finest level runs at half the spacing given.
+_AMR = {"multiresolution.mode": "amr", "multiresolution.levels": 2,
+        "multiresolution.refine_tolerance": 5e-3, "multiresolution.coarsen_tolerance": 1.25e-3,
+        "multiresolution.buffer": 2, "discretization.block": 8}
 STUDIES.register(Study(
     "elliptical-vortex",
     "Inviscid elliptical vortex (Koumoutsakos 1997) at t = 1.5: self-convergence against "
-    "the finest run, and the error of the aspect-ratio history.",
-    _ELLIPSE, [Method("uniform-mp4", {}, 2.0)],
+    "the finest run of each method (uniform; AMR on 2 levels, h = level 0), and the error "
+    "of the aspect-ratio history.",
+    _ELLIPSE,
+    [Method("uniform-mp4", {}, 2.0),
+     Method("amr-2-levels-mp4", _AMR, 2.0, spacings=[0.16, 0.08, 0.04, 0.02, 0.01],
+            quick_spacings=[0.2, 0.1, 0.05, 0.025])],
     spacings=[0.08, 0.04, 0.02, 0.01, 0.005], quick_spacings=[0.1, 0.05, 0.025, 0.0125],
     reference="finest", quick_end_time=0.5, history="aspect_ratio"))

@@ -23,11 +23,22 @@ from .errors import exact_vorticity_errors, fitted_order
 
 @dataclass
 class Method:
-    """One curve of a study: a name, scene overrides and the order it should show."""
+    """One curve of a study: a name, scene overrides and the order it should show.
+
+    ``spacings`` / ``quick_spacings`` replace the study's ladder for this method (an AMR
+    method sweeps its level-0 spacing, whose finest level is finer)."""
 
     name: str
     overrides: dict
     expected_order: float
+    spacings: list | None = None
+    quick_spacings: list | None = None
+
+    def ladder(self, study: "Study", quick: bool) -> list:
+        """The spacings this method runs at."""
+        if quick:
+            return self.quick_spacings or study.quick_spacings
+        return self.spacings or study.spacings
 
 
 @dataclass
@@ -54,11 +65,15 @@ def _scene(study: Study, method: Method, h: float, end: float | None) -> Scene:
 
 
 def _self_errors(sim: Simulation, reference: Simulation) -> dict:
+    """Errors of the run's lattice field against the reference's at the same points;
+    the L2 norm weighs each node by the lattice's cell (the finest level's for AMR)."""
     x, y, omega = sim.lattice_vorticity()
     points = np.stack([x.ravel(), y.ravel()], axis=1)
     exact = reference.vorticity_at(points).reshape(omega.shape)
     diff = omega - exact
-    return {"l2": float(np.sqrt((diff**2).sum()) * sim.h), "max": float(np.abs(diff).max()),
+    spacing = float(x[1, 0] - x[0, 0]) if omega.shape[0] > 1 else sim.h
+    return {"l2": float(np.sqrt((diff**2).sum()) * spacing),
+            "max": float(np.abs(diff).max()),
             "relative_max": float(np.abs(diff).max() / np.abs(exact).max())}
 
 
@@ -87,10 +102,10 @@ def _run(scene: Scene, history: str | None):
 
 def run_study(study: Study, quick: bool = False, progress=print) -> list:
     """Run every method at every spacing; returns one result row (dict) per run."""
-    spacings = study.quick_spacings if quick else study.spacings
     end = study.quick_end_time if quick else study.end_time
     rows = []
     for method in study.methods:
+        spacings = method.ladder(study, quick)
         reference = reference_series = None
         if study.reference == "finest":
             finest = min(spacings)
