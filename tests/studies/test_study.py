@@ -5,7 +5,7 @@ import math
 
 from taichi_mr.cli import main
 from taichi_mr.studies.builtin import STUDIES
-from taichi_mr.studies.study import fitted_orders, run_study
+from taichi_mr.studies.study import Method, Study, fitted_orders, run_study
 
 COLUMNS = {"study", "method", "h", "reference", "error_l2", "error_max", "wall_time",
            "steps", "peak_particles", "mean_particles", "particle_steps_per_second"}
@@ -37,3 +37,17 @@ def test_study_errors_reproduce_exactly():
     second = run_study(study, quick=True, progress=None)[:2]
     for a, b in zip(first, second):
         assert a["error_l2"] == b["error_l2"]      # the CPU scatters use no atomics
+
+
+def test_a_method_with_its_own_ladder_runs_at_its_spacings():
+    """The elliptical study's AMR curve sweeps level-0 spacings of its own."""
+    perlman = STUDIES["perlman"]
+    study = Study("ladders", "two ladders", perlman.scene,
+                  [Method("study-ladder", {}, 2.0),
+                   Method("own-ladder", {}, 2.0, quick_spacings=[0.2, 0.1])],
+                  spacings=[0.1], quick_spacings=[0.1, 0.05])
+    rows = run_study(study, quick=True, progress=None)
+    assert [(r["method"], r["h"]) for r in rows] == [
+        ("study-ladder", 0.1), ("study-ladder", 0.05), ("own-ladder", 0.2), ("own-ladder", 0.1)]
+    amr = next(m for m in STUDIES["elliptical-vortex"].methods if m.name.startswith("amr"))
+    assert amr.overrides["multiresolution.mode"] == "amr" and amr.ladder(study, False)[0] == 0.16
