@@ -77,10 +77,10 @@ CASES = [
          _uniform(0.005, **{"time.lagrangian_cfl": 0.035}), in_default_set=False),
     # AMR (docs/amr.md): the built-in scene elliptical-vortex-amr, levels h = 0.04, 0.02,
     # 0.01 refined by wavelet detail (tolerance 1e-3), to t = 1.5; compared with the
-    # uniform reference (report.py). About 3 minutes.
+    # uniform reference (report.py). About 6 minutes at load 6.
     Case("amr-mp6-l3-h0.01", "amr", "elliptical-vortex-amr", {}, end=SPLIT_TIME),
     # two levels (h = 0.02, 0.01), blocks of 8, tolerance 5e-3 (docs/amr.md's cheaper
-    # hierarchy), to t = 8: run only when named, about 10 minutes
+    # hierarchy), to t = 8: run only when named, about 13 minutes at load 5
     Case("amr-mp6-l2-b8-h0.01", "amr", "elliptical-vortex-amr",
          {"discretization.h": 0.02, "multiresolution.levels": 2, "discretization.block": 8,
           "multiresolution.refine_tolerance": 5e-3, "multiresolution.coarsen_tolerance": 1.25e-3},

@@ -299,11 +299,12 @@ def figures(runs: list, fluidsim: dict | None, out: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    colours = {id(run): plt.cm.tab20(k % 20) for k, run in enumerate(runs)}   # > 10 runs
     fig, ax = plt.subplots(figsize=(7, 4.2))
     for run in runs:
         d = run["diagnostics"]
         ax.plot(d["time"], d["aspect_ratio"], lw=1.2 if run["record"]["reference"] else 0.8,
-                label=run["record"]["case"])
+                label=run["record"]["case"], color=colours[id(run)])
     if fluidsim is not None:
         ax.plot(fluidsim["time"], fluidsim["aspect_ratio"], "k:", lw=1, label="fluidsim 512², 4π box")
     for t, lam, text in LANDMARKS:
@@ -328,8 +329,9 @@ def figures(runs: list, fluidsim: dict | None, out: Path) -> None:
         label = run["record"]["case"]
         for a in (a1, a0):
             a.plot(d["time"], 100 * (d["max_vorticity"] / d["max_vorticity"][0] - 1), lw=0.9,
-                   label=label)
-        a2.plot(d["time"], 100 * (d["enstrophy"] / d["enstrophy"][0] - 1), lw=0.9, label=label)
+                   label=label, color=colours[id(run)])
+        a2.plot(d["time"], 100 * (d["enstrophy"] / d["enstrophy"][0] - 1), lw=0.9, label=label,
+                color=colours[id(run)])
     for a, title, limit in ((a1, "max ω change (%)", 0.25),
                             (a0, "max ω change (%), within ±0.4%", 0.25),
                             (a2, "enstrophy change (%)", -2.0)):

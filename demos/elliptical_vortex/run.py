@@ -23,9 +23,11 @@ two command lines, their elapsed time (compilation and outputs included) and the
 load average before, during (every 15 s) and after each leg, and keeps the checkpoint at t = 1.5 as
 ``checkpoint-split.h5`` (the report's close-ups start from it).
 
-Expected run time on 2 shared CPU cores: the default set about 25 minutes, of which
-the finest run (h = 0.005, about 3-4 x 10^5 particles) about 10; the t = 24 run about
-10 minutes.
+Expected run time on 2 shared CPU cores: the default set about 35 minutes, of which
+the finest run (h = 0.005, CFL 0.1, about 3-4 x 10^5 particles) about 8 and the AMR
+run to t = 1.5 about 6; the t = 24 run about 10 minutes. The cases run only when
+named take longer: h = 0.005 at CFL 0.05 about 19 minutes, at CFL 0.025 about 37
+(measured at a load average of 6), the AMR run to t = 8 about 13.
 """
 
 from __future__ import annotations
