@@ -27,7 +27,7 @@ from taichi_mr.io.figures import save_vorticity_png
 
 COMMON = {"discretization.remesh_kernel": "mp6"}
 AGM = {"multiresolution.mode": "agm", "multiresolution.map.half_widths": [2.4, 2.4],
-       "multiresolution.agm.smoothing": 2, "velocity.solver": "auto",
+       "multiresolution.agm.smoothing": 4, "velocity.solver": "auto",
        "velocity.accuracy": 1e-6}
 AMR = {"multiresolution.mode": "amr", "multiresolution.levels": 2,
        "multiresolution.refine_tolerance": 5e-3, "multiresolution.coarsen_tolerance": 1.25e-3,
@@ -84,7 +84,7 @@ def main() -> None:
     parser.add_argument("--uniform", type=floats, default=floats("0.04,0.03,0.02"))
     parser.add_argument("--agm", type=floats, default=floats("0.04,0.03,0.025"))
     parser.add_argument("--amr", type=floats, default=floats("0.04"))
-    parser.add_argument("--alpha", type=floats, default=floats("3"),
+    parser.add_argument("--alpha", type=floats, default=floats("1"),
                         help="AGM monitor scales (one AGM run per h and alpha)")
     parser.add_argument("--agm-set", action="append", default=[], type=setting,
                         metavar="KEY=VALUE", help="a scene override of the AGM runs")

@@ -87,6 +87,11 @@ CASES = [
          in_default_set=False),
     Case("uniform-mp6-h0.01-t24", "uniform", "elliptical-vortex", _uniform(0.01), end=24.0,
          in_default_set=False),
+    # AGM (docs/agm.md): the built-in scene elliptical-vortex-agm (M'6, CFL 0.1, 16^2 map
+    # cells, alpha = 1) at h = 0.025 in [-2.4, 2.4]^2, to t = 1.5 (issue: inviscid to
+    # t = 1.5); compared with the uniform reference. About 4 minutes at load 5.
+    Case("agm-mp6-h0.025", "agm", "elliptical-vortex-agm", {"discretization.h": 0.025},
+         end=SPLIT_TIME),
 ]
 
 
