@@ -14,11 +14,12 @@ Command (from the repository root, after ``run.py``)::
 
 writes into ``docs/benchmarks/elliptical-vortex/`` (``--out``): ``results.csv`` (one
 row per run), ``results.md`` (one table per method), ``lambda.png``,
-``conservation.png``, ``initial.png``, ``vorticity.png`` and, when an AMR run is
-there, ``amr-closeup.png`` (its filament region at t = 1.5 with the level
-boundaries). A fluidsim cross-check CSV (``crosscheck_fluidsim.py``) in the output
-folder is drawn and compared too. AMR runs are compared with the uniform reference
-(their method has none of its own), from their checkpoint at t = 1.5. Expected run
+``conservation.png``, ``initial.png``, ``vorticity.png`` and, when an AMR or AGM run
+is there, ``amr-closeup.png`` / ``agm-closeup.png`` (its filament region at t = 1.5
+with the level boundaries / the mapped particle lattice). A fluidsim cross-check CSV (``crosscheck_fluidsim.py``) in the output
+folder is drawn and compared too. AMR and AGM runs are compared with the uniform reference
+(their method has none of its own), from their checkpoint at t = 1.5 (an AGM run at
+every other reference node). Expected run
 time: about 1 minute (most of it reading the h = 0.005 exports and compiling the
 AMR kernels).
 """
@@ -109,11 +110,11 @@ def load_run(folder: Path) -> dict:
     record = json.loads((folder / "benchmark.json").read_text())
     summary = json.loads((folder / "summary.json").read_text())
     scene = tomllib.loads((folder / "scene.toml").read_text())
-    levels = scene.get("multiresolution", {}).get("levels", 1) \
-        if scene.get("multiresolution", {}).get("mode") == "amr" else 1
+    mode = scene.get("multiresolution", {}).get("mode", "uniform")
+    levels = scene["multiresolution"].get("levels", 1) if mode == "amr" else 1
     return {"folder": folder, "record": record, "summary": summary, "scene": scene,
             "diagnostics": read_rows(folder / "diagnostics.csv"), "levels": levels,
-            "h": scene["discretization"]["h"] / 2 ** (levels - 1)}
+            "mode": mode, "h": scene["discretization"]["h"] / 2 ** (levels - 1)}
 
 
 def split_state(folder: Path):
@@ -143,6 +144,22 @@ def split_snapshot(run: dict):
                 np.array(omega).ravel())
     finally:
         sim.close()
+
+
+def error_at_reference_nodes(run: dict, reference, h_ref: float) -> dict:
+    """The errors of :func:`error_against` for a run on a mapped (curvilinear) lattice:
+    its field at t = 1.5 (``vorticity_at`` of its checkpoint) at every other node of
+    the reference snapshot."""
+    _, points, values = reference
+    keep = np.all(np.rint(points / h_ref).astype(np.int64) % 2 == 0, axis=1)
+    sim = split_state(run["folder"])
+    try:
+        got = sim.vorticity_at(points[keep])
+    finally:
+        sim.close()
+    want = values[keep]
+    return {"error_l2": float(np.linalg.norm(got - want) / np.linalg.norm(want)),
+            "error_max": float(np.abs(got - want).max() / np.abs(want).max())}
 
 
 def run_metrics(run: dict) -> dict:
@@ -210,7 +227,10 @@ def add_errors(runs: list, metrics: list) -> None:
             continue
         if id(ref) not in snapshots:
             snapshots[id(ref)] = split_snapshot(ref)
-        errors = error_against(split_snapshot(run), run["h"], snapshots[id(ref)], ref["h"])
+        if run["mode"] in ("mapped", "agm"):
+            errors = error_at_reference_nodes(run, snapshots[id(ref)], ref["h"])
+        else:
+            errors = error_against(split_snapshot(run), run["h"], snapshots[id(ref)], ref["h"])
         row["error_l2_1.5"], row["error_max_1.5"] = errors["error_l2"], errors["error_max"]
         row["reference"] = ref["record"]["case"]
 
@@ -382,9 +402,10 @@ def _draw_levels(ax, outlines) -> None:
             ax.plot([], [], color=f"C{l}", lw=1.0, label=f"level {l} boundary")
 
 
-def amr_closeup(run: dict, path: Path) -> None:
-    """The AMR run's composite vorticity at t = 1.5 with its level boundaries: the
-    whole vortex (the close-up's window marked) and the filament region (CLOSEUP)."""
+def closeup(run: dict, path: Path) -> None:
+    """An AMR or AGM run's vorticity at t = 1.5, the whole vortex (the close-up's window
+    marked) and the filament region (CLOSEUP), with the level boundaries (AMR) or every
+    fourth line of the mapped particle lattice (AGM) drawn over it."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -394,8 +415,12 @@ def amr_closeup(run: dict, path: Path) -> None:
     sim = split_state(run["folder"])
     try:
         x, y, omega = (np.array(a) for a in sim.lattice_vorticity())
-        outlines = sim.level_outlines()
-        spacings = [level.h for level in sim.hierarchy.levels]
+        mapped = hasattr(sim, "lattice_lines")
+        outlines = sim.lattice_lines() if mapped else sim.level_outlines()
+        described = (f"mapped lattice, reference h = {sim.h:g}, stretch "
+                     f"{sim.diagnostics().get('map_stretch', 1.0):.2f}" if mapped else
+                     "level spacings h = " + ", ".join(f"{level.h:g}"
+                                                       for level in sim.hierarchy.levels))
         t = sim.time
     finally:
         sim.close()
@@ -405,21 +430,25 @@ def amr_closeup(run: dict, path: Path) -> None:
     # the close-up's colours stretched to the filament's few units of vorticity
     norms = (TwoSlopeNorm(0.0, -2.0, 20.0), TwoSlopeNorm(0.0, -0.5, 5.0))
     for ax, window, norm in zip(axes, windows, norms):
-        image = ax.pcolormesh(x, y, omega, shading="nearest", cmap="RdBu_r", norm=norm,
-                              rasterized=True)
-        _draw_levels(ax, outlines)
+        image = ax.pcolormesh(x, y, omega, shading="gouraud" if mapped else "nearest",
+                              cmap="RdBu_r", norm=norm, rasterized=True)
+        if mapped:
+            for line_x, line_y in outlines:
+                ax.plot(line_x, line_y, color="0.35", lw=0.3)
+        else:
+            _draw_levels(ax, outlines)
         ax.set_xlim(window[0], window[1])
         ax.set_ylim(window[2], window[3])
         ax.set_aspect("equal")
         ax.tick_params(labelsize=7)
         fig.colorbar(image, ax=ax, shrink=0.8, extend="both")
     axes[0].add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="k", lw=0.8, ls="--"))
-    axes[0].legend(fontsize=7, loc="upper left")
-    h = ", ".join(f"{s:g}" for s in spacings)
-    axes[0].set_title(f"{run['record']['case']}: composite ω, t = {t:.2f}\n"
-                      f"level spacings h = {h}", fontsize=9)
-    axes[1].set_title("dashed box: the outer filament and the finest level's edge\n"
-                      "(colour scale -0.5 ... 5)", fontsize=9)
+    if not mapped:
+        axes[0].legend(fontsize=7, loc="upper left")
+    axes[0].set_title(f"{run['record']['case']}: ω, t = {t:.2f}\n{described}", fontsize=9)
+    axes[1].set_title("dashed box: the outer filament"
+                      + ("" if mapped else " and the finest level's edge")
+                      + "\n(colour scale -0.5 ... 5)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -445,9 +474,11 @@ def main(argv=None) -> None:
     text = markdown_tables(metrics) + "\n" + fluidsim_comparison(runs, fluidsim)
     (args.out / "results.md").write_text(text)
     figures(runs, fluidsim, args.out)
-    amr = [r for r in runs if r["levels"] > 1 and r["record"]["profile"] == "mmz"]
-    if amr:       # the finest hierarchy
-        amr_closeup(min(amr, key=lambda r: (r["h"], -r["levels"])), args.out / "amr-closeup.png")
+    for mode in ("amr", "agm"):       # the finest run of each
+        mine = [r for r in runs if r["mode"] == mode and r["record"]["profile"] == "mmz"]
+        if mine:
+            closeup(min(mine, key=lambda r: (r["h"], -r["levels"])),
+                    args.out / f"{mode}-closeup.png")
     print(text)
 
 

@@ -191,21 +191,30 @@ class AdaptiveMap:
 
         1D: x (n,) for a monotone map, from a table lookup. 2D: x (..., 2), from the
         nearest of F's values on a lattice of 8 samples per map cell (a k-d tree), so
-        Newton starts within a fraction of a map cell of the root.
+        Newton starts within a fraction of a map cell of the root. The box maps onto
+        itself, so a point outside it has no preimage: it is returned as it is (the map
+        continued by the identity beyond its walls).
         """
         x = np.asarray(x, dtype=float)
         if self.dim == 1:
             return self._inverse_1d(x, iterations)
+        points = x.reshape(-1, self.dim)
+        out = points.copy()
+        inside = np.all((points >= self.bounds[:, 0]) & (points <= self.bounds[:, 1]), axis=1)
+        if inside.any():
+            out[inside] = self._newton(points[inside], iterations)
+        return out.reshape(x.shape)
+
+    def _newton(self, points, iterations: int):
         axes = [np.linspace(lo, hi, 8 * c + 1) for (lo, hi), c in zip(self.bounds, self.cells)]
         table = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, self.dim)
-        points = x.reshape(-1, self.dim)
         xh = table[cKDTree(self.forward(table)).query(points)[1]]
         scale = float(np.max(self.bounds[:, 1] - self.bounds[:, 0]))
         for _ in range(iterations):
             step = np.linalg.solve(self.jacobian(xh), (self.forward(xh) - points)[..., None])
             xh = np.clip(xh - step[..., 0], self.bounds[:, 0], self.bounds[:, 1])
             if np.all(np.abs(step) <= 1e-14 * scale):
-                return xh.reshape(x.shape)
+                return xh
         raise SceneError(f"the adaptive map could not be inverted in {iterations} Newton "
                          "iterations (is it folded, or are the points outside its box?).")
 

@@ -34,6 +34,8 @@ def test_the_2d_inverse_undoes_the_map():
     rng = np.random.default_rng(3)
     xh = rng.uniform(-1, 1, (500, 2))
     assert np.abs(amap.inverse(amap.forward(xh)) - xh).max() < 1e-12
+    outside = np.array([[1.5, 0.0], [-0.2, -3.0]])        # no preimage: returned as given
+    assert np.array_equal(amap.inverse(outside), outside)
 
 
 def test_line_equidistribution_of_a_separable_monitor_matches_the_1d_step():
