@@ -1,4 +1,4 @@
-"""Run the elliptical vortex benchmark (Koumoutsakos 1997) into run folders.
+"""Run the elliptical vortex benchmark (Koumoutsakos 1997), uniform, AMR and AGM.
 
 Physics: an inviscid elliptical vortex with semi-axes 0.8 and 1.6 (aspect ratio 2)
 and peak vorticity 20, profile MMZ (omega = 20 (1 - f_q(r)), Melander, McWilliams &
@@ -24,8 +24,9 @@ load average before, during (every 15 s) and after each leg, and keeps the check
 ``checkpoint-split.h5`` (the report's close-ups start from it).
 
 Expected run time on 2 shared CPU cores: the default set about 35 minutes, of which
-the finest run (h = 0.005, CFL 0.1, about 3-4 x 10^5 particles) about 8 and the AMR
-run to t = 1.5 about 6; the t = 24 run about 10 minutes. The cases run only when
+the finest run (h = 0.005, CFL 0.1, about 3-4 x 10^5 particles) about 8, the AMR
+run to t = 1.5 about 6 and the AGM run to t = 1.5 (``agm-mp6-h0.025``) about 4; the
+t = 24 run about 10 minutes. The cases run only when
 named take longer: h = 0.005 at CFL 0.05 about 19 minutes, at CFL 0.025 about 37
 (measured at a load average of 6), the AMR run to t = 8 about 13.
 """
