@@ -87,14 +87,17 @@ class AdaptiveLevelSolver(MappedLevelSolver):
             raise SceneError(f"the adaptation parameters break the map guard at the start: "
                              f"{why}; {_GENTLER}.")
         super().__init__(as_mapping(self.map), h, viscosity, vorticity, **kwargs)
-        self.lattice_jacobian = self.map.jacobian(self.reference)
 
     # -- the map ------------------------------------------------------------------
     def set_map(self, amap: AdaptiveMap) -> None:
         """Put the lattice under ``amap`` (the vorticity values stay on their nodes)."""
         self.map = amap
         self._set_mapping(as_mapping(amap))
-        self.lattice_jacobian = amap.jacobian(self.reference)
+
+    def _set_mapping(self, mapping) -> None:
+        """The static level's placement, and DF at the nodes (the monitor uses it)."""
+        super()._set_mapping(mapping)
+        self.lattice_jacobian = mapping.jacobian(self.reference)
 
     def _monitor_values(self, gradient, laplacian, peak: float):
         scale = peak if peak > 0 else 1.0
