@@ -13,7 +13,8 @@ Command (from the repository root, after ``run.py``)::
     .venv/bin/python demos/elliptical_vortex/report.py [--root runs/elliptical-vortex]
 
 writes into ``docs/benchmarks/elliptical-vortex/`` (``--out``): ``results.csv`` (one
-row per run), ``results.md`` (one table per method), ``lambda.png``,
+row per run), ``results.md`` (one table per method), ``lambda.png`` (to t = 8;
+``lambda-long.png`` for runs past it),
 ``conservation.png``, ``initial.png``, ``vorticity.png`` and, when an AMR or AGM run
 is there, ``amr-closeup.png`` / ``agm-closeup.png`` (its filament region at t = 1.5
 with the level boundaries / the mapped particle lattice). A fluidsim cross-check CSV (``crosscheck_fluidsim.py``) in the output
@@ -336,12 +337,27 @@ def figures(runs: list, fluidsim: dict | None, out: Path) -> None:
                 xytext=(0, 3), fontsize=7, color="grey")
     ax.set_xlabel("t")
     ax.set_ylabel("effective aspect ratio λ")
+    ax.set_xlim(-0.2, 8.2)
     ax.set_ylim(0.95, 2.05)
     ax.legend(fontsize=7, loc="upper right")
     ax.set_title("Elliptical vortex: λ(t); × published landmarks (Koumoutsakos 1997)", fontsize=9)
     fig.tight_layout()
     fig.savefig(out / "lambda.png", dpi=110)
     plt.close(fig)
+
+    long = [run for run in runs if run["diagnostics"]["time"][-1] > 8.5]
+    if long:        # the runs past t = 8 (the t = 24 one), on their own axis
+        fig, ax = plt.subplots(figsize=(7, 3.2))
+        for run in long:
+            d = run["diagnostics"]
+            ax.plot(d["time"], d["aspect_ratio"], lw=0.9, label=run["record"]["case"])
+        ax.set_xlabel("t")
+        ax.set_ylabel("λ")
+        ax.legend(fontsize=7)
+        ax.set_title("Elliptical vortex: λ(t) of the long runs", fontsize=9)
+        fig.tight_layout()
+        fig.savefig(out / "lambda-long.png", dpi=110)
+        plt.close(fig)
 
     fig, (a1, a0, a2) = plt.subplots(1, 3, figsize=(13, 3.6))
     for run in runs:
