@@ -32,7 +32,7 @@ import time as wallclock
 import numpy as np
 
 from .diagnostics import dense_moments
-from .errors import NumericalError, SceneError
+from .errors import SceneError
 from .lattice import support
 from .multiresolution.hierarchy import Hierarchy
 from .operators.advection import velocity_bounds
@@ -456,13 +456,7 @@ class NestedSimulation(Simulation):
         levels = self.hierarchy.levels
         reference = max(support.level_peak(level) for level in levels)
         for level in levels:
-            released = support.release_quiet_blocks(level, threshold, reference)
-            if not math.isfinite(released["circulation"]):
-                raise NumericalError(
-                    f"the vorticity field holds NaN or Inf at step {self.step_count}, "
-                    f"t = {self.time:.6g}; the run was stopped.")
-            for key, value in released.items():
-                self.released[key] += value
+            self._book_released(support.release_quiet_blocks(level, threshold, reference))
 
     # -- evaluation -------------------------------------------------------------------
     def _finest_box(self):

@@ -479,8 +479,11 @@ class Simulation:
     def _release(self) -> None:
         if self.periodic:
             return
-        released = support.release_quiet_blocks(
-            self.level, self.scene.get("discretization.support_threshold"))
+        self._book_released(support.release_quiet_blocks(
+            self.level, self.scene.get("discretization.support_threshold")))
+
+    def _book_released(self, released: dict) -> None:
+        """Add what a release took to the run's ledger; NaN in it stops the run."""
         if not math.isfinite(released["circulation"]):
             raise NumericalError(
                 f"the vorticity field holds NaN or Inf at step {self.step_count}, "
