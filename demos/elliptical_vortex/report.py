@@ -31,6 +31,7 @@ import argparse
 import csv
 import json
 import math
+import re
 from pathlib import Path
 
 import meshio
@@ -206,7 +207,9 @@ def run_metrics(run: dict) -> dict:
         "min_over_max": float((d["min_vorticity"] / d["max_vorticity"]).min()),
         "re_eff_end": effective_reynolds_number(d["circulation"][-1],
                                                 d["effective_viscosity"][-1]),
-        "command": " && ".join(leg["command"] for leg in legs),
+        # the run folders' own location is the machine's: written as <root>
+        "command": re.sub(r"\S*/(" + re.escape(record["case"]) + r")\b", r"<root>/\1",
+                          " && ".join(leg["command"] for leg in legs)),
     }
     return out
 
