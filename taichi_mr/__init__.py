@@ -12,6 +12,7 @@ from .simulation import Simulation  # noqa: E402
 from .nested_simulation import NestedSimulation  # noqa: E402  (mode "amr")
 from .mapped_simulation import MappedSimulation  # noqa: E402  (mode "mapped")
 from .adaptive_simulation import AdaptiveSimulation  # noqa: E402  (mode "agm")
+from .burgers_simulation import BurgersSimulation  # noqa: E402  (flow.equation "burgers")
 
 
 def load_scene(name_or_path, overrides=None):
@@ -21,5 +22,5 @@ def load_scene(name_or_path, overrides=None):
 
 
 __all__ = ["Scene", "Simulation", "NestedSimulation", "MappedSimulation", "AdaptiveSimulation",
-           "load_scene",
+           "BurgersSimulation", "load_scene",
            "SceneError", "NumericalError", "CapacityError", "TaichiMRError", "__version__"]

@@ -39,9 +39,8 @@ from .lattice.level import Level
 from .lattice.mapping import Identity, MappedLattice, Polar, SinhClustering, StretchedCartesian
 from .multiresolution.mapped import MappedLevelSolver
 from .scenes.initial import total_vorticity
-from .simulation import Simulation, register_mode
+from .simulation import Simulation, SolverClock, register_mode
 from .stepping.timestep import lagrangian_dt
-from .timing import StageTimers
 
 FMM_CROSSOVER = 6000
 # Largest |omega| on the nodes of a bounded edge of the reference box, relative to the
@@ -87,7 +86,7 @@ class MappedLevel(Level):
 
 
 @register_mode("mapped")
-class MappedSimulation(Simulation):
+class MappedSimulation(SolverClock, Simulation):
     """A simulation of one mapped level (see the module docstring)."""
 
     def _build_level(self) -> MappedLevel:
@@ -125,11 +124,7 @@ class MappedSimulation(Simulation):
 
     def _assemble(self) -> None:
         self._check_edges()
-        self.last_dt = 0.0
-        self.wall_time = 0.0
-        self.timers = StageTimers()
-        self.particle_steps = 0
-        self.peak_particles = 0
+        self._start_counters()
         self._mirror()
         self._initial = self.solver.moments()
 
@@ -159,15 +154,6 @@ class MappedSimulation(Simulation):
     def diffusion(self):
         """The solver's anisotropic PSE (None when inviscid)."""
         return self.solver.diffusion
-
-    # -- the clock lives in the solver --------------------------------------------
-    @property
-    def time(self) -> float:
-        return self.solver.time
-
-    @property
-    def step_count(self) -> int:
-        return self.solver.steps
 
     # -- stepping -------------------------------------------------------------------
     def _gradient_bound(self) -> float:
@@ -272,10 +258,9 @@ class MappedSimulation(Simulation):
         solver = self.solver
         group.attrs.update({
             "time": solver.time, "steps": solver.steps,
-            "lost_circulation": solver.lost_circulation, "last_dt": self.last_dt,
-            "wall_time": self.wall_time, "particle_steps": self.particle_steps,
-            "peak_particles": self.peak_particles,
-            "diffusion_substeps": self.diffusion.last_substeps if self.diffusion else 0})
+            "lost_circulation": solver.lost_circulation,
+            "diffusion_substeps": self.diffusion.last_substeps if self.diffusion else 0,
+            **self._counters()})
         group.create_group("initial").attrs.update(self._initial)
         group.create_dataset("reference_vorticity", data=solver.omega)
 
@@ -291,10 +276,7 @@ class MappedSimulation(Simulation):
         solver.time = float(attrs["time"])
         solver.steps = int(attrs["steps"])
         solver.lost_circulation = float(attrs["lost_circulation"])
-        self.last_dt = float(attrs["last_dt"])
-        self.wall_time = float(attrs["wall_time"])
-        self.particle_steps = int(attrs["particle_steps"])
-        self.peak_particles = int(attrs["peak_particles"])
+        self._restore_counters(attrs)
         if self.diffusion is not None:
             self.diffusion.last_substeps = int(attrs["diffusion_substeps"])
         self._initial = {k: v.item() for k, v in group["initial"].attrs.items()}

@@ -76,10 +76,11 @@ def as_scene(scene) -> Scene:
 MODES: dict = {}
 
 
-def register_mode(name: str):
-    """Class decorator: the Simulation subclass that runs ``multiresolution.mode = name``."""
+def register_mode(name: str, equation: str = "vorticity"):
+    """Class decorator: the Simulation subclass that runs ``multiresolution.mode = name``
+    for ``flow.equation = equation``."""
     def register(cls):
-        MODES[name] = cls
+        MODES[equation, name] = cls
         return cls
     return register
 
@@ -88,17 +89,23 @@ class Simulation:
     """A remeshed vortex particle simulation of one scene.
 
     ``Simulation(scene)`` builds the class registered for the scene's
-    ``multiresolution.mode``: this class itself for ``uniform``, a subclass otherwise.
+    ``flow.equation`` and ``multiresolution.mode``: this class itself for the vorticity
+    equation in mode ``uniform``, a subclass otherwise.
     """
+
+    #: Space dimension of the particles (exports and figures follow it).
+    dimension = 2
 
     def __new__(cls, scene=None, *args, **kwargs):
         if cls is Simulation and scene is not None:
-            mode = as_scene(scene).get("multiresolution.mode")
-            if mode not in MODES:
+            scene = as_scene(scene)
+            key = (scene.get("flow.equation"), scene.get("multiresolution.mode"))
+            if key not in MODES:
+                modes = sorted(mode for equation, mode in MODES if equation == key[0])
                 raise SceneError(
-                    f"multiresolution.mode {mode!r} is not available in this version of "
-                    f"taichi_mr; use one of {sorted(MODES)}.")
-            cls = MODES[mode]
+                    f"multiresolution.mode {key[1]!r} is not available for flow.equation "
+                    f"{key[0]!r} in this version of taichi_mr; use one of {modes}.")
+            cls = MODES[key]
         return super().__new__(cls)
 
     def __init__(self, scene):
@@ -140,13 +147,29 @@ class Simulation:
         """Time, step and cost counters at zero, an empty released-vorticity ledger."""
         self.time = 0.0
         self.step_count = 0
-        self.last_dt = 0.0
         self.released = {"circulation": 0.0, "moment_x": 0.0, "moment_y": 0.0,
                          "second_moment": 0.0, "blocks": 0}
+        self._start_counters()
+
+    def _start_counters(self) -> None:
+        """The cost counters at zero: last dt, wall time, stage timers, particle-steps."""
+        self.last_dt = 0.0
         self.wall_time = 0.0
         self.timers = StageTimers()
         self.particle_steps = 0
         self.peak_particles = 0
+
+    def _counters(self) -> dict:
+        """The cost counters a checkpoint keeps (see :meth:`_restore_counters`)."""
+        return {"last_dt": self.last_dt, "wall_time": self.wall_time,
+                "particle_steps": self.particle_steps, "peak_particles": self.peak_particles}
+
+    def _restore_counters(self, attrs) -> None:
+        """Set the cost counters from a checkpoint's attributes."""
+        self.last_dt = float(attrs["last_dt"])
+        self.wall_time = float(attrs["wall_time"])
+        self.particle_steps = int(attrs["particle_steps"])
+        self.peak_particles = int(attrs["peak_particles"])
 
     # -- assembly -------------------------------------------------------------
     def _build_level(self) -> Level:
@@ -633,6 +656,12 @@ class Simulation:
             out["effective_viscosity"] = effective_viscosity(J, J0, m["circulation"], self.time)
         return out
 
+    def backend_summary(self) -> dict:
+        """Where the run computes: Taichi's architecture, precision and threads."""
+        settings = backend.settings()
+        return {"arch": settings.arch, "precision": settings.precision,
+                "threads": settings.threads}
+
     # -- lifetime -----------------------------------------------------------------
     def close(self) -> None:
         """Give the lattice storage back; the simulation is unusable afterwards."""
@@ -666,3 +695,16 @@ class Simulation:
 
 
 register_mode("uniform")(Simulation)
+
+
+class SolverClock:
+    """Mixin of the simulations whose solver keeps the clock: ``time`` and
+    ``step_count`` are the solver's ``time`` and ``steps``."""
+
+    @property
+    def time(self) -> float:
+        return self.solver.time
+
+    @property
+    def step_count(self) -> int:
+        return self.solver.steps

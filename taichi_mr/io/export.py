@@ -9,6 +9,9 @@ inside it) and padded by ``pad`` of its side and a block on every side (the whol
 box for a periodic domain). When the support outgrows it, the series ends and the
 next one starts in a new file ``<stem>-2.xdmf``, ``<stem>-3.xdmf``, ...
 
+1D (Burgers) runs: one VTU polyline of the nodes per export (``fields_<step>.vtu``,
+listed in ``fields.pvd``), since their nodes move with the map.
+
 Particles: one VTU point cloud per snapshot (``particles_<step>.vtu``, with the
 circulation and vorticity of every particle), listed with their times in
 ``particles.pvd`` so that ParaView plays them against simulated time.
@@ -155,16 +158,20 @@ class FieldSeries:
             self._writer = None
 
 
-class ParticleSeries:
-    """Particle snapshots of a run: ``particles_<step>.vtu`` and ``particles.pvd``.
+class SnapshotSeries:
+    """One VTU file per snapshot (``<stem>_<step>.vtu``, written by ``write(sim, path)``),
+    listed with their times in ``<stem>.pvd`` so that ParaView plays them against
+    simulated time.
 
     ``until`` (resuming in the same folder) keeps the snapshots of an existing
-    ``particles.pvd`` up to that time.
+    ``<stem>.pvd`` up to that time.
     """
 
-    def __init__(self, folder, until: float | None = None):
+    def __init__(self, folder, stem: str, write, until: float | None = None):
         self.folder = Path(folder)
-        self.collection = self.folder / "particles.pvd"
+        self.stem = stem
+        self._write = write
+        self.collection = self.folder / f"{stem}.pvd"
         self.entries: list = []
         if until is not None and self.collection.exists():
             for item in ET.parse(self.collection).getroot().iter("DataSet"):
@@ -172,9 +179,9 @@ class ParticleSeries:
                     self.entries.append((float(item.get("timestep")), item.get("file")))
 
     def write(self, sim) -> Path:
-        """Write the particles of ``sim`` now; returns the VTU path."""
-        path = self.folder / f"particles_{sim.step_count:05d}.vtu"
-        write_particles(sim, path)
+        """Write the snapshot of ``sim`` now; returns the VTU path."""
+        path = self.folder / f"{self.stem}_{sim.step_count:05d}.vtu"
+        self._write(sim, path)
         self.entries.append((sim.time, path.name))
         root = ET.Element("VTKFile", type="Collection", version="0.1")
         collection = ET.SubElement(root, "Collection")
@@ -182,6 +189,37 @@ class ParticleSeries:
             ET.SubElement(collection, "DataSet", timestep=repr(time), part="0", file=name)
         _write_xml_atomically(self.collection, root)
         return path
+
+    def close(self) -> None:
+        """Nothing stays open between snapshots."""
+
+
+class ParticleSeries(SnapshotSeries):
+    """Particle snapshots of a run: ``particles_<step>.vtu`` and ``particles.pvd``."""
+
+    def __init__(self, folder, until: float | None = None):
+        super().__init__(folder, "particles", write_particles, until)
+
+
+def write_line_fields(sim, path) -> None:
+    """The nodes of a 1D simulation as a VTU polyline on the x axis, with the point
+    fields of ``sim.line_fields()``."""
+    x, fields = sim.line_fields()
+    points = np.zeros((len(x), 3))
+    points[:, 0] = x
+    segments = np.column_stack([np.arange(len(x) - 1), np.arange(1, len(x))])
+    mesh = meshio.Mesh(points, [("line", segments)], point_data=fields)
+    with replacing(path) as partial:
+        mesh.write(partial, file_format="vtu")
+
+
+def field_series(folder, sim, until: float | None = None) -> list:
+    """The field exports of ``sim`` into ``folder``: an XDMF series per export grid in
+    2D, VTU polylines (``fields.pvd``) in 1D; ``until`` as in :class:`SnapshotSeries`."""
+    if sim.dimension == 1:
+        return [SnapshotSeries(folder, "fields", write_line_fields, until)]
+    return [FieldSeries(folder, f"fields{suffix}", grid=k)
+            for k, (suffix, _, _) in enumerate(sim.export_grids())]
 
 
 def write_particles(sim, path) -> None:

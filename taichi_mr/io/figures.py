@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SceneError
-from .files import replacing
+from .files import replacing, write_failure
 
 
 def _pyplot():
@@ -51,6 +51,39 @@ def save_vorticity_png(sim, path, title: str | None = None, window=None) -> Path
     ax.set_ylabel("y")
     ax.set_aspect("equal")
     ax.set_title(title or f"{sim.scene.name}, t = {sim.time:.3g}")
+    return _save(plt, fig, path)
+
+
+def save_velocity_profile_png(sim, path, title: str | None = None) -> Path:
+    """Write a PNG of a 1D run: u at the particles over x, and the physical particle
+    spacing (log scale) that an adaptive map varies."""
+    plt = _pyplot()
+    x, fields = sim.line_fields()
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(6, 5.5), dpi=110, sharex=True)
+    top.plot(x, fields["u"], ".-", ms=3, lw=0.8)
+    top.set_ylabel("u")
+    top.set_title(title or f"{sim.scene.name}, t = {sim.time:.4g}, {len(x) - 2} particles, "
+                  f"max |u_x| = {np.abs(fields['u_x']).max():.6g}", fontsize=9)
+    bottom.semilogy(0.5 * (x[1:] + x[:-1]), np.diff(x), ".-", ms=3, lw=0.8)
+    bottom.set_ylabel("particle spacing")
+    bottom.set_xlabel("x")
+    return _save(plt, fig, path)
+
+
+def save_final_figure(sim, folder) -> Path:
+    """The figure a run folder ends with: ``vorticity.png`` in 2D, ``velocity.png`` in 1D
+    (a failed write raises :class:`~taichi_mr.io.files.OutputError`)."""
+    save, name = ((save_velocity_profile_png, "velocity.png") if sim.dimension == 1
+                  else (save_vorticity_png, "vorticity.png"))
+    path = Path(folder) / name
+    try:
+        return save(sim, path)
+    except OSError as err:
+        raise write_failure(path, err) from None
+
+
+def _save(plt, fig, path) -> Path:
+    """Write ``fig`` to ``path`` atomically and close it."""
     fig.tight_layout()
     path = Path(path)
     try:

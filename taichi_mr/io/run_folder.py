@@ -35,13 +35,12 @@ from pathlib import Path
 
 import tomli_w
 
-from .. import backend
 from ..errors import SceneError, TaichiMRError
 from ..simulation import Callback
 from ..versions import versions
 from .checkpoint import save_checkpoint
-from .export import FieldSeries, ParticleSeries
-from .figures import save_vorticity_png
+from .export import ParticleSeries, field_series
+from .figures import save_final_figure
 from .files import OutputError, atomic_write_text, write_failure
 
 SCENE = "scene.toml"
@@ -157,8 +156,7 @@ class RunFolder:
                              "another --out.")
         self.path.mkdir(parents=True, exist_ok=True)
         continuing = resume and (self.path / DIAGNOSTICS).exists()
-        self.fields = [FieldSeries(self.path, f"fields{suffix}", grid=k)
-                       for k, (suffix, _, _) in enumerate(sim.export_grids())]
+        self.fields = field_series(self.path, sim, sim.time if continuing else None)
         self.particles = ParticleSeries(self.path, sim.time if continuing else None) \
             if out("output.particles") else None
         self.field_times = Schedule(out("output.fields_every"), sim.time)
@@ -262,10 +260,7 @@ class RunFolder:
         if self._last_checkpoint != sim.step_count:
             self.write_checkpoint(sim)
         if importlib.util.find_spec("matplotlib") is not None:
-            try:
-                save_vorticity_png(sim, self.path / "vorticity.png")
-            except OSError as err:
-                raise write_failure(self.path / "vorticity.png", err) from None
+            save_final_figure(sim, self.path)
 
     def _stop_outputs(self, stop: Interrupted) -> None:
         sim = self.sim
@@ -278,7 +273,6 @@ class RunFolder:
     def summary(self, error: Exception | None = None) -> dict:
         """The content of summary.json."""
         sim = self.sim
-        settings = backend.settings()
         try:
             final = _json_safe(sim.diagnostics())
         except TaichiMRError:      # the state that stopped the run may have none
@@ -295,8 +289,7 @@ class RunFolder:
             if sim.wall_time > 0 else None,
             "peak_particles": sim.peak_particles,
             "final": final,
-            "backend": {"arch": settings.arch, "precision": settings.precision,
-                        "threads": settings.threads},
+            "backend": sim.backend_summary(),
             "versions": versions(),
         }
 

@@ -37,7 +37,7 @@ import numpy as np
 from ..errors import NumericalError, SceneError
 from ..kernels.remeshing import get_remesh_kernel
 from ..stepping.runge_kutta import get_runge_kutta
-from ..stepping.timestep import diffusion_substeps
+from ..stepping.timestep import check_lagrangian_cfl, diffusion_substeps
 from .adaptive_map import AdaptiveMap, MapAdaptation, MapGuard
 
 log = logging.getLogger(__name__)
@@ -65,12 +65,13 @@ def central_weights(order: int):
     return np.linalg.solve(moments, target)
 
 
-def central_difference(interior, spacing: float, order: int = 4):
-    """Central d/dx_hat of the given order at the interior nodes, odd images beyond walls."""
+def central_difference(interior, spacing: float, order: int = 4, walls: bool = False):
+    """Central d/dx_hat of the given order at the interior nodes (and the wall nodes
+    too with ``walls``), odd images beyond walls."""
     c = central_weights(order)
     r, n = len(c), len(interior) + 1
     e = odd_extension(interior, r)            # node k at e[k + r]
-    i = np.arange(1, n) + r
+    i = (np.arange(0, n + 1) if walls else np.arange(1, n)) + r
     return sum(ck * (e[i + k] - e[i - k]) for k, ck in enumerate(c, start=1)) / spacing
 
 
@@ -260,6 +261,23 @@ class BurgersAGM:
         """max |u_x| over the nodes, from the eighth-order central difference."""
         return float(np.abs(central_difference(self.u, self.spacing, 8) / self.jac[1:-1]).max())
 
+    def velocity_at(self, x):
+        """u at physical points x (n,) of the interval: the remeshing kernel's
+        interpolation of the nodes in x_hat, with the odd images beyond the walls."""
+        x = np.asarray(x, dtype=float).ravel()
+        lo, hi = self.map.bounds[0]
+        if not np.all((x >= lo) & (x <= hi)):
+            raise SceneError(f"Burgers velocities are defined on [{lo:g}, {hi:g}] only.")
+        s = (self.map.inverse(x) - self.reference[0]) / self.spacing
+        reach = self.kernel.support
+        extended = odd_extension(self.u, reach)           # node k at extended[k + reach]
+        base = np.floor(s).astype(int)
+        out = np.zeros_like(s)
+        for offset in range(1 - reach, reach + 1):
+            node = base + offset
+            out += extended[node + reach] * self.kernel.weight_numpy(s - node)
+        return out
+
     def _set_map(self, amap: AdaptiveMap):
         self.map = amap
         self.jac = amap.jacobian(self.reference[:, None])[:, 0, 0]
@@ -287,15 +305,22 @@ class BurgersAGM:
             return np.zeros_like(self.map.coefficients)
         return self.adaptation.node_velocity(self.map, *self._monitor_state(self.u))
 
-    def _time_step(self, node_velocity, until: float) -> float:
+    def _time_step(self, node_velocity, until: float, fixed: Optional[float] = None) -> float:
+        """C / max(|u_x|, |d_hat w|) (at most tau / 2 on an adaptive map), or the
+        ``fixed`` step (refused above the Lagrangian CFL limit), not past ``until``."""
         xh = self.reference[1:-1, None]
         w = self.map.reference_velocity(xh, self.u[:, None], node_velocity)[:, 0]
         rate = max(np.abs(self.slope()).max(),
                    np.abs(central_difference(w, self.spacing)).max(), 1e-12)
-        dt = self.cfl / rate
-        if self.adaptation is not None:
-            dt = min(dt, 0.5 * self.adaptation.relaxation_time)
-        return min(dt, until - self.time)
+        if fixed is not None:
+            check_lagrangian_cfl(fixed, rate, self.steps, self.time)
+            dt = fixed
+        else:
+            dt = self.cfl / rate
+            if self.adaptation is not None:
+                dt = min(dt, 0.5 * self.adaptation.relaxation_time)
+        remaining = until - self.time
+        return remaining if dt >= remaining * (1 - 1e-12) else dt
 
     def _check_start(self):
         if self.adaptation.max_ratio >= self.guard.max_stretch:
@@ -336,21 +361,23 @@ class BurgersAGM:
         self.u, flux = self.diffusion.step(self.u, dt)
         self.boundary_flux += flux
 
-    def step(self, until: float = math.inf) -> float:
-        """Advance one step (not past ``until``); returns dt."""
+    def step(self, until: float = math.inf, dt: Optional[float] = None) -> float:
+        """Advance one step (not past ``until``; of length ``dt`` when given, else the
+        CFL step); returns the dt taken."""
+        fixed = dt
         velocity = self._node_velocity()
-        dt = self._time_step(velocity, until)
+        dt = self._time_step(velocity, until, fixed)
         moved = self.map.moved(velocity, dt)
         why = self.guard.violation(moved, self.reference)
         if why is not None:
             log.info("AGM guard at t = %.6g: %s", self.time, why)
             self.reinitialise()
             velocity = self._node_velocity()
-            dt = self._time_step(velocity, until)
+            dt = self._time_step(velocity, until, fixed)
             moved = self.map.moved(velocity, dt)
             if self.guard.violation(moved, self.reference) is not None:
                 velocity = np.zeros_like(velocity)      # hold the fresh map for this step
-                dt = self._time_step(velocity, until)
+                dt = self._time_step(velocity, until, fixed)
                 moved = self.map
         self._diffuse(0.5 * dt)
         strengths = self.spacing * self.u * (self.jac[1:-1]
@@ -365,7 +392,7 @@ class BurgersAGM:
         self._diffuse(0.5 * dt)
         if not np.all(np.isfinite(self.u)):
             raise NumericalError(f"u became non-finite at t = {self.time:.6g}.")
-        self.time += dt
+        self.time = until if dt == until - self.time else self.time + dt
         self.steps += 1
         return dt
 

@@ -1,6 +1,7 @@
-"""Vortex kinds for ``[[initial.vortex]]``: vorticity profiles, extents, exact solutions.
+"""Initial conditions: vortex kinds for ``[[initial.vortex]]`` (vorticity profiles,
+extents, exact solutions) and the 1D velocity profiles of ``[initial.velocity]``.
 
-Each kind turns one resolved vortex entry into a :class:`Vortex` whose
+Each vortex kind turns one resolved vortex entry into a :class:`Vortex` whose
 ``vorticity(x, y, t, nu)`` evaluates the field (at t = 0 the initial condition; for
 kinds with an exact solution, the exact field at time t), ``velocity`` where the
 exact velocity is known, and ``extent`` the half-widths of the box outside which the
@@ -139,3 +140,10 @@ def build_vortices(entries: list) -> list:
 def total_vorticity(vortices, x, y, t: float = 0.0, nu: float = 0.0):
     """Superposed vorticity of all vortices."""
     return sum(v.vorticity(x, y, t, nu) for v in vortices)
+
+
+def velocity_profile(entry: dict):
+    """u0(x), vectorised, of a resolved ``[initial.velocity]`` entry (Burgers scenes):
+    kind ``sine``, u = amplitude sin(wavenumber x)."""
+    amplitude, wavenumber = entry["amplitude"], entry["wavenumber"]
+    return lambda x: amplitude * np.sin(wavenumber * np.asarray(x, dtype=float))

@@ -48,13 +48,20 @@ SCENE_KEYS = [
        minimum=0.0, exclusive_minimum=True, maximum=1.0),
     _k("time.scheme", "str", "rk2", "Runge-Kutta scheme for the particle push.",
        choices=("rk2", "rk3", "rk4")),
+    _k("flow.equation", "str", "vorticity",
+       "The equations: 2D incompressible flow in vorticity form, or 1D viscous Burgers "
+       "u_t + u u_x = nu u_xx on an interval with walls (docs/agm.md).",
+       choices=("vorticity", "burgers")),
     _k("flow.viscosity", "float", 0.0, "Kinematic viscosity nu.", minimum=0.0),
-    _k("domain.kind", "str", "unbounded", "Unbounded plane or periodic box.",
-       choices=("unbounded", "periodic")),
+    _k("domain.kind", "str", "unbounded",
+       "Unbounded plane, periodic box, or (Burgers) an interval with walls.",
+       choices=("unbounded", "periodic", "interval")),
     _k("domain.origin", "vector2", [0.0, 0.0],
        "Lower-left corner of a periodic box; centre of an unbounded lattice."),
     _k("domain.size", "vector2", [6.283185307179586, 6.283185307179586],
        "Side lengths of a periodic box."),
+    _k("domain.interval", "vector2", [-1.0, 1.0],
+       "Burgers: the interval [lo, hi]; walls at both ends hold u = 0."),
     _k("domain.capacity", "int", 4096,
        "Unbounded lattices: nodes per axis of the index range the support may use.",
        minimum=32, maximum=32768),
@@ -198,6 +205,18 @@ VORTEX_KEYS = {
                      minimum=0.0, exclusive_minimum=True),
 }
 
+PROFILE_KINDS = {
+    "sine": ("amplitude", "wavenumber"),
+}
+
+PROFILE_KEYS = {
+    "kind": _k("kind", "str", REQUIRED, "Profile kind.", choices=tuple(PROFILE_KINDS)),
+    "amplitude": _k("amplitude", "float", 1.0, "Amplitude A of u = A sin(k x)."),
+    "wavenumber": _k("wavenumber", "float", 3.141592653589793,
+                     "Wavenumber k of u = A sin(k x).", minimum=0.0,
+                     exclusive_minimum=True),
+}
+
 TABLES = sorted({k.path.split(".")[0] for k in SCENE_KEYS if "." in k.path} | {"initial"})
 BY_PATH = {k.path: k for k in SCENE_KEYS}
 
@@ -259,26 +278,76 @@ def check_value(key: Key, value, where: str):
     return value
 
 
-def _resolve_vortex(entry, n: int) -> dict:
-    where = f"initial.vortex[{n}]"
+def _resolve_entry(entry, where: str, kinds: dict, keys: dict, noun: str) -> dict:
+    """One ``[[initial.vortex]]`` or ``[initial.velocity]`` entry: its ``kind`` (a key of
+    ``kinds``) and the keys that kind takes, checked against ``keys``."""
     if not isinstance(entry, dict):
         raise SceneError(f"{where} must be a table, not {show(entry)}.")
     if "kind" not in entry:
-        raise SceneError(f"{where} needs a 'kind' (one of {', '.join(VORTEX_KINDS)}).")
-    kind = check_value(VORTEX_KEYS["kind"], entry["kind"], f"{where}.kind")
-    allowed = ("kind",) + VORTEX_KINDS[kind]
+        raise SceneError(f"{where} needs a 'kind' (one of {', '.join(kinds)}).")
+    kind = check_value(keys["kind"], entry["kind"], f"{where}.kind")
+    allowed = ("kind",) + kinds[kind]
     out = {"kind": kind}
     for name, value in entry.items():
         if name not in allowed:
             raise SceneError(
-                f"{where} has no key {show(name)} for a {kind!r} vortex (allowed: "
+                f"{where} has no key {show(name)} for a {kind!r} {noun} (allowed: "
                 f"{', '.join(allowed)}).{suggest(name, allowed)}")
-    for name in VORTEX_KINDS[kind]:
-        key = VORTEX_KEYS[name]
+    for name in kinds[kind]:
+        key = keys[name]
         value = check_value(key, entry.get(name, copy.deepcopy(key.default)), f"{where}.{name}")
         if value is not None:
             out[name] = value
     return out
+
+
+def _resolve_initial(initial: dict, equation: str) -> dict:
+    """The ``[initial]`` table: vortices for the vorticity equation, one velocity
+    profile for Burgers."""
+    if equation == "burgers":
+        if "vortex" in initial:
+            raise SceneError("initial.vortex is for flow.equation = 'vorticity'; a Burgers "
+                             "scene gives its initial condition as [initial.velocity].")
+        if "velocity" not in initial:
+            raise SceneError("a Burgers scene needs [initial.velocity] (kind = 'sine', "
+                             "amplitude, wavenumber).")
+        return {"velocity": _resolve_entry(initial["velocity"], "initial.velocity",
+                                           PROFILE_KINDS, PROFILE_KEYS, "profile")}
+    if "velocity" in initial:
+        raise SceneError("initial.velocity is the initial condition of flow.equation = "
+                         "'burgers'; a vorticity scene lists [[initial.vortex]] entries.")
+    vortices = initial.get("vortex", [])
+    if isinstance(vortices, dict):
+        vortices = [vortices]
+    if not isinstance(vortices, list) or not vortices:
+        raise SceneError("initial.vortex must list at least one vortex ([[initial.vortex]]).")
+    return {"vortex": [_resolve_entry(v, f"initial.vortex[{n}]", VORTEX_KINDS, VORTEX_KEYS,
+                                      "vortex") for n, v in enumerate(vortices)]}
+
+
+def _check_equation(scene: dict) -> None:
+    """Refuse keys that do not fit the scene's equation (one sentence each)."""
+    domain, mode = scene["domain"]["kind"], scene["multiresolution"]["mode"]
+    if scene["flow"]["equation"] == "vorticity":
+        if domain == "interval":
+            raise SceneError("domain.kind 'interval' is the 1D domain of flow.equation = "
+                             "'burgers'; a vorticity scene is 'unbounded' or 'periodic'.")
+        return
+    if domain != "interval":
+        raise SceneError(f"flow.equation 'burgers' runs on domain.kind = 'interval', not "
+                         f"{domain!r}.")
+    if mode not in ("uniform", "agm"):
+        raise SceneError(f"flow.equation 'burgers' runs with multiresolution.mode 'uniform' "
+                         f"or 'agm', not {mode!r}.")
+    lo, hi = scene["domain"]["interval"]
+    if not lo < hi:
+        raise SceneError(f"domain.interval must be [lo, hi] with lo < hi, not {[lo, hi]}.")
+    if (scene["backend"]["arch"], scene["backend"]["precision"]) != ("cpu", "f64"):
+        raise SceneError("flow.equation 'burgers' is computed by NumPy in f64 on the CPU; "
+                         "leave backend.arch = 'cpu' and backend.precision = 'f64'.")
+    if scene["output"]["particles"]:
+        raise SceneError("output.particles: the field snapshots of a Burgers run already "
+                         "hold every particle (fields_<step>.vtu); leave it false.")
 
 
 def _check_keys(table: dict, prefix: str, known: list | None = None) -> None:
@@ -314,7 +383,7 @@ def resolve(data: dict) -> dict:
                              f"{suggest(name, TABLES + sorted(top_level))}")
         if not isinstance(value, dict):
             raise SceneError(f"[{name}] must be a table, not {show(value)}.")
-        _check_keys(value, name, ["vortex"] if name == "initial" else None)
+        _check_keys(value, name, ["vortex", "velocity"] if name == "initial" else None)
     for key in SCENE_KEYS:
         parts = key.path.split(".")
         table = data
@@ -332,12 +401,8 @@ def resolve(data: dict) -> dict:
             target = target.setdefault(part, {})
         if value is not None:
             target[leaf] = value
-    vortices = data.get("initial", {}).get("vortex", [])
-    if isinstance(vortices, dict):
-        vortices = [vortices]
-    if not isinstance(vortices, list) or not vortices:
-        raise SceneError("initial.vortex must list at least one vortex ([[initial.vortex]]).")
-    out["initial"] = {"vortex": [_resolve_vortex(v, n) for n, v in enumerate(vortices)]}
+    out["initial"] = _resolve_initial(data.get("initial", {}), out["flow"]["equation"])
+    _check_equation(out)
     return out
 
 
@@ -364,7 +429,8 @@ class Scene:
 
     @property
     def vortices(self) -> list:
-        return self.data["initial"]["vortex"]
+        """The resolved ``[[initial.vortex]]`` entries (none for a Burgers scene)."""
+        return self.data["initial"].get("vortex", [])
 
     def with_overrides(self, overrides: dict) -> "Scene":
         """A new scene with dotted-key overrides applied, re-validated."""
