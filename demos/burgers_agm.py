@@ -10,7 +10,7 @@ towards equidistribution of an arc-length monitor (taichi_mr.multiresolution.bur
 docs/agm.md). The uniform particle method is the same code with the identity map.
 
 Command:  .venv/bin/python demos/burgers_agm.py
-Run time: about 30 s on one core (the uniform runs take most of it).
+Run time: about 10 s (the uniform runs take most of it).
 Writes:   docs/benchmarks/burgers-agm.png
 """
 

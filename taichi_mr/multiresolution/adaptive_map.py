@@ -40,26 +40,12 @@ from typing import Callable, Optional
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .. import backend
 from ..errors import SceneError
+from ..kernels.bspline import SUPPORT as BSPLINE_SUPPORT
+from ..kernels.bspline import combine_kernel
 from ..kernels.registry import Registry
 from ..stepping.runge_kutta import get_runge_kutta
-
-BSPLINE_SUPPORT = 4      # a cubic B-spline spans 4 map cells
-
-
-def bspline3(s):
-    """The uniform cubic B-spline B3(s), support |s| < 2, B3(0) = 2/3."""
-    a = np.abs(s)
-    return np.where(a < 1, 2.0 / 3.0 - a**2 + 0.5 * a**3,
-                    np.where(a < 2, (2 - a) ** 3 / 6.0, 0.0))
-
-
-def bspline3_derivative(s):
-    """dB3/ds."""
-    a = np.abs(s)
-    return np.sign(s) * np.where(a < 1, -2 * a + 1.5 * a**2,
-                                 np.where(a < 2, -0.5 * (2 - a) ** 2, 0.0))
-
 
 class AdaptiveMap:
     """x = F(x_hat) = sum_j mu_j phi_j(x_hat) on a reference box (Eq. 32), any dimension.
@@ -124,34 +110,26 @@ class AdaptiveMap:
         return self.with_coefficients(self.coefficients + dt * np.asarray(node_velocity))
 
     # -- evaluation -------------------------------------------------------------
-    def _stencil(self, flat, a: int, derivative: bool):
-        """The 4 map nodes whose B-splines cover each point along axis a: node indices
-        (m, 4) and basis values (or derivatives) there."""
-        s = (flat[:, a] - self.bounds[a, 0]) / self.spacing[a]
-        first = np.clip(np.floor(s).astype(np.int64), 0, self.cells[a] - 1)
-        nodes = first[:, None] + np.arange(BSPLINE_SUPPORT)
-        offset = s[:, None] - (nodes - 1)                 # node k sits at lo + (k - 1) H
-        if derivative:
-            return nodes, bspline3_derivative(offset) / self.spacing[a]
-        return nodes, bspline3(offset)
-
     def _combine(self, coefficients, xh, derivative_axis: Optional[int] = None):
         """sum_j c_j phi_j(x_hat) (or its derivative along one axis), shape (..., d).
 
-        Only the 4^d nodes whose splines cover a point contribute: they are gathered
-        per point, so the cost is O(4^d) per point whatever the map lattice."""
+        Only the 4^d nodes whose splines cover a point contribute: a Taichi kernel
+        (:func:`taichi_mr.kernels.bspline.combine_kernel`) gathers them per point, so the cost is
+        O(4^d) per point whatever the map lattice."""
+        backend.ensure_initialized()
         xh = np.asarray(xh, dtype=float)
-        flat = xh.reshape(-1, self.dim)
-        index, weight = [], np.ones((len(flat),) + (1,) * self.dim)
-        for a in range(self.dim):
-            nodes, values = self._stencil(flat, a, a == derivative_axis)
-            shape = [len(flat)] + [1] * self.dim
-            shape[a + 1] = BSPLINE_SUPPORT
-            index.append(nodes.reshape(shape))
-            weight = weight * values.reshape(shape)
-        gathered = coefficients[tuple(index)].reshape(len(flat), -1, coefficients.shape[-1])
-        out = np.einsum("mk,mkc->mc", weight.reshape(len(flat), -1), gathered)
-        return out.reshape(xh.shape[:-1] + (coefficients.shape[-1],))
+        flat = np.ascontiguousarray(xh.reshape(-1, self.dim))
+        coefficients = np.asarray(coefficients, dtype=float)
+        width = coefficients.shape[-1]
+        out = np.zeros((len(flat), width))
+        if len(flat):
+            nodes = coefficients.shape[:-1]
+            strides = [int(np.prod(nodes[a + 1:])) for a in range(self.dim)]
+            combine_kernel(self.dim)(
+                flat, np.ascontiguousarray(coefficients.reshape(-1, width)),
+                self.bounds[:, 0].tolist(), self.spacing.tolist(), list(self.cells), strides,
+                -1 if derivative_axis is None else int(derivative_axis), out)
+        return out.reshape(xh.shape[:-1] + (width,))
 
     def forward(self, xh):
         """Physical points F(x_hat), shape (..., d)."""

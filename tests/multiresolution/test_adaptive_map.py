@@ -7,7 +7,7 @@ import pytest
 
 from taichi_mr.errors import SceneError
 from taichi_mr.multiresolution.adaptive_map import (
-    MONITORS, AdaptiveMap, MapAdaptation, MapGuard, bspline3, bspline3_derivative)
+    MONITORS, AdaptiveMap, MapAdaptation, MapGuard)
 
 log = logging.getLogger(__name__)
 
@@ -29,13 +29,24 @@ def _wavy_2d():
     return amap.with_coefficients(mu)
 
 
-def test_bspline_is_a_partition_of_unity_with_its_derivative():
-    s = np.linspace(-3, 3, 601)
-    total = sum(bspline3(s - j) for j in range(-5, 6))
-    assert np.allclose(total, 1.0, atol=1e-14)
-    h = 1e-6
-    numeric = (bspline3(s + h) - bspline3(s - h)) / (2 * h)
-    assert np.allclose(bspline3_derivative(s), numeric, atol=1e-8)
+@pytest.mark.parametrize("bounds, cells", [([(-1, 1)], [6]), ([(-1, 1), (0, 2)], [4, 7])])
+def test_the_taichi_spline_sum_is_a_partition_of_unity_with_its_derivative(bounds, cells):
+    """The kernel's basis sums to 1 (unit node values, walls not applied) and its
+    derivative along each axis matches central differences of the sum."""
+    amap = AdaptiveMap(bounds, cells)
+    rng = np.random.default_rng(3)
+    lo, hi = np.asarray(bounds, dtype=float).T
+    points = lo + (hi - lo) * rng.random((500, len(cells)))
+    ones = np.ones(amap.coefficient_shape[:-1] + (1,))
+    assert np.allclose(amap._combine(ones, points), 1.0, rtol=0, atol=1e-14)
+    values = rng.standard_normal(amap.coefficient_shape[:-1] + (1,))
+    step = 1e-6
+    for axis in range(len(cells)):
+        shift = np.zeros(len(cells))
+        shift[axis] = step
+        numeric = (amap._combine(values, points + shift)
+                   - amap._combine(values, points - shift)) / (2 * step)
+        assert np.allclose(amap._combine(values, points, axis), numeric, rtol=0, atol=1e-7)
 
 
 @pytest.mark.parametrize("bounds, cells", [([(-1, 1)], [6]), ([(-1, 1), (0, 2)], [4, 7])])
