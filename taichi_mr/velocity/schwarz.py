@@ -35,7 +35,8 @@ a factor rho per multiplicative iteration (by sqrt(rho) per additive one); rho f
 with the overlap width delta like exp(-2 pi delta / H) across a strip of height H.
 
 :func:`solve_nested` is the entry point for nested levels (the AMR hierarchy): level 0
-unbounded, each finer level a patch inside the previous one.
+unbounded, each finer level a patch, or several disjoint patches, inside the previous
+one.
 """
 
 from __future__ import annotations
@@ -668,79 +669,116 @@ PATCH_SOLVERS = {
 }
 
 
-def _as_levels(levels) -> list:
-    out = []
-    for n, level in enumerate(levels):
-        h, origin, omega, *rest = level
-        halo = int(rest[0]) if rest else 0
-        omega = np.ascontiguousarray(omega, dtype=float)
-        if halo < 0 or (n == 0 and halo):
-            raise SceneError(f"level {n}: a halo of {halo} nodes is given, but level 0 takes "
-                             "none and a finer level a halo >= 0.")
-        if omega.ndim != 2 or min(omega.shape) < 3 + 2 * halo:
-            raise SceneError(f"level {n}: omega must be a 2D array of at least 3 x 3 nodes "
-                             f"beyond its halo of {halo}, not of shape {omega.shape}.")
-        if not np.all(np.isfinite(omega)):
-            raise SceneError(f"level {n}: omega is not finite everywhere.")
-        if not h > 0:
-            raise SceneError(f"level {n}: the spacing h must be positive, not {h!r}.")
-        out.append(Level(float(h), (float(origin[0]), float(origin[1])), omega, halo))
-    if not out:
+def _as_level(level, n: int) -> Level:
+    """A checked :class:`Level` of tier ``n`` from ``(h, origin, omega[, halo])``."""
+    h, origin, omega, *rest = level
+    halo = int(rest[0]) if rest else 0
+    omega = np.ascontiguousarray(omega, dtype=float)
+    if halo < 0 or (n == 0 and halo):
+        raise SceneError(f"level {n}: a halo of {halo} nodes is given, but level 0 takes "
+                         "none and a finer level a halo >= 0.")
+    if omega.ndim != 2 or min(omega.shape) < 3 + 2 * halo:
+        raise SceneError(f"level {n}: omega must be a 2D array of at least 3 x 3 nodes "
+                         f"beyond its halo of {halo}, not of shape {omega.shape}.")
+    if not np.all(np.isfinite(omega)):
+        raise SceneError(f"level {n}: omega is not finite everywhere.")
+    if not h > 0:
+        raise SceneError(f"level {n}: the spacing h must be positive, not {h!r}.")
+    return Level(float(h), (float(origin[0]), float(origin[1])), omega, halo)
+
+
+def _is_patch(entry) -> bool:
+    """Whether ``entry`` is one patch ``(h, origin, omega[, halo])`` rather than a list."""
+    return len(entry) > 0 and np.isscalar(entry[0])
+
+
+def _as_tiers(levels) -> list:
+    """The levels as tiers of patches: level n is one patch or a list of patches."""
+    tiers = []
+    for n, entry in enumerate(levels):
+        patches = [entry] if _is_patch(entry) else list(entry)
+        if not patches:
+            raise SceneError(f"level {n} has no patch.")
+        if n == 0 and len(patches) > 1:
+            raise SceneError("level 0 is one unbounded patch holding all the vorticity, "
+                             f"not {len(patches)}.")
+        tiers.append([_as_level(patch, n) for patch in patches])
+    if not tiers:
         raise SceneError("solve_nested needs at least one level.")
-    return out
+    return tiers
+
+
+def _parent(region: Region, parents: list, n: int, k: int) -> int:
+    """The patch of level n - 1 that holds patch k of level n strictly inside it."""
+    corners = np.array([region.origin, region.upper])
+    for j, parent in enumerate(parents):
+        if region.h < parent.h and parent.depth(corners).min() > 0:
+            return j
+    where = f"level {n}" + (f" patch {k}" if k else "")
+    raise SceneError(f"{where} ({region.describe()}) is not a finer patch strictly inside "
+                     f"a patch of level {n - 1} ({'; '.join(p.describe() for p in parents)}).")
 
 
 def solve_nested(levels, *, patch_solver: str = "split", halo: int = 48,
                  min_overlap: float = 0.0, mode: str = "multiplicative", tol: float = 1e-10,
                  max_iterations: int = 20, initial: SchwarzResult | None = None,
                  workers: int = 1):
-    """Velocity on nested levels, each ``(h, (x0, y0), omega)`` with omega on its nodes, or
-    a :class:`Level` with a halo of its own vorticity: level 0 unbounded (it must hold all
-    the vorticity), each further one a finer patch strictly inside the previous one.
-    Returns ([(u, v) on each level's patch], SchwarzResult).
+    """Velocity on nested levels. Each level is one patch ``(h, (x0, y0), omega)`` with
+    omega on its nodes (or a :class:`Level` with a halo of its own vorticity), or a list
+    of such patches of one spacing (disjoint patches of one level): level 0 is one
+    unbounded patch that holds all the vorticity, every patch of a further level is finer
+    than and strictly inside a patch of the previous level, its parent. Returns
+    (velocities, SchwarzResult), velocities shaped like ``levels``: (u, v) on the nodes
+    of each patch given alone, a list of them for a level given as a list.
 
     ``patch_solver`` names the finer levels' local solver (:data:`PATCH_SOLVERS`: "split"
     with a ``halo`` of parent vorticity, or a plain "mehrstellen" / "five-point" Dirichlet
     solve); ``min_overlap`` is the least margin between a patch and its parent's edge.
     """
-    levels = _as_levels(levels)
+    tiers = _as_tiers(levels)
     if patch_solver not in PATCH_SOLVERS:
         raise SceneError(f"unknown patch solver {patch_solver!r}; known: "
                          f"{', '.join(PATCH_SOLVERS)}.")
-    regions = [lv.region for lv in levels]
-    coarse = levels[0].omega
-    edge = np.abs(coarse[regions[0].ring()]).max()
-    if edge > EDGE_TOLERANCE * np.abs(coarse).max():
+    coarse = tiers[0][0]
+    edge = np.abs(coarse.omega[coarse.region.ring()]).max()
+    if edge > EDGE_TOLERANCE * np.abs(coarse.omega).max():
         raise SceneError(f"the vorticity reaches the edge of level 0 (|omega| = "
-                         f"{edge / np.abs(coarse).max():.2g} of its maximum there): level 0 must "
-                         "cover all the vorticity.")
-    subdomains = [Subdomain(regions[0], FreeSpacePatch(regions[0], coarse, workers), "level 0")]
-    for n in range(1, len(levels)):
-        region, parent = regions[n], regions[n - 1]
-        corners = np.array([region.origin, region.upper])
-        if region.h >= parent.h or parent.depth(corners).min() <= 0:
-            raise SceneError(f"level {n} ({region.describe()}) is not a finer patch strictly "
-                             f"inside level {n - 1} ({parent.describe()}).")
-        grown = region.grown(halo)
-        if patch_solver == "split" and parent.depth(np.array([grown.origin, grown.upper])).min() < 0:
-            raise SceneError(f"level {n} needs a halo of {halo} of its nodes inside level {n - 1}"
-                             f" ({parent.describe()}), but reaches [{grown.origin[0]:.4g}, "
-                             f"{grown.upper[0]:.4g}] x [{grown.origin[1]:.4g}, {grown.upper[1]:.4g}]"
-                             ": leave a wider margin or a smaller halo.")
-        local = PATCH_SOLVERS[patch_solver](region, levels[n], parent,
-                                            levels[n - 1].grown(0), halo, workers=workers)
-        subdomains.append(Subdomain(region, local, f"level {n}"))
+                         f"{edge / np.abs(coarse.omega).max():.2g} of its maximum there): "
+                         "level 0 must cover all the vorticity.")
+    subdomains = [Subdomain(coarse.region, FreeSpacePatch(coarse.region, coarse.omega, workers),
+                            "level 0")]
+    for n in range(1, len(tiers)):
+        parents = [lv.region for lv in tiers[n - 1]]
+        for k, level in enumerate(tiers[n]):
+            region = level.region
+            j = _parent(region, parents, n, k)
+            parent = parents[j]
+            grown = region.grown(halo)
+            name = f"level {n}" + (f" patch {k}" if len(tiers[n]) > 1 else "")
+            if patch_solver == "split" and \
+                    parent.depth(np.array([grown.origin, grown.upper])).min() < 0:
+                raise SceneError(
+                    f"{name} needs a halo of {halo} of its nodes inside level {n - 1} "
+                    f"({parent.describe()}), but reaches [{grown.origin[0]:.4g}, "
+                    f"{grown.upper[0]:.4g}] x [{grown.origin[1]:.4g}, {grown.upper[1]:.4g}]: "
+                    "leave a wider margin or a smaller halo.")
+            local = PATCH_SOLVERS[patch_solver](region, level, parent, tiers[n - 1][j].grown(0),
+                                                halo, workers=workers)
+            subdomains.append(Subdomain(region, local, name))
     result = schwarz_solve(subdomains, mode=mode, tol=tol, max_iterations=max_iterations,
                            min_overlap=min_overlap, initial=initial)
-    velocities = [sub.local.velocity(psi) for sub, psi in zip(subdomains, result.streamfunctions)]
+    flat = iter([sub.local.velocity(psi)
+                 for sub, psi in zip(subdomains, result.streamfunctions)])
+    velocities = [next(flat) if _is_patch(entry) else [next(flat) for _ in entry]
+                  for entry in levels]
     return velocities, result
 
 
 def composite_vorticity(levels, h: float):
-    """The composite vorticity of nested ``levels`` on a uniform lattice of spacing ``h``
-    over level 0: each level's values interpolated (sixth order) where no finer level
-    exists. Returns (Region, omega)."""
-    levels = _as_levels(levels)
+    """The composite vorticity of nested ``levels`` (as in :func:`solve_nested`) on a
+    uniform lattice of spacing ``h`` over level 0: each patch's values interpolated
+    (sixth order) where no finer patch exists. Returns (Region, omega)."""
+    levels = [patch for tier in _as_tiers(levels) for patch in tier]
     coarse = levels[0].region
     ratio = levels[0].h / h
     if abs(ratio - round(ratio)) > 1e-9:

@@ -205,6 +205,49 @@ def test_nested_additive_needs_a_sweep_per_level(uniform_velocity):
     assert error < 1e-6 and result.schwarz_iterations == 4
 
 
+PAIR = [(1.0, -1.2, 0.0, 0.15), (-0.7, 1.2, 0.3, 0.12)]
+PAIR_PATCHES = [((-1.7, -0.5), 41), ((0.7, -0.2), 41)]     # (origin, nodes) at H0 / 2
+
+
+def _pair_omega(x, y):
+    return sum(peak * np.exp(-((x - cx) ** 2 + (y - cy) ** 2) / core**2)
+               for peak, cx, cy, core in PAIR)
+
+
+def _sampled(h, origin, nodes):
+    x = origin[0] + h * np.arange(nodes)
+    y = origin[1] + h * np.arange(nodes)
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    return (h, origin, _pair_omega(X, Y))
+
+
+def test_disjoint_patches_of_one_level_agree_with_uniform_fine_solve():
+    """Two vortices far apart, each in its own patch of level 1 inside one level 0: the
+    velocity on both patches equals one free-space solve at the patches' spacing of the
+    same composite vorticity."""
+    levels = [_sampled(H0, (-3.0, -3.0), 121),
+              [_sampled(H0 / 2, origin, nodes) for origin, nodes in PAIR_PATCHES]]
+    velocities, result = solve_nested(levels)
+    assert len(velocities) == 2 and len(velocities[1]) == 2
+    assert result.converged and result.schwarz_iterations == 2
+    uniform, omega = composite_vorticity(levels, H0 / 2)
+    solver = FreeSpaceSolver(uniform.h)
+    work = solver.workspace(*uniform.shape)
+    work[...] = omega
+    u, v = solver.velocity(work, *uniform.shape)
+    scale = max(np.abs(u).max(), np.abs(v).max())
+    for (origin, nodes), (up, vp) in zip(PAIR_PATCHES, velocities[1]):
+        i0, j0 = (int(round((o + 3.0) / uniform.h)) for o in origin)
+        ur, vr = u[i0:i0 + nodes, j0:j0 + nodes], v[i0:i0 + nodes, j0:j0 + nodes]
+        error = max(np.abs(up - ur).max(), np.abs(vp - vr).max()) / scale
+        print(f"patch at {origin}: max relative velocity difference {error:.2e}")
+        assert error < 1e-6
+    with pytest.raises(SceneError, match="strictly inside a patch of level 0"):
+        solve_nested([levels[0], [levels[1][0], _sampled(H0 / 2, (2.5, 2.5), 41)]])
+    with pytest.raises(SceneError, match="level 0 is one unbounded patch"):
+        solve_nested([[levels[0], levels[0]]])
+
+
 def test_nested_bad_input_is_refused():
     levels = _levels()
     with pytest.raises(SceneError, match="edge of level 0"):
