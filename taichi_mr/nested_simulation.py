@@ -8,11 +8,13 @@ vorticity is the sum of their fields. One step:
    around the level's support, nested in the coarser cuts), deposited at level l's
    spacing (coarser particles with their own, wider kernel: the field they stand
    for); its free-space solve gives their velocity exactly at that resolution. The
-   particles outside the cut act through the coarser level: their velocity is the
-   coarser box's velocity minus that of the cut's particles deposited at the coarser
-   spacing, interpolated onto the box (it is smooth there: its sources are away).
-   With ``velocity.solver = "schwarz"`` the levels are instead the subdomains of a
-   Schwarz iteration (:func:`~taichi_mr.velocity.schwarz.solve_nested`): level 0's patch
+   particles outside the cut act through the coarser level: the coarser box's
+   velocity less that of the cut's particles deposited at the coarser spacing (the
+   hole). A particle sums these pieces over the levels whose cut holds it, each read
+   with the weights of its deposit onto that box, so the velocity is pairwise
+   antisymmetric and the linear impulse is kept to round-off. With
+   ``velocity.solver = "schwarz"`` the levels are instead the subdomains of a Schwarz
+   iteration (:func:`~taichi_mr.velocity.schwarz.solve_nested`): level 0's patch
    unbounded, each finer one a split patch (free-space solve of its own windowed
    vorticity plus a sine-transform harmonic rest) with boundary data from its parent;
 2. the push and remesh of each level on its own lattice;
@@ -49,6 +51,17 @@ from .velocity.schwarz import INTERPOLATION_ORDER, Level as PatchLevel, solve_ne
 CUT_MARGIN = 6
 UNBOUNDED = 2**30
 NOTHING = (0, 0, 0, 0)      # an empty cut
+
+
+def scaled(bounds, r: int) -> np.ndarray:
+    """A rectangle of level-0 nodes in the units of a level r times finer (int32)."""
+    return np.array([max(v * r, -UNBOUNDED) if v < 0 else min(v * r, UNBOUNDED)
+                     for v in bounds], dtype=np.int32)
+
+
+def ratios(k: int, target: int):
+    """(up, down): how many times level ``target`` is finer, or coarser, than level k."""
+    return (2 ** (target - k), 1) if k <= target else (1, 2 ** (k - target))
 
 
 @register_mode("amr")
@@ -219,18 +232,11 @@ class NestedSimulation(Simulation):
         in ``cut`` but not in ``exclude`` (level-0 units) onto the dense ``box`` of level
         ``target``."""
         i0, j0, nx, ny = box
-
-        def scaled(bounds, r):
-            return np.array([max(v * r, -UNBOUNDED) if v < 0 else min(v * r, UNBOUNDED)
-                             for v in bounds], dtype=np.int32)
-
         for k, level in enumerate(self.hierarchy.levels[:below]):
-            r = 2**k
-            up, down = (2 ** (target - k), 1) if k <= target else (1, 2 ** (k - target))
             s = level.storage
             self.interlevel.deposit_level_to_box(
-                s.omega, s.displacement, work, i0, j0, nx, ny, scaled(cut, r),
-                scaled(exclude or NOTHING, r), up, down)
+                s.omega, s.displacement, work, i0, j0, nx, ny, scaled(cut, 2**k),
+                scaled(exclude or NOTHING, 2**k), *ratios(k, target))
 
     def _deposits(self, geometry):
         """Box and hole vorticity of every level, finest first: the hole of level l
@@ -266,13 +272,19 @@ class NestedSimulation(Simulation):
 
     def _solve(self, geometry, stage: int):
         """Velocity boxes of every level for the particles' current displacements, and
-        the stage velocity of each level's particles (the finest valid box wins)."""
+        the stage velocity of each level's particles: with the free-space solves the
+        sum of the pieces of every level whose cut holds the particle (see
+        :meth:`_add_pieces`), with the Schwarz solver the finest valid box."""
         cuts, boxes, _ = geometry
         levels = self.hierarchy.levels
         if self.schwarz is None:
-            fields = self._nested_fields(geometry)
-        else:
-            fields = self._schwarz_fields(boxes)
+            fields, pieces = self._nested_fields(geometry)
+            with self.timers("m2p"):
+                for k, level in enumerate(levels):
+                    self._add_pieces(k, level.storage.stage_velocity[stage], geometry,
+                                     pieces)
+            return fields
+        fields = self._schwarz_fields(boxes)
         with self.timers("m2p"):
             for k, level in enumerate(levels):
                 if fields[k] is None:
@@ -289,6 +301,29 @@ class NestedSimulation(Simulation):
                             boxes[m][0], boxes[m][1], 2 ** (m - k),
                             np.asarray(self._valid_region(m, cuts, boxes), dtype=float))
         return fields
+
+    def _add_pieces(self, k: int, velocity, geometry, pieces) -> None:
+        """Set the velocity of level k's particles to the sum over the levels j whose
+        cut holds them of level j's piece: its own solve (j the finest such level) or
+        its far field on the hole of level j + 1 (coarser ones), each interpolated with
+        the weights the particle's deposit onto that box has. Every pair of particles
+        then acts on each other through the same boxes with adjoint deposit and
+        interpolation, so the velocity is pairwise antisymmetric and the linear impulse is kept."""
+        cuts, boxes, holes = geometry
+        near, far = pieces
+        s = self.hierarchy.levels[k].storage
+        add = self.interlevel.add_box_to_level
+        velocity.fill(0)
+        r = 2**k
+        for j in range(len(near)):
+            if near[j] is None:
+                break
+            finer = j + 1 < len(near) and near[j + 1] is not None
+            add(s.omega, s.displacement, velocity, *near[j], *boxes[j], scaled(cuts[j], r),
+                scaled(cuts[j + 1] if finer else NOTHING, r), *ratios(k, j))
+            if finer:
+                add(s.omega, s.displacement, velocity, *far[j + 1], *holes[j + 1],
+                    scaled(cuts[j + 1], r), scaled(NOTHING, r), *ratios(k, j))
 
     def _schwarz_fields(self, patches):
         """(u, v) on every level's patch from the Schwarz iteration, warm-started from the
@@ -324,11 +359,13 @@ class NestedSimulation(Simulation):
         return fields + [None] * (len(patches) - len(fields))
 
     def _nested_fields(self, geometry):
-        """Velocity boxes of every level: free-space solves level by level, the far field
-        of each through its coarser level less the hole."""
+        """Velocity boxes of every level (free-space solves level by level, the far
+        field of each through its coarser level less the hole) and the pieces the
+        particles take: each level's own solve, and on the hole of every level l > 0
+        the far field of level l - 1's own solve (that solve less the hole's)."""
         cuts, boxes, holes = geometry
         levels = self.hierarchy.levels
-        fields = [None] * len(levels)
+        fields, near, far = [None] * len(levels), [None] * len(levels), [None] * len(levels)
         timers = self.timers
         with timers("p2m"):
             works, hole_works = self._deposits(geometry)
@@ -337,21 +374,25 @@ class NestedSimulation(Simulation):
                 break
             i0, j0, nx, ny = boxes[l]
             with timers("fft"):
-                u, v = self.solvers[l].velocity(works[l], nx, ny)
-            if l > 0:
-                hi0, hj0, hnx, hny = holes[l]
-                with timers("fft"):
-                    hu, hv = self.hole_solvers[l].velocity(hole_works[l], hnx, hny)
-                ci0, cj0, _, _ = boxes[l - 1]
-                cu, cv = fields[l - 1]
-                a, b = hi0 - ci0, hj0 - cj0
-                far_u = np.ascontiguousarray(cu[a:a + hnx, b:b + hny] - hu[:hnx, :hny])
-                far_v = np.ascontiguousarray(cv[a:a + hnx, b:b + hny] - hv[:hnx, :hny])
-                with timers("m2p"):
-                    self.interlevel.add_coarse_box_to_fine_box(far_u, far_v, hi0, hj0, u, v,
-                                                               i0, j0, nx, ny)
+                near[l] = self.solvers[l].velocity(works[l], nx, ny)
+            if l == 0:
+                fields[l] = near[l]
+                continue
+            hi0, hj0, hnx, hny = holes[l]
+            with timers("fft"):
+                hu, hv = self.hole_solvers[l].velocity(hole_works[l], hnx, hny)
+            a, b = hi0 - boxes[l - 1][0], hj0 - boxes[l - 1][1]
+            window = (slice(a, a + hnx), slice(b, b + hny))
+            far[l] = tuple(np.ascontiguousarray(c[window] - h[:hnx, :hny])
+                           for c, h in zip(near[l - 1], (hu, hv)))
+            u, v = (c.copy() for c in near[l])
+            far_u, far_v = (np.ascontiguousarray(c[window] - h[:hnx, :hny])
+                            for c, h in zip(fields[l - 1], (hu, hv)))
+            with timers("m2p"):
+                self.interlevel.add_coarse_box_to_fine_box(far_u, far_v, hi0, hj0, u, v,
+                                                           i0, j0, nx, ny)
             fields[l] = (u, v)
-        return fields
+        return fields, (near, far)
 
     def _valid_region(self, m: int, cuts, boxes):
         """Where level m's velocity box is accurate (level-m units): inside its cut, away

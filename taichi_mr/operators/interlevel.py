@@ -17,10 +17,13 @@ is the kernel interpolation of the coarse field at the fine nodes, so prolonged 
 are smooth samples of the coarse field, never a comb.
 
 These deposits build the composite vorticity of all levels on the dense box of one
-level for its velocity solve; the velocity then goes back to the particles of every
-level from the finest box that holds them. (The split of the field between levels
-works on dense arrays with lifting; see :mod:`taichi_mr.multiresolution.hierarchy`.) All kernels are built once per remeshing kernel;
-the ratios are run-time arguments.
+level for its velocity solve. The velocity goes back to the particles with the same
+weights (``add_box_to_level``, the adjoint: a particle of node value w deposits
+w h_s^2 / h_t^2 times weights that sum to one onto a box of spacing h_t, and reads the
+box's field with those weights), so that two particles act on each other through a
+box with equal and opposite effect. (The split of the field between levels works on dense
+arrays with lifting; see :mod:`taichi_mr.multiresolution.hierarchy`.) All kernels are
+built once per remeshing kernel; the ratios are run-time arguments.
 """
 
 
@@ -47,16 +50,32 @@ class InterlevelKernels:
         weight = kernel.weight
 
         @ti.func
-        def finer_deposit(target: ti.template(), w, node, offset, up, i0, j0, nx, ny):
-            """Deposit the particle (node + offset, source index units) of node value w
-            onto a box of a lattice ``up`` times finer, with the source's kernel (its
-            reach grows with ``up``, so the loops run at run time)."""
-            n = node * up
+        def finer_stencil(node, offset, up, i0, j0):
+            """Box index of the first node, fractional position and reach of the kernel
+            of a particle (node + offset, source index units) on a box of a lattice
+            ``up`` times finer: the source's kernel, whose reach grows with ``up``."""
             p = offset * up
             shift = ti.floor(p)
             reach = support * up
-            base = n + ti.cast(shift, ti.i32) - (reach - 1) - ti.Vector([i0, j0])
-            frac = p - shift + (reach - 1)
+            base = node * up + ti.cast(shift, ti.i32) - (reach - 1) - ti.Vector([i0, j0])
+            return base, p - shift + (reach - 1), reach
+
+        @ti.func
+        def coarser_stencil(node, offset, down, i0, j0):
+            """Box index of the first node and fractional position of the kernel of a
+            particle on a box of a lattice ``down`` times coarser (or of the same
+            lattice, down = 1): the target's kernel."""
+            n = node // down
+            p = ((node - n * down) + offset) / down
+            shift = ti.floor(p)
+            base = n + ti.cast(shift, ti.i32) - (support - 1) - ti.Vector([i0, j0])
+            return base, p - shift + (support - 1)
+
+        @ti.func
+        def finer_deposit(target: ti.template(), w, node, offset, up, i0, j0, nx, ny):
+            """Deposit the particle of node value w onto a box of a lattice ``up`` times
+            finer (the loops run at run time)."""
+            base, frac, reach = finer_stencil(node, offset, up, i0, j0)
             for a in range(2 * reach):
                 wa = weight((frac[0] - a) / up)
                 if wa != 0:
@@ -68,13 +87,9 @@ class InterlevelKernels:
 
         @ti.func
         def coarser_deposit(target: ti.template(), w, node, offset, down, i0, j0, nx, ny):
-            """Deposit the particle onto a box of a lattice ``down`` times coarser (or of
-            the same lattice, down = 1) with the target's kernel: a fixed stencil."""
-            n = node // down
-            p = ((node - n * down) + offset) / down
-            shift = ti.floor(p)
-            base = n + ti.cast(shift, ti.i32) - (support - 1) - ti.Vector([i0, j0])
-            frac = p - shift + (support - 1)
+            """Deposit the particle onto a box of a lattice ``down`` times coarser: a
+            fixed stencil."""
+            base, frac = coarser_stencil(node, offset, down, i0, j0)
             strength = w / (down * down)
             for a in ti.static(range(2 * support)):
                 wa = weight(frac[0] - a)
@@ -83,6 +98,45 @@ class InterlevelKernels:
                     jj = base[1] + b
                     if 0 <= ii < nx and 0 <= jj < ny:
                         target[ii, jj] += strength * wa * weight(frac[1] - b)
+
+        @ti.func
+        def finer_gather(u: ti.template(), v: ti.template(), node, offset, up, i0, j0,
+                         nx, ny):
+            """The box fields at the particle with the weights of :func:`finer_deposit`
+            over up^2 (its adjoint)."""
+            base, frac, reach = finer_stencil(node, offset, up, i0, j0)
+            su = 0.0 * frac[0]
+            sv = 0.0 * frac[0]
+            for a in range(2 * reach):
+                wa = weight((frac[0] - a) / up)
+                if wa != 0:
+                    for b in range(2 * reach):
+                        ii = base[0] + a
+                        jj = base[1] + b
+                        if 0 <= ii < nx and 0 <= jj < ny:
+                            w = wa * weight((frac[1] - b) / up)
+                            su += w * u[ii, jj]
+                            sv += w * v[ii, jj]
+            return ti.Vector([su, sv]) / (up * up)
+
+        @ti.func
+        def coarser_gather(u: ti.template(), v: ti.template(), node, offset, down, i0, j0,
+                           nx, ny):
+            """The box fields at the particle with the weights of :func:`coarser_deposit`
+            times down^2 (its adjoint)."""
+            base, frac = coarser_stencil(node, offset, down, i0, j0)
+            su = 0.0 * frac[0]
+            sv = 0.0 * frac[0]
+            for a in ti.static(range(2 * support)):
+                wa = weight(frac[0] - a)
+                for b in ti.static(range(2 * support)):
+                    ii = base[0] + a
+                    jj = base[1] + b
+                    if 0 <= ii < nx and 0 <= jj < ny:
+                        w = wa * weight(frac[1] - b)
+                        su += w * u[ii, jj]
+                        sv += w * v[ii, jj]
+            return ti.Vector([su, sv])
 
         @ti.func
         def interpolate_pair(u: ti.template(), v: ti.template(), base, frac):
@@ -115,6 +169,28 @@ class InterlevelKernels:
                     else:
                         coarser_deposit(box, w, ti.Vector([i, j]), displacement[i, j], down,
                                         i0, j0, nx, ny)
+
+        @ti.kernel
+        def add_box_to_level(omega: ti.template(), displacement: ti.template(),
+                             velocity: ti.template(), u: ti.types.ndarray(),
+                             v: ti.types.ndarray(), i0: ti.i32, j0: ti.i32, nx: ti.i32,
+                             ny: ti.i32, cut: ti.types.vector(4, ti.i32),
+                             exclude: ti.types.vector(4, ti.i32), up: ti.i32, down: ti.i32):
+            """velocity += (u, v) of the box at the particles that
+            :func:`deposit_level_to_box` deposits with the same arguments, with the
+            weights of their deposit (its adjoint)."""
+            for i, j in omega:
+                w = omega[i, j]
+                inside = cut[0] <= i < cut[2] and cut[1] <= j < cut[3]
+                excluded = exclude[0] <= i < exclude[2] and exclude[1] <= j < exclude[3]
+                if (w != 0 or not is_finite(w)) and inside and not excluded:
+                    node = ti.Vector([i, j])
+                    if up > 1:
+                        velocity[i, j] += finer_gather(u, v, node, displacement[i, j], up,
+                                                       i0, j0, nx, ny)
+                    else:
+                        velocity[i, j] += coarser_gather(u, v, node, displacement[i, j],
+                                                         down, i0, j0, nx, ny)
 
         @ti.kernel
         def add_coarse_box_to_fine_box(cu: ti.types.ndarray(), cv: ti.types.ndarray(),
@@ -153,4 +229,5 @@ class InterlevelKernels:
 
         self.interpolate_finer_box = interpolate_finer_box
         self.deposit_level_to_box = deposit_level_to_box
+        self.add_box_to_level = add_box_to_level
         self.add_coarse_box_to_fine_box = add_coarse_box_to_fine_box

@@ -41,15 +41,26 @@ def nested():
     sim.close()
 
 
+MOMENTS = ("circulation", "linear_impulse_x", "linear_impulse_y", "angular_impulse")
+
+
 def summed_moments(sim):
     """Moments summed level by level (each level's own particles)."""
-    total = dict.fromkeys(("circulation", "linear_impulse_x", "linear_impulse_y",
-                           "angular_impulse"), 0.0)
+    total = dict.fromkeys(MOMENTS, 0.0)
     for level in sim.hierarchy.levels:
         m = level_moments(level)
         for key in total:
             total[key] += m[key]
     return total
+
+
+def booked(sim, moments):
+    """``moments`` plus what the released blocks took (the ledger), as an array."""
+    r = sim.released
+    return np.array([moments["circulation"] + r["circulation"],
+                     moments["linear_impulse_x"] + r["moment_y"],
+                     moments["linear_impulse_y"] - r["moment_x"],
+                     moments["angular_impulse"] + r["second_moment"]])
 
 
 def test_every_level_holds_particles_and_levels_nest(nested):
@@ -86,21 +97,67 @@ def test_transfers_conserve_circulation_and_impulses(flags):
         assert abs(after[key] - before[key]) <= 1e-13 * scale * 4, (key, before, after)
 
 
-def test_run_with_adaptation_conserves_circulation_and_balances_the_ledger():
-    """Circulation is conserved to round-off. The linear impulse drifts by the
-    velocity's error only: across levels the velocity is not pairwise antisymmetric."""
+def test_run_with_adaptation_conserves_circulation_and_linear_impulse():
+    """Circulation and linear impulse, with the ledger, are kept to round-off: the
+    transfers conserve them and the velocity is pairwise antisymmetric."""
     with tm.Simulation(scene(**{"time.end": 0.15})) as sim:
         d0 = sim.diagnostics()
+        start = booked(sim, d0)
         sim.run()
-        d = sim.diagnostics()
         assert sim.adaptations >= 2
-        gamma0 = d0["circulation"]
-        drift = abs(d["circulation"] + sim.released["circulation"] - gamma0) / abs(gamma0)
-        assert drift <= 1e-12, drift
-        radius = np.sqrt(d0["angular_impulse"] / gamma0)
-        for key in ("linear_impulse_x", "linear_impulse_y"):
-            change = abs(d[key] - d0[key]) / (abs(gamma0) * radius)
-            assert change < 1e-5, (key, change)
+        change = np.abs(booked(sim, sim.diagnostics()) - start)
+    gamma0 = d0["circulation"]
+    radius = np.sqrt(d0["angular_impulse"] / gamma0)
+    assert change[0] <= 1e-12 * abs(gamma0), change
+    assert change[1:3].max() <= 1e-12 * abs(gamma0) * radius, change
+
+
+def test_a_level_appears_with_circulation_and_impulses_kept(monkeypatch):
+    """The elliptical vortex on two levels from h = 0.04: the fine level appears at step
+    12, where the edge steepens. Every transfer (the split, the adaptation that creates
+    the level, the release of quiet blocks with its ledger) keeps circulation, linear
+    and angular impulse to round-off, the diagnostics' composite holds the levels'
+    moments, and over the run circulation and linear impulse with the ledger are kept
+    to round-off. (The angular impulse changes by the time integration's error, about
+    2e-6 a step, on one level as on two.)"""
+    overrides = {"discretization.h": 0.04, "multiresolution.levels": 2,
+                 "discretization.block": 8, "multiresolution.refine_tolerance": 5e-3,
+                 "time.lagrangian_cfl": 0.25, "domain.capacity": 256, "time.end": 1.0}
+    with tm.Simulation(tm.load_scene("elliptical-vortex-amr", overrides)) as sim:
+        changes = []
+
+        def watched(transfer):
+            def run(*args, **kwargs):
+                before = booked(sim, summed_moments(sim))
+                out = transfer(*args, **kwargs)
+                changes.append(booked(sim, summed_moments(sim)) - before)
+                return out
+            return run
+
+        for owner, name in ((sim.hierarchy, "synchronize"), (sim.hierarchy, "adapt"),
+                            (sim, "_release")):
+            monkeypatch.setattr(owner, name, watched(getattr(owner, name)))
+        d0 = sim.diagnostics()
+        start = booked(sim, d0)
+        assert sim._level_particles()[1] == 0
+        while sim._level_particles()[1] == 0 and sim.step_count < 40:
+            sim.step()
+        appeared = sim.step_count
+        for _ in range(8):
+            sim.step()
+        d = sim.diagnostics()
+        levels = summed_moments(sim)
+        drift = np.abs(booked(sim, d) - start)
+        counts = sim._level_particles()
+    gamma0 = d0["circulation"]
+    radius = np.sqrt(d0["angular_impulse"] / gamma0)
+    scale = abs(gamma0) * np.array([1, radius, radius, radius**2])
+    assert 1 < appeared < 40 and min(counts) > 0, (appeared, counts)   # the levels overlap
+    worst = (np.abs(changes) / scale).max(axis=0)
+    assert worst.max() <= 1e-12, worst
+    sampled = np.array([d[k] - levels[k] for k in MOMENTS]) / scale
+    assert np.abs(sampled).max() <= 1e-12, sampled
+    assert (drift / scale)[:3].max() <= 1e-12, drift / scale
 
 
 def test_composite_velocity_matches_a_uniform_solve_at_the_finest_spacing(nested):
