@@ -11,7 +11,7 @@ central differences of the box velocity, the push, the remesh onto a dense box g
 by the margin, and the release of 16 x 16 blocks below the support threshold (the
 same rule as the Taichi level, done on a reshaped dense array; no sparse storage).
 The first RK stage uses that the particles sit on the nodes (P2M and M2P are then
-copies), which the Taichi step does not exploit; the baseline is the stronger for it.
+copies), as the Taichi step does.
 
 It prints:
 

@@ -254,7 +254,8 @@ class NestedSimulation(Simulation):
             if l == count - 1 and period:
                 # the finest level's own particles, all in its cut: by block colours,
                 # without atomics, as on a uniform level; then the coarser ones
-                self.transfer.deposit_level_to_box_by_colours(level, work, *boxes[l], period)
+                self.transfer.deposit_level_to_box(level, work, *boxes[l], period,
+                                                   self.largest[l])
                 self._deposit(work, l, boxes[l], cuts[l], None, below=l)
             else:
                 self._deposit(work, l, boxes[l], cuts[l], cuts[l + 1] if finer else None)
@@ -279,9 +280,9 @@ class NestedSimulation(Simulation):
                     continue
                 s = level.storage
                 i0, j0, nx, ny = boxes[k]
-                self.transfer.interpolate_box_to_level(s.omega, s.displacement,
-                                                       s.stage_velocity[stage], *fields[k],
-                                                       i0, j0, nx, ny)
+                self.transfer.interpolate_box_to_level(level, s.stage_velocity[stage],
+                                                       *fields[k], i0, j0, nx, ny,
+                                                       self.largest[k])
                 for m in range(k + 1, len(levels)):
                     if fields[m] is not None:
                         self.interlevel.interpolate_finer_box(

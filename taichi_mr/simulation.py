@@ -5,7 +5,7 @@ One step of the remeshed vortex method on a level (seed Sec. 2):
 1. velocity at the particles for every Runge-Kutta stage: the particles are
    deposited (P2M) onto a dense box around the support, the box's Poisson problem is
    solved by FFT, and the velocity is interpolated back (M2P); at the first stage the
-   particles sit on the nodes and both transfers are the identity;
+   particles sit on the nodes, and both transfers are copies (no stencils);
 2. the push: displacement = dt * sum_s b_s k_s;
 3. remeshing of the circulation onto the lattice (activating the blocks it reaches);
 4. PSE diffusion (only when the viscosity is positive);
@@ -285,8 +285,8 @@ class Simulation:
         with timers("fft"):
             u, v = self.solver.velocity(work, nx, ny)
         with timers("m2p"):
-            self.transfer.interpolate_box_to_level(s.omega, s.displacement,
-                                                   s.stage_velocity[stage], u, v, i0, j0, nx, ny)
+            self.transfer.interpolate_box_to_level(self.level, s.stage_velocity[stage], u, v,
+                                                   i0, j0, nx, ny, self._largest_displacement)
         return u, v
 
     def _colour_period(self, level=None, largest=None) -> int:
@@ -299,12 +299,8 @@ class Simulation:
 
     def _deposit_to_box(self, work, box) -> None:
         """P2M of the particles (at their current displacement) onto the dense box."""
-        s = self.level.storage
-        period = self._colour_period()
-        if period:
-            self.transfer.deposit_level_to_box_by_colours(self.level, work, *box, period)
-        else:
-            self.transfer.deposit_level_to_box(s.omega, s.displacement, work, *box)
+        self.transfer.deposit_level_to_box(self.level, work, *box, self._colour_period(),
+                                           self._largest_displacement)
 
     def _displace(self, coefficients) -> float:
         largest = self._displace_level(self.level, coefficients, self._max_displacement())

@@ -25,6 +25,13 @@ the 1D kernel along that axis (``remesh_level(..., axis=a)``, the same node sum 
 tensor product, whose other factor is W(0) = 1, with ``width`` instead of ``width^2``
 terms), and M2P along one axis (``interpolate_box_to_level_along``) gives the push its
 stage velocities on the line. Block colours then only need to alternate along the axis.
+
+All remeshing kernels are interpolating (W(0) = 1, W(k) = 0 for nonzero integers k),
+so when every particle of a level sits on its node (largest displacement 0, as at the
+first Runge-Kutta stage) P2M onto a box of that level is a copy of the vorticity onto
+the box nodes and M2P a read of the box at the nodes: ``deposit_level_to_box`` and
+``interpolate_box_to_level`` then take one pass without stencils (the same values as
+the full transfers, to the bit for finite fields).
 """
 
 
@@ -160,6 +167,14 @@ class TransferKernels:
                     deposit(box, w, ti.Vector([i, j]), displacement[i, j], i0, j0, nx, ny)
 
         @ti.kernel
+        def copy_level_to_box(omega: ti.template(), box: ti.types.ndarray(), i0: ti.i32,
+                              j0: ti.i32):
+            for i, j in omega:
+                w = omega[i, j]
+                if w != 0 or not is_finite(w):
+                    box[i - i0, j - j0] = w
+
+        @ti.kernel
         def remesh_level(omega: ti.template(), displacement: ti.template(),
                          target: ti.template(), nx: ti.i32, ny: ti.i32, axis: ti.template()):
             for i, j in omega:
@@ -225,6 +240,13 @@ class TransferKernels:
                                             interpolate(v, node, offset, i0, j0, nx, ny)])
 
         @ti.kernel
+        def read_box_at_nodes(omega: ti.template(), velocity: ti.template(),
+                              u: ti.types.ndarray(), v: ti.types.ndarray(), i0: ti.i32,
+                              j0: ti.i32):
+            for i, j in omega:
+                velocity[i, j] = ti.Vector([u[i - i0, j - j0], v[i - i0, j - j0]])
+
+        @ti.kernel
         def interpolate_box_to_level_along(omega: ti.template(), displacement: ti.template(),
                                            velocity: ti.template(),
                                            component: ti.types.ndarray(), i0: ti.i32,
@@ -272,12 +294,14 @@ class TransferKernels:
                     missed += 1
             return missed
 
-        self.deposit_level_to_box = deposit_level_to_box
+        self._deposit_level_to_box = deposit_level_to_box
+        self._copy_level_to_box = copy_level_to_box
         self._remesh_level_kernel = remesh_level
         self._remesh_level_coloured = remesh_level_coloured
         self._deposit_level_to_box_coloured = deposit_level_to_box_coloured
 
-        self.interpolate_box_to_level = interpolate_box_to_level
+        self._interpolate_box_to_level = interpolate_box_to_level
+        self._read_box_at_nodes = read_box_at_nodes
         self.interpolate_box_to_level_along = interpolate_box_to_level_along
         self.interpolate_box_to_points = interpolate_box_to_points
         self.interpolate_field_to_points = interpolate_field_to_points
@@ -313,14 +337,35 @@ class TransferKernels:
                                             level.shape[0], level.shape[1], level.block,
                                             period, ci, cj, axis)
 
-    def deposit_level_to_box_by_colours(self, level, box, i0, j0, nx, ny, period) -> None:
-        """P2M of a level's particles onto a dense box, by block colours (no atomics)."""
+    def deposit_level_to_box(self, level, box, i0, j0, nx, ny, period: int,
+                             largest: float) -> None:
+        """P2M of a level's particles, displaced by at most ``largest`` nodes, onto a
+        dense box: a copy when they sit on their nodes (``largest`` = 0), else by block
+        colours without atomics (``period`` > 0) or with atomic additions."""
         s = level.storage
-        for ci in range(period):
-            for cj in range(period):
-                self._deposit_level_to_box_coloured(s.pointer, s.omega, s.displacement, box,
-                                                    i0, j0, nx, ny, level.block, period,
-                                                    ci, cj)
+        if largest == 0:
+            self._copy_level_to_box(s.omega, box, i0, j0)
+        elif period:
+            for ci in range(period):
+                for cj in range(period):
+                    self._deposit_level_to_box_coloured(s.pointer, s.omega, s.displacement,
+                                                        box, i0, j0, nx, ny, level.block,
+                                                        period, ci, cj)
+        else:
+            self._deposit_level_to_box(s.omega, s.displacement, box, i0, j0, nx, ny)
+
+    def interpolate_box_to_level(self, level, velocity, u, v, i0, j0, nx, ny,
+                                 largest: float) -> None:
+        """M2P of the box velocity (u, v) into ``velocity`` at a level's particles,
+        displaced by at most ``largest`` nodes: a read at the nodes when they sit on
+        them (``largest`` = 0)."""
+        s = level.storage
+        if largest == 0:
+            self._read_box_at_nodes(s.omega, velocity, u, v, i0, j0)
+        else:
+            self._interpolate_box_to_level(s.omega, s.displacement, velocity, u, v, i0, j0,
+                                           nx, ny)
+
 
 def _axis(axis: int | None) -> int:
     """The compile-time axis argument of the line kernels: -1 for the tensor product."""
