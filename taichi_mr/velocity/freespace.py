@@ -15,7 +15,10 @@ derivatives for the velocity u = d psi/dy, v = -d psi/dx, are then applied by Ho
 and Eastwood's zero-padded convolution on a grid of about 2 nx x 2 ny, with the
 transforms pruned to the nonzero rows of the input and the wanted rows of the output
 (three quarters of the work of full 2D transforms). Kernels are precomputed once per
-box shape and cached.
+box shape and cached. The padded row input, the padded spectrum and the spectral
+product are kept between calls and transformed in place (``overwrite_x``): arrays of
+the padded size are not allocated anew, whose fresh pages the operating system would
+have to fault in and zero at every solve.
 """
 
 from __future__ import annotations
@@ -57,6 +60,7 @@ class FreeSpaceSolver:
         self._cache = _KERNEL_CACHE
         self._cache_size = cache_size
         self._work = None
+        self._buffers = None
 
     def padded_shape(self, nx: int, ny: int) -> tuple:
         """Shape of the zero-padded work array for a box of nx x ny nodes."""
@@ -112,27 +116,43 @@ class FreeSpaceSolver:
             self._cache.popitem(last=False)
         return kernels
 
+    def _kept(self, nx: int, ny: int):
+        """The kept arrays of a box shape: the box rows padded with zero columns
+        (nx, my), the padded spectrum and the spectral product (mx, my // 2 + 1)."""
+        if self._buffers is None or self._buffers[0] != (nx, ny):
+            mx, my = self.padded_shape(nx, ny)
+            self._buffers = ((nx, ny), np.zeros((nx, my)),
+                             np.zeros((mx, my // 2 + 1), complex),
+                             np.zeros((mx, my // 2 + 1), complex))
+        return self._buffers[1:]
+
     def _forward(self, work: np.ndarray, nx: int, ny: int) -> np.ndarray:
         """rfft2 of the zero-padded box, pruned: the padding rows and columns are zeros,
-        so the row transforms run on the nx box rows only."""
-        mx, my = self.padded_shape(nx, ny)
-        rows = sfft.rfft(work, n=my, axis=1, workers=self.workers)
-        return sfft.fft(rows, n=mx, axis=0, workers=self.workers)
+        so the row transforms run on the nx box rows only. Returns the kept spectrum."""
+        rows, spectrum, _ = self._kept(nx, ny)
+        rows[:, :ny] = work
+        spectrum[:nx] = sfft.rfft(rows, axis=1, workers=self.workers)
+        spectrum[nx:] = 0.0
+        sfft.fft(spectrum, axis=0, overwrite_x=True, workers=self.workers)
+        return spectrum
 
-    def _inverse(self, spectrum: np.ndarray, nx: int, ny: int) -> np.ndarray:
-        """irfft2 pruned to the box rows: an (nx, my) array whose [:, :ny] is the box."""
-        _, my = self.padded_shape(nx, ny)
-        columns = sfft.ifft(spectrum, axis=0, workers=self.workers)[:nx]
-        return sfft.irfft(columns, n=my, axis=1, workers=self.workers)
+    def _inverse(self, spectrum: np.ndarray, kernel: np.ndarray, nx: int,
+                 ny: int) -> np.ndarray:
+        """irfft2 of spectrum * kernel, pruned to the box rows: an (nx, my) array whose
+        [:, :ny] is the box."""
+        rows, _, product = self._kept(nx, ny)
+        np.multiply(spectrum, kernel, out=product)
+        sfft.ifft(product, axis=0, overwrite_x=True, workers=self.workers)
+        return sfft.irfft(product[:nx], n=rows.shape[1], axis=1, workers=self.workers)
 
     def velocity(self, work: np.ndarray, nx: int, ny: int):
         """(u, v) for the box vorticity ``work`` (nx, ny): arrays whose [:nx, :ny] is the box."""
         kernels = self._kernels(nx, ny)
         what = self._forward(work, nx, ny)
-        return (self._inverse(what * kernels["u"], nx, ny),
-                self._inverse(what * kernels["v"], nx, ny))
+        return (self._inverse(what, kernels["u"], nx, ny),
+                self._inverse(what, kernels["v"], nx, ny))
 
     def streamfunction(self, work: np.ndarray, nx: int, ny: int) -> np.ndarray:
         """psi for the box vorticity ``work`` (nx, ny): an array whose [:nx, :ny] is the box."""
         kernels = self._kernels(nx, ny)
-        return self._inverse(self._forward(work, nx, ny) * kernels["psi"], nx, ny)
+        return self._inverse(self._forward(work, nx, ny), kernels["psi"], nx, ny)

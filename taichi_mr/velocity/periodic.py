@@ -2,6 +2,9 @@
 
 psi^ = omega^ / |k|^2 for k != 0 (the mean vorticity, which a periodic box cannot
 carry, is dropped), u = d psi / dy, v = -d psi / dx, Nyquist derivatives set to zero.
+The work array and the spectral product are kept between calls (the inverse transforms
+run in place in the product), so that no array of the lattice's size has its pages
+faulted in anew at every solve.
 """
 
 from __future__ import annotations
@@ -20,12 +23,19 @@ class PeriodicSolver:
         self.h = float(h)
         self.workers = workers
         self._cache = {}
+        self._work = None
+        self._product = None
 
     def padded_shape(self, nx: int, ny: int) -> tuple:
         return (nx, ny)
 
     def workspace(self, nx: int, ny: int) -> np.ndarray:
-        return np.zeros((nx, ny))
+        """A zeroed (nx, ny) array for the lattice's vorticity (reused between calls)."""
+        if self._work is None or self._work.shape != (nx, ny):
+            self._work = np.zeros((nx, ny))
+        else:
+            self._work.fill(0.0)
+        return self._work
 
     def _multipliers(self, nx: int, ny: int):
         if (nx, ny) not in self._cache:
@@ -42,14 +52,20 @@ class PeriodicSolver:
             self._cache[(nx, ny)] = (inv, iky * inv, -ikx * inv)
         return self._cache[(nx, ny)]
 
+    def _inverse(self, what: np.ndarray, multiplier: np.ndarray, shape) -> np.ndarray:
+        """irfft2 of what * multiplier, through the kept product array."""
+        if self._product is None or self._product.shape != what.shape:
+            self._product = np.empty_like(what)
+        np.multiply(what, multiplier, out=self._product)
+        return sfft.irfft2(self._product, s=shape, overwrite_x=True, workers=self.workers)
+
     def velocity(self, work: np.ndarray, nx: int, ny: int):
+        """(u, v) on the lattice for the vorticity ``work`` (nx, ny)."""
         _, mu, mv = self._multipliers(nx, ny)
         what = sfft.rfft2(work, workers=self.workers)
-        u = sfft.irfft2(what * mu, s=work.shape, workers=self.workers)
-        v = sfft.irfft2(what * mv, s=work.shape, workers=self.workers)
-        return u, v
+        return self._inverse(what, mu, work.shape), self._inverse(what, mv, work.shape)
 
     def streamfunction(self, work: np.ndarray, nx: int, ny: int) -> np.ndarray:
+        """psi on the lattice for the vorticity ``work`` (nx, ny)."""
         inv, _, _ = self._multipliers(nx, ny)
-        what = sfft.rfft2(work, workers=self.workers)
-        return sfft.irfft2(what * inv, s=work.shape, workers=self.workers)
+        return self._inverse(sfft.rfft2(work, workers=self.workers), inv, work.shape)
