@@ -1,9 +1,12 @@
 """Cost of the inviscid unbounded remeshed step, stage by stage.
 
 Runs the elliptical vortex (Koumoutsakos 1997) at about 256^2, 512^2 and 1024^2
-active particles, warms up (compilation and FFT kernel precomputation are excluded),
-times a number of steps and prints particle-steps per second, the seconds per step of
-each stage, and the ratio of the whole step to its velocity solves.
+active particles, warms up (compilation is excluded), times a number of steps and
+prints particle-steps per second, the milliseconds per step of each stage, and the
+ratio of the whole step to its velocity solves. ``kernels`` is the precomputation of
+the FFT kernels of a box shape not seen before (the rotating ellipse's box grows in
+steps of the size ladder, so a timed step may need one); ``fft`` is the transforms
+alone, and the ratios use it. The load average is printed with every size.
 
     python benchmarks/uniform_step.py [--sizes 256 512 1024] [--steps 10] [--scheme rk2]
 
@@ -12,6 +15,7 @@ Expected run time on 2 cores: about a minute for the default sizes.
 
 import argparse
 import math
+import os
 import time
 
 import taichi_mr as tm
@@ -53,18 +57,20 @@ def main():
     parser.add_argument("--scheme", default="rk2")
     args = parser.parse_args()
     tm.backend.init()
-    names = ["fft", "p2m", "m2p", "push", "remesh", "support", "cfl"]
+    names = ["fft", "kernels", "p2m", "m2p", "push", "remesh", "support", "cfl"]
     header = (f"{'target':>7} {'particles':>10} {'step ms':>8} {'Mpart-steps/s':>13} "
               + " ".join(f"{n + ' ms':>9}" for n in names)
-              + f" {'step/fft':>8} {'step/vel':>8}")
+              + f" {'step/fft':>8} {'step/vel':>8} {'load':>9}")
     print(f"scheme {args.scheme}, threads {tm.backend.settings().threads}")
     print(header)
     for size in args.sizes:
+        load = os.getloadavg()[0]
         r = measure(size, args.steps, args.scheme)
         cells = " ".join(f"{1e3 * r['stages'].get(n, 0):9.2f}" for n in names)
         print(f"{size:>5}^2 {r['particles']:10.0f} {1e3 * r['step']:8.1f} "
               f"{r['rate'] / 1e6:13.2f} {cells} {r['step_over_fft']:8.2f} "
-              f"{r['step_over_velocity']:8.2f}", flush=True)
+              f"{r['step_over_velocity']:8.2f} {load:4.2f}-{os.getloadavg()[0]:4.2f}",
+              flush=True)
 
 
 if __name__ == "__main__":

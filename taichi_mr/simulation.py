@@ -282,6 +282,8 @@ class Simulation:
         with timers("p2m"):
             work = self.solver.workspace(nx, ny)
             self._deposit_to_box(work, box)
+        with timers("kernels"):         # once per new box shape, then from the cache
+            self.solver.prepare(nx, ny)
         with timers("fft"):
             u, v = self.solver.velocity(work, nx, ny)
         with timers("m2p"):

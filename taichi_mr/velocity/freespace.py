@@ -77,6 +77,10 @@ class FreeSpaceSolver:
             self._work.fill(0.0)
         return self._work
 
+    def prepare(self, nx: int, ny: int) -> None:
+        """Precompute the kernels of a box shape (or find them in the cache)."""
+        self._kernels(nx, ny)
+
     def _kernels(self, nx: int, ny: int) -> dict:
         key = (self.h, nx, ny)
         if key in self._cache:

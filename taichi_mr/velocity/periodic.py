@@ -37,6 +37,10 @@ class PeriodicSolver:
             self._work.fill(0.0)
         return self._work
 
+    def prepare(self, nx: int, ny: int) -> None:
+        """Precompute the spectral multipliers of a lattice shape (or find them cached)."""
+        self._multipliers(nx, ny)
+
     def _multipliers(self, nx: int, ny: int):
         if (nx, ny) not in self._cache:
             kx = 2 * np.pi * sfft.fftfreq(nx, d=self.h)[:, None]
