@@ -55,7 +55,9 @@ class LatticeStorage:
 
     Blocks hang under a two-level pointer hierarchy (coarse cells of ``group`` x
     ``group`` blocks), so that listing the active blocks costs in proportion to the
-    support, not to the capacity of the index range.
+    support, not to the capacity of the index range. Within a block each node field
+    is its own dense array (structure of arrays): a kernel that reads the vorticity
+    streams 8 bytes a node, not the 121 bytes of a node's whole state.
     """
 
     def __init__(self, blocks: tuple, block: int):
@@ -70,8 +72,9 @@ class LatticeStorage:
         self.mask = ti.field(ti.u8)
         self.coarse_pointer = builder.pointer(ti.ij, coarse)
         self.pointer = self.coarse_pointer.pointer(ti.ij, (group, group))
-        self.pointer.dense(ti.ij, (block, block)).place(
-            self.omega, self.displacement, *self.stage_velocity, *self.stage_rate, self.mask)
+        for node_field in (self.omega, self.displacement, *self.stage_velocity,
+                           *self.stage_rate, self.mask):
+            self.pointer.dense(ti.ij, (block, block)).place(node_field)
         self.scratch = ti.field(real)
         self.scratch_coarse_pointer = builder.pointer(ti.ij, coarse)
         self.scratch_pointer = self.scratch_coarse_pointer.pointer(ti.ij, (group, group))
