@@ -141,6 +141,17 @@ class TransferKernels:
             return value
 
         @ti.func
+        def interpolate_pair(u: ti.template(), v: ti.template(), origin, offset, i0, j0,
+                             nx, ny):
+            """The vector (u, v) at a position: one stencil for both components."""
+            base, wx, wy = stencil(origin, offset)
+            value = ti.Vector([0.0, 0.0]) * offset[0]
+            for a, b in ti.static(ti.ndrange(width, width)):
+                ii, jj = node(base, a, b, i0, j0, nx, ny)
+                value += ti.Vector([u[ii, jj], v[ii, jj]]) * wx[a] * wy[b]
+            return value
+
+        @ti.func
         def interpolate_line(source: ti.template(), origin, offset, i0, j0, nx, ny,
                              axis: ti.template()):
             base, w = line_stencil(origin, offset, axis)
@@ -235,9 +246,8 @@ class TransferKernels:
                                      v: ti.types.ndarray(), i0: ti.i32, j0: ti.i32,
                                      nx: ti.i32, ny: ti.i32):
             for i, j in omega:
-                node, offset = ti.Vector([i, j]), displacement[i, j]
-                velocity[i, j] = ti.Vector([interpolate(u, node, offset, i0, j0, nx, ny),
-                                            interpolate(v, node, offset, i0, j0, nx, ny)])
+                velocity[i, j] = interpolate_pair(u, v, ti.Vector([i, j]), displacement[i, j],
+                                                  i0, j0, nx, ny)
 
         @ti.kernel
         def read_box_at_nodes(omega: ti.template(), velocity: ti.template(),
@@ -267,9 +277,9 @@ class TransferKernels:
                                       i0: ti.i32, j0: ti.i32, nx: ti.i32, ny: ti.i32):
             for k in range(points.shape[0]):
                 p = ti.Vector([points[k, 0], points[k, 1]])
-                zero = ti.Vector([0, 0])
-                out[k, 0] = interpolate(u, zero, p, i0, j0, nx, ny)
-                out[k, 1] = interpolate(v, zero, p, i0, j0, nx, ny)
+                value = interpolate_pair(u, v, ti.Vector([0, 0]), p, i0, j0, nx, ny)
+                out[k, 0] = value[0]
+                out[k, 1] = value[1]
 
         @ti.kernel
         def interpolate_field_to_points(points: ti.types.ndarray(), out: ti.types.ndarray(),
