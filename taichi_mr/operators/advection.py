@@ -31,17 +31,26 @@ def displace(omega: ti.template(), displacement: ti.template(), k0: ti.template(
 @ti.kernel
 def _gradient_norm(u: ti.types.ndarray(), v: ti.types.ndarray(), nx: ti.i32, ny: ti.i32,
                    h: ti.f64, periodic: ti.template()) -> ti.types.vector(2, ti.f64):
+    """Parallel over rows, each row reduced serially: one atomic per row, not per node."""
     largest = 0.0
     fastest = 0.0
-    for i, j in ti.ndrange(nx, ny):
-        ti.atomic_max(fastest, ti.max(ti.abs(u[i, j]), ti.abs(v[i, j])))
-        ip, im, jp, jm = i + 1, i - 1, j + 1, j - 1
-        ok = True
+    for i in range(nx):
+        row_largest = 0.0
+        row_fastest = 0.0
+        for j in range(ny):
+            row_fastest = ti.max(row_fastest, ti.abs(u[i, j]), ti.abs(v[i, j]))
+        ip, im = i + 1, i - 1
+        first, last = 1, ny - 1         # central differences on the interior only
         if ti.static(periodic):
-            ip, im, jp, jm = ip % nx, im % nx, jp % ny, jm % ny
-        else:
-            ok = 0 < i < nx - 1 and 0 < j < ny - 1
-        if ok:
+            ip, im = (i + 1) % nx, (i + nx - 1) % nx
+            first, last = 0, ny
+        elif i == 0 or i == nx - 1:
+            last = first
+        for j in range(first, last):
+            jp, jm = j + 1, j - 1
+            if ti.static(periodic):
+                jp = ti.select(j == ny - 1, 0, j + 1)
+                jm = ti.select(j == 0, ny - 1, j - 1)
             ux = (u[ip, j] - u[im, j]) / (2 * h)
             uy = (u[i, jp] - u[i, jm]) / (2 * h)
             vx = (v[ip, j] - v[im, j]) / (2 * h)
@@ -49,7 +58,9 @@ def _gradient_norm(u: ti.types.ndarray(), v: ti.types.ndarray(), nx: ti.i32, ny:
             row = ti.max(ti.abs(ux) + ti.abs(uy), ti.abs(vx) + ti.abs(vy))
             if not is_finite(row):
                 row = ti.math.inf
-            ti.atomic_max(largest, row)
+            row_largest = ti.max(row_largest, row)
+        ti.atomic_max(largest, row_largest)
+        ti.atomic_max(fastest, row_fastest)
     return ti.Vector([largest, fastest])
 
 
