@@ -183,10 +183,22 @@ def _copy_active(source: ti.template(), target: ti.template()):
         target[i, j] = source[i, j]
 
 
+@ti.kernel
+def _keep_only(pointer: ti.template(), keep: ti.template()):
+    for bi, bj in pointer:
+        if not ti.is_active(keep, [bi, bj]):
+            ti.deactivate(pointer, [bi, bj])
+
+
 def replace_from_scratch(level) -> None:
-    """Make the scratch field the level's vorticity (support included); clear scratch."""
+    """Make the scratch field the level's vorticity (support included); clear scratch.
+
+    Blocks active in both keep their storage: only blocks that leave the support are
+    freed and only blocks that join it are allocated (and zero-filled), not all of
+    them every step. The other node fields of a kept block (displacement, stage
+    values) are rewritten at every step before they are read."""
     s = level.storage
-    deactivate_blocks(s.pointer)
+    _keep_only(s.pointer, s.scratch_pointer)
     _copy_active(s.scratch, s.omega)
     deactivate_blocks(s.scratch_pointer)
 
