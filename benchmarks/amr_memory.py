@@ -3,9 +3,9 @@
 Every level of a hierarchy (``multiresolution.mode = "amr"``) is a
 :class:`~taichi_mr.lattice.level.Level`, the same as a uniform run's. This script
 builds one level with the lattice of the finest level of ``elliptical-vortex-amr``
-(16,384 nodes per axis, blocks of 16), activates a square of ``n`` x ``n`` nodes in its
-particle tree and its remesh scratch tree for growing ``n``, and reads the process's
-resident set size (``/proc/self/statm``) after each. The slope of the resident growth
+(16,384 nodes per axis, blocks of 16), writes every field of its blocks (particle state and
+remesh scratch) on a square of ``n`` x ``n`` nodes for growing ``n``, and reads the
+process's resident set size (``/proc/self/statm``) after each. The slope of the resident growth
 against the active nodes is what one more particle costs on a level (the fields
 placed in its blocks, and Taichi's allocator); it is compared with the fields' own
 bytes. Linux only.
@@ -31,10 +31,18 @@ def resident_bytes() -> int:
 
 
 @ti.kernel
-def _fill(omega: ti.template(), scratch: ti.template(), n: ti.i32):
+def _fill(field: ti.template(), n: ti.i32):
     for i, j in ti.ndrange(n, n):
-        omega[i, j] = 1.0
-        scratch[i, j] = 1.0
+        field[i, j] = field[i, j] + 1
+
+
+def fill(level, n: int) -> None:
+    """Write every field placed in the level's blocks on n x n nodes (a run touches
+    them all: the stage velocities every step, the PSE rates when viscous)."""
+    s = level.storage
+    for field in (s.omega, s.displacement, *s.stage_velocity, *s.stage_rate, s.mask,
+                  s.scratch):
+        _fill(field, n)
 
 
 def field_bytes(level) -> int:
@@ -52,13 +60,13 @@ def main() -> None:
     args = parser.parse_args()
     backend.init("cpu", "f64")
     level = Level(0.0025, (-20.48, -20.48), (16384, 16384), block=16)
-    _fill(level.storage.omega, level.storage.scratch, 16)     # compile, first blocks
+    fill(level, 16)                   # compile, first blocks
     base = resident_bytes()
     nodes, growth = [], []
     print("| active nodes | resident growth MB | growth / node (bytes) |")
     print("|---|---|---|")
     for n in args.sizes:
-        _fill(level.storage.omega, level.storage.scratch, n)
+        fill(level, n)
         grown = resident_bytes() - base
         nodes.append(n * n)
         growth.append(grown)
