@@ -9,6 +9,10 @@ steps of the size ladder, so a timed step may need one); ``fft`` is the transfor
 alone, and the ratios use it. The load average is printed with every size.
 
     python benchmarks/uniform_step.py [--sizes 256 512 1024] [--steps 10] [--scheme rk2]
+        [--arch cpu|gpu] [--precision f64|f32]
+
+On a CUDA GPU (``--arch gpu``) the same table is printed with the GPU named; stage
+timers synchronise the device at the end of every stage.
 
 Expected run time on 2 cores: about a minute for the default sizes.
 """
@@ -16,6 +20,7 @@ Expected run time on 2 cores: about a minute for the default sizes.
 import argparse
 import math
 import os
+import subprocess
 import time
 
 import taichi_mr as tm
@@ -24,15 +29,29 @@ from taichi_mr.lattice import support
 ELLIPSE_BOX_AREA = 1.6 * 3.2 * 1.15    # bounding box of the support, with its halo
 
 
-def scene_for(size: int, scheme: str) -> dict:
+def scene_for(size: int, scheme: str, arch: str = "cpu", precision: str = "f64") -> dict:
     h = math.sqrt(ELLIPSE_BOX_AREA / size**2)
     return {"discretization": {"h": h}, "time": {"end": 10.0, "scheme": scheme},
-            "domain": {"capacity": 8192},
+            "domain": {"capacity": 8192}, "backend": {"arch": arch, "precision": precision},
             "initial": {"vortex": [{"kind": "elliptical"}]}}
 
 
-def measure(size: int, steps: int, scheme: str) -> dict:
-    with tm.Simulation(scene_for(size, scheme)) as sim:
+def device_name(arch: str) -> str:
+    """The CPU model, or the CUDA device's name (from nvidia-smi when present)."""
+    if arch == "gpu":
+        try:
+            return subprocess.run(["nvidia-smi", "--query-gpu=name", "--format=csv,noheader"],
+                                  capture_output=True, text=True, timeout=30).stdout.strip()
+        except OSError:
+            return "CUDA GPU (nvidia-smi not found)"
+    with open("/proc/cpuinfo") as f:
+        return next((line.split(":", 1)[1].strip() for line in f
+                     if line.startswith("model name")), "CPU")
+
+
+def measure(size: int, steps: int, scheme: str, arch: str = "cpu",
+            precision: str = "f64") -> dict:
+    with tm.Simulation(scene_for(size, scheme, arch, precision)) as sim:
         for _ in range(2):
             sim.step()
         sim.timers.reset()
@@ -55,17 +74,20 @@ def main():
     parser.add_argument("--sizes", type=int, nargs="+", default=[256, 512, 1024])
     parser.add_argument("--steps", type=int, default=10)
     parser.add_argument("--scheme", default="rk2")
+    parser.add_argument("--arch", choices=tm.backend.ARCHS, default="cpu")
+    parser.add_argument("--precision", choices=tm.backend.PRECISIONS, default="f64")
     args = parser.parse_args()
-    tm.backend.init()
+    tm.backend.init(args.arch, args.precision)
     names = ["fft", "kernels", "p2m", "m2p", "push", "remesh", "support", "cfl"]
     header = (f"{'target':>7} {'particles':>10} {'step ms':>8} {'Mpart-steps/s':>13} "
               + " ".join(f"{n + ' ms':>9}" for n in names)
               + f" {'step/fft':>8} {'step/vel':>8} {'load':>9}")
-    print(f"scheme {args.scheme}, threads {tm.backend.settings().threads}")
+    print(f"scheme {args.scheme}, {args.arch} ({device_name(args.arch)}), {args.precision}, "
+          f"threads {tm.backend.settings().threads}")
     print(header)
     for size in args.sizes:
         load = os.getloadavg()[0]
-        r = measure(size, args.steps, args.scheme)
+        r = measure(size, args.steps, args.scheme, args.arch, args.precision)
         cells = " ".join(f"{1e3 * r['stages'].get(n, 0):9.2f}" for n in names)
         print(f"{size:>5}^2 {r['particles']:10.0f} {1e3 * r['step']:8.1f} "
               f"{r['rate'] / 1e6:13.2f} {cells} {r['step_over_fft']:8.2f} "
