@@ -15,8 +15,10 @@ vorticity is the sum of their fields. One step:
    antisymmetric and the linear impulse is kept to round-off. With
    ``velocity.solver = "schwarz"`` the levels are instead the subdomains of a Schwarz
    iteration (:func:`~taichi_mr.velocity.schwarz.solve_nested`): level 0's patch
-   unbounded, each finer one a split patch (free-space solve of its own windowed
-   vorticity plus a sine-transform harmonic rest) with boundary data from its parent;
+   unbounded, each finer level one patch per cluster of its blocks (disjoint), each a
+   split patch (free-space solve of its own windowed vorticity plus a sine-transform
+   harmonic rest) with boundary data from its parent; a particle reads the finest
+   patch holding its deposit, with that deposit's weights;
 2. the push and remesh of each level on its own lattice;
 3. synchronisation: values move to the level owning their node (restriction and
    prolongation, conservative);
@@ -37,6 +39,7 @@ from .diagnostics import dense_moments
 from .errors import SceneError
 from .lattice import support
 from .multiresolution.hierarchy import Hierarchy
+from .multiresolution.patches import clusters, disjoint_boxes
 from .operators.advection import velocity_bounds
 from .operators.diffusion import IsotropicPSE
 from .operators.interlevel import interlevel_kernels
@@ -194,28 +197,27 @@ class NestedSimulation(Simulation):
         return cuts, boxes, holes
 
     def _patches(self):
-        """Schwarz patches (i0, j0, nx, ny) per level, level-l units: each holds its level's
-        and the finer levels' particles with their reach, and the finer patch grown by the
-        overlap with a Lagrange stencil to spare (None: no particles from that level on)."""
+        """Schwarz patches per level, lists of boxes (i0, j0, nx, ny) in level-l units:
+        one per cluster of the level's blocks grown by their reach and of the regions
+        the finer patches need (each grown by the overlap with a Lagrange stencil to
+        spare), patches within that overlap and stencil of each other merged
+        (:mod:`.multiresolution.patches`); level 0 one patch holding everything (empty
+        lists: no particles from that level on)."""
         count = len(self.hierarchy)
         halo = self.schwarz["halo"]
         spare = INTERPOLATION_ORDER // 2 + 1
-        patches = [None] * count
-        need = None         # region (level-l units, half open) the finer patch needs
+        patches = [[] for _ in range(count)]
+        needs = []          # regions (level-l units, half open) the finer patches need
         for l in range(count - 1, -1, -1):
-            b = self.hierarchy.bounds(l, first=l)
-            if b is None:
-                continue
-            reach = self.margins[l]
-            i0, j0, i1, j1 = b[0] - reach, b[1] - reach, b[2] + reach, b[3] + reach
-            if need is not None:
-                i0, j0 = min(i0, need[0]), min(j0, need[1])
-                i1, j1 = max(i1, need[2]), max(j1, need[3])
-            patches[l] = self._rounded(i0, j0, i1, j1, nodes=True)
-            pi0, pj0, pnx, pny = patches[l]
-            need = ((pi0 - halo) // 2 - spare, (pj0 - halo) // 2 - spare,
-                    -(-(pi0 + pnx - 1 + halo) // 2) + spare + 1,
-                    -(-(pj0 + pny - 1 + halo) // 2) + spare + 1)
+            level = self.hierarchy.levels[l]
+            held = clusters(support.active_block_map(level), level.block, self.margins[l],
+                            halo + spare) + needs
+            patches[l] = disjoint_boxes(held, halo + spare if l else None,
+                                        lambda *r: self._rounded(*r, nodes=True))
+            needs = [((pi0 - halo) // 2 - spare, (pj0 - halo) // 2 - spare,
+                      -(-(pi0 + pnx - 1 + halo) // 2) + spare + 1,
+                      -(-(pj0 + pny - 1 + halo) // 2) + spare + 1)
+                     for pi0, pj0, pnx, pny in patches[l]]
         return patches
 
     @staticmethod
@@ -274,8 +276,8 @@ class NestedSimulation(Simulation):
         """Velocity boxes of every level for the particles' current displacements, and
         the stage velocity of each level's particles: with the free-space solves the
         sum of the pieces of every level whose cut holds the particle (see
-        :meth:`_add_pieces`), with the Schwarz solver the finest valid box."""
-        cuts, boxes, _ = geometry
+        :meth:`_add_pieces`), with the Schwarz solver the finest patch holding the
+        particle's deposit (:meth:`_take_patches`)."""
         levels = self.hierarchy.levels
         if self.schwarz is None:
             fields, pieces = self._nested_fields(geometry)
@@ -284,22 +286,11 @@ class NestedSimulation(Simulation):
                     self._add_pieces(k, level.storage.stage_velocity[stage], geometry,
                                      pieces)
             return fields
-        fields = self._schwarz_fields(boxes)
+        patches = geometry[1]
+        fields = self._schwarz_fields(patches)
         with self.timers("m2p"):
             for k, level in enumerate(levels):
-                if fields[k] is None:
-                    continue
-                s = level.storage
-                i0, j0, nx, ny = boxes[k]
-                self.transfer.interpolate_box_to_level(s.omega, s.displacement,
-                                                       s.stage_velocity[stage], *fields[k],
-                                                       i0, j0, nx, ny)
-                for m in range(k + 1, len(levels)):
-                    if fields[m] is not None:
-                        self.interlevel.interpolate_finer_box(
-                            s.omega, s.displacement, s.stage_velocity[stage], *fields[m],
-                            boxes[m][0], boxes[m][1], 2 ** (m - k),
-                            np.asarray(self._valid_region(m, cuts, boxes), dtype=float))
+                self._take_patches(k, level.storage.stage_velocity[stage], patches, fields)
         return fields
 
     def _add_pieces(self, k: int, velocity, geometry, pieces) -> None:
@@ -325,38 +316,53 @@ class NestedSimulation(Simulation):
                 add(s.omega, s.displacement, velocity, *far[j + 1], *holes[j + 1],
                     scaled(cuts[j + 1], r), scaled(NOTHING, r), *ratios(k, j))
 
+    def _take_patches(self, k: int, velocity, patches, fields) -> None:
+        """Set the velocity of level k's particles from the finest Schwarz patch that
+        holds their deposit, read with the weights of that deposit: every particle of
+        level k lies in a patch of its level; finer patches, taken after, replace it."""
+        s = self.hierarchy.levels[k].storage
+        velocity.fill(0)
+        for m in range(k, len(patches)):
+            for box, uv in zip(patches[m], fields[m]):
+                self.interlevel.take_box_to_level(s.omega, s.displacement, velocity, *uv,
+                                                  *box, *ratios(k, m))
+
     def _schwarz_fields(self, patches):
-        """(u, v) on every level's patch from the Schwarz iteration, warm-started from the
-        previous solve where the patches are the same."""
+        """(u, v) on every patch of every level (lists like ``patches``) from the Schwarz
+        iteration, warm-started from the previous solve where the patches have the same
+        shapes."""
         everything = (-UNBOUNDED, -UNBOUNDED, UNBOUNDED, UNBOUNDED)
         halo = self.schwarz["halo"]
-        levels = []
+        tiers = []
         with self.timers("p2m"):
-            for l, box in enumerate(patches):
-                if box is None:
+            for l, boxes in enumerate(patches):
+                if not boxes:
                     break
                 grow = halo if l else 0
-                i0, j0, nx, ny = box
-                grown = (i0 - grow, j0 - grow, nx + 2 * grow, ny + 2 * grow)
-                work = np.zeros(grown[2:])
-                self._deposit(work, l, grown, everything)
                 level = self.hierarchy.levels[l]
-                x0, y0 = level.node_positions(i0, j0)
-                levels.append(PatchLevel(level.h, (float(x0), float(y0)), work, grow))
+                tier = []
+                for i0, j0, nx, ny in boxes:
+                    grown = (i0 - grow, j0 - grow, nx + 2 * grow, ny + 2 * grow)
+                    work = np.zeros(grown[2:])
+                    self._deposit(work, l, grown, everything)
+                    x0, y0 = level.node_positions(i0, j0)
+                    tier.append(PatchLevel(level.h, (float(x0), float(y0)), work, grow))
+                tiers.append(tier)
         warm = self._warm
         if warm is not None and ([p.shape for p in warm.streamfunctions]
-                                 != [level.region.shape for level in levels]):
+                                 != [patch.region.shape for tier in tiers for patch in tier]):
             warm = None
         c = self.schwarz
         with self.timers("schwarz"):
             velocities, result = solve_nested(
-                levels, halo=halo, mode=c["mode"], tol=c["tol"],
+                tiers, halo=halo, mode=c["mode"], tol=c["tol"],
                 max_iterations=c["max_iterations"], initial=warm,
                 min_overlap=self.kernel.support * self.hierarchy.levels[-1].h)
         self._warm = result
         self._solves.append((result.schwarz_iterations, result.schwarz_residual))
-        fields = [tuple(np.ascontiguousarray(a) for a in uv) for uv in velocities]
-        return fields + [None] * (len(patches) - len(fields))
+        fields = [[tuple(np.ascontiguousarray(a) for a in uv) for uv in tier]
+                  for tier in velocities]
+        return fields + [[] for _ in range(len(patches) - len(fields))]
 
     def _nested_fields(self, geometry):
         """Velocity boxes of every level (free-space solves level by level, the far
@@ -394,12 +400,21 @@ class NestedSimulation(Simulation):
             fields[l] = (u, v)
         return fields, (near, far)
 
-    def _valid_region(self, m: int, cuts, boxes):
-        """Where level m's velocity box is accurate (level-m units): inside its cut, away
-        from the cut's edge where the far field's sources sit, and inside its box (a
-        Schwarz patch: all of it but the interpolation stencil)."""
+    def _boxes(self, geometry, fields):
+        """(level, box, (u, v)) of every velocity box, coarsest level first: one box per
+        level, or with the Schwarz solver every patch of every level."""
+        for l, (boxes, field) in enumerate(zip(geometry[1], fields)):
+            if self.schwarz is not None:
+                yield from ((l, box, uv) for box, uv in zip(boxes, field))
+            elif field is not None:
+                yield l, boxes, field
+
+    def _valid_region(self, m: int, cuts, box):
+        """Where level m's velocity ``box`` is accurate (level-m units): inside its cut,
+        away from the cut's edge where the far field's sources sit, and inside the box
+        (a Schwarz patch: all of it but the interpolation stencil)."""
         S = self.kernel.support
-        i0, j0, nx, ny = boxes[m]
+        i0, j0, nx, ny = box
         if self.schwarz is not None:
             return (i0 + S, j0 + S, i0 + nx - S - 1, j0 + ny - S - 1)
         edge = CUT_MARGIN * 2**m / 2
@@ -410,10 +425,9 @@ class NestedSimulation(Simulation):
     def _bounds(self, geometry, fields):
         """Largest velocity gradient and speed over every level's box."""
         gradient = speed = 0.0
-        for level, box, field in zip(self.hierarchy.levels, geometry[1], fields):
-            if field is None:
-                continue
-            g, v = velocity_bounds(field[0], field[1], box[2], box[3], level.h, False)
+        for l, box, field in self._boxes(geometry, fields):
+            g, v = velocity_bounds(field[0], field[1], box[2], box[3],
+                                   self.hierarchy.levels[l].h, False)
             gradient, speed = max(gradient, g), max(speed, v)
         return gradient, speed
 
@@ -602,23 +616,17 @@ class NestedSimulation(Simulation):
         geometry = self._geometry()
         self._displace_all([])
         fields = self._solve(geometry, 0)
-        cuts, boxes, _ = geometry
         out = np.zeros((len(points), 2))
         done = np.zeros(len(points), dtype=bool)
-        for l in range(len(self.hierarchy) - 1, -1, -1):
-            if fields[l] is None:
-                continue
-            level = self.hierarchy.levels[l]
-            p = level.to_index_units(points)
-            i0, j0, nx, ny = boxes[l]
-            r = self._valid_region(l, cuts, boxes)
+        for l, box, (u, v) in reversed(list(self._boxes(geometry, fields))):
+            p = self.hierarchy.levels[l].to_index_units(points)
+            r = self._valid_region(l, geometry[0], box)
             inside = ((p[:, 0] >= r[0]) & (p[:, 0] < r[2]) & (p[:, 1] >= r[1]) & (p[:, 1] < r[3]))
             pick = inside & ~done
             if pick.any():
                 values = np.zeros((int(pick.sum()), 2))
-                u, v = fields[l]
                 self.transfer.interpolate_box_to_points(
-                    np.ascontiguousarray(p[pick]), values, u, v, i0, j0, nx, ny)
+                    np.ascontiguousarray(p[pick]), values, u, v, *box)
                 out[pick] = values
                 done |= pick
         if not done.all():

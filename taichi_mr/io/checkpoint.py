@@ -54,13 +54,6 @@ INTEGER_COUNTERS = ("step_count", "particle_steps", "peak_particles", "margin")
 
 
 @ti.kernel
-def _flag_blocks(omega: ti.template(), flags: ti.types.ndarray(), b0: ti.i32, c0: ti.i32,
-                 block: ti.i32):
-    for i, j in omega:
-        flags[i // block - b0, j // block - c0] = 1
-
-
-@ti.kernel
 def _write_blocks(omega: ti.template(), blocks: ti.types.ndarray(), values: ti.types.ndarray(),
                   i0: ti.i32, j0: ti.i32, block: ti.i32):
     for k, a, b in ti.ndrange(blocks.shape[0], block, block):
@@ -71,12 +64,10 @@ def _write_blocks(omega: ti.template(), blocks: ti.types.ndarray(), values: ti.t
 
 def active_blocks(level) -> np.ndarray:
     """(n, 2) indices of the level's active blocks, in lexicographic order."""
-    bounds = support.active_node_bounds(level)
-    if bounds is None:
+    found = support.active_block_map(level)
+    if found is None:
         return np.zeros((0, 2), dtype=np.int32)
-    b0, c0, b1, c1 = (x // level.block for x in bounds)
-    flags = np.zeros((b1 - b0, c1 - c0), dtype=np.int32)
-    _flag_blocks(level.omega, flags, b0, c0, level.block)
+    b0, c0, flags = found
     return (np.argwhere(flags) + (b0, c0)).astype(np.int32)
 
 

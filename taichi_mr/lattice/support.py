@@ -37,6 +37,24 @@ def active_node_bounds(level):
 
 
 @ti.kernel
+def _flag_blocks(pointer: ti.template(), flags: ti.types.ndarray(), b0: ti.i32, c0: ti.i32):
+    for bi, bj in pointer:
+        flags[bi - b0, bj - c0] = 1
+
+
+def active_block_map(level):
+    """(b0, c0, flags): a boolean map of the active blocks over their bounding box,
+    whose first block is (b0, c0); None when none is active."""
+    bounds = active_node_bounds(level)
+    if bounds is None:
+        return None
+    b0, c0, b1, c1 = (x // level.block for x in bounds)
+    flags = np.zeros((b1 - b0, c1 - c0), dtype=np.uint8)
+    _flag_blocks(level.storage.pointer, flags, b0, c0)
+    return b0, c0, flags.astype(bool)
+
+
+@ti.kernel
 def _count_blocks(pointer: ti.template()) -> ti.i32:
     n = 0
     for bi, bj in pointer:

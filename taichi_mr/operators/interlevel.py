@@ -21,7 +21,8 @@ level for its velocity solve. The velocity goes back to the particles with the s
 weights (``add_box_to_level``, the adjoint: a particle of node value w deposits
 w h_s^2 / h_t^2 times weights that sum to one onto a box of spacing h_t, and reads the
 box's field with those weights), so that two particles act on each other through a
-box with equal and opposite effect. (The split of the field between levels works on dense
+box with equal and opposite effect; ``take_box_to_level`` reads a Schwarz patch so, for
+the particles whose whole deposit lies in it. (The split of the field between levels works on dense
 arrays with lifting; see :mod:`taichi_mr.multiresolution.hierarchy`.) All kernels are
 built once per remeshing kernel; the ratios are run-time arguments.
 """
@@ -208,26 +209,37 @@ class InterlevelKernels:
                 u[a, b] += su
                 v[a, b] += sv
 
-        @ti.kernel
-        def interpolate_finer_box(omega: ti.template(), displacement: ti.template(),
-                                  velocity: ti.template(), u: ti.types.ndarray(),
-                                  v: ti.types.ndarray(), i0: ti.i32, j0: ti.i32,
-                                  up: ti.i32, region: ti.types.vector(4, ti.f64)):
-            """Velocity of a level's particles from the box of a level ``up`` times finer,
-            for the particles inside ``region`` (finer level's index units)."""
-            for i, j in omega:
-                if omega[i, j] != 0:
-                    node = ti.Vector([i, j]) * up
-                    offset = displacement[i, j] * up
-                    p = node + offset
-                    if region[0] <= p[0] < region[2] and region[1] <= p[1] < region[3]:
-                        shift = ti.floor(offset)
-                        base = node + ti.cast(shift, ti.i32) - (support - 1) - ti.Vector([i0, j0])
-                        frac = offset - shift + (support - 1)
-                        su, sv = interpolate_pair(u, v, base, frac)
-                        velocity[i, j] = ti.Vector([su, sv])
+        @ti.func
+        def within(base, width, nx, ny):
+            """Whether the ``width`` x ``width`` stencil from ``base`` lies in the box."""
+            return (base[0] >= 0 and base[1] >= 0 and base[0] + width <= nx
+                    and base[1] + width <= ny)
 
-        self.interpolate_finer_box = interpolate_finer_box
+        @ti.kernel
+        def take_box_to_level(omega: ti.template(), displacement: ti.template(),
+                              velocity: ti.template(), u: ti.types.ndarray(),
+                              v: ti.types.ndarray(), i0: ti.i32, j0: ti.i32, nx: ti.i32,
+                              ny: ti.i32, up: ti.i32, down: ti.i32):
+            """velocity = (u, v) of the box at the particles whose whole deposit
+            (:func:`deposit_level_to_box`) lies in the box, with the weights of that
+            deposit (its adjoint); the other particles keep theirs."""
+            for i, j in omega:
+                w = omega[i, j]
+                if w != 0 or not is_finite(w):
+                    node = ti.Vector([i, j])
+                    offset = displacement[i, j]
+                    if up > 1:
+                        base, _, reach = finer_stencil(node, offset, up, i0, j0)
+                        if within(base, 2 * reach, nx, ny):
+                            velocity[i, j] = finer_gather(u, v, node, offset, up, i0, j0,
+                                                          nx, ny)
+                    else:
+                        base, _ = coarser_stencil(node, offset, down, i0, j0)
+                        if within(base, 2 * support, nx, ny):
+                            velocity[i, j] = coarser_gather(u, v, node, offset, down, i0,
+                                                            j0, nx, ny)
+
+        self.take_box_to_level = take_box_to_level
         self.deposit_level_to_box = deposit_level_to_box
         self.add_box_to_level = add_box_to_level
         self.add_coarse_box_to_fine_box = add_coarse_box_to_fine_box
