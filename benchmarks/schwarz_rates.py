@@ -14,20 +14,33 @@ tests/multiresolution/test_nested.py (3 levels, h = 0.04 to 0.01, two steps; M'6
 M'4) and the scene elliptical-vortex-amr (same levels) run to t = 1, with each AMR
 velocity solver and Schwarz overlap: the velocity at the finest occupied level's particles
 against one free-space solve at that level's spacing of the composite vorticity, the
-Schwarz iterations per solve and the wall time of the run.
+Schwarz iterations per solve and the wall time of the run. Table 5 (``--patches``): two
+Lamb-Oseen vortices 4 and 6 apart on 2 levels (h = 0.04, 0.02; M'6, blocks of 8), level
+1 as one patch per cluster of its blocks and as one rectangle around both: patches,
+their nodes and those of the patches grown by the overlap (where the windowed
+free-space solves run), the velocity at the finest level's particles after one step
+against one free-space solve of the composite at h = 0.02, and the Schwarz seconds per
+step over 4 steps. Table 6 (``--impulse``): the elliptical vortex on 2 levels from h =
+0.04 (the scene of the AMR impulse tests), centred on a node and off it: the largest
+change of the linear impulse, relative to |Gamma| R, over the 8 steps after the fine
+level appears, per AMR velocity solver.
 
     python benchmarks/schwarz_rates.py
     PYTHONPATH=. python benchmarks/schwarz_rates.py --amr   # from the repository root
+    PYTHONPATH=. python benchmarks/schwarz_rates.py --patches --impulse
 
-Expected run time on 2 cores: about 10 seconds, and 6 minutes more with --amr.
+Expected run time on 2 cores: about 10 seconds, 6 minutes more with --amr, 1-2 minutes
+more with --patches and with --impulse.
 """
 
 import sys
 import time
+from contextlib import contextmanager, nullcontext
 
 import numpy as np
 
 import taichi_mr as tm
+import taichi_mr.nested_simulation as nested
 from taichi_mr.kernels.remeshing import get_remesh_kernel
 from taichi_mr.lattice import support
 from taichi_mr.velocity.freespace import FreeSpaceSolver
@@ -188,9 +201,88 @@ def amr_table():
                       f"        {seconds:6.1f}  {sim._level_particles()}", flush=True)
 
 
+@contextmanager
+def one_rectangle_per_level():
+    """Every level's Schwarz patches merged into one rectangle (the layout before
+    disjoint patches)."""
+    disjoint = nested.disjoint_boxes
+    nested.disjoint_boxes = lambda rects, gap, rounded: disjoint(rects, None, rounded)
+    try:
+        yield
+    finally:
+        nested.disjoint_boxes = disjoint
+
+
+def two_vortices_apart(distance: float):
+    """The scene of table 5: two Lamb-Oseen vortices ``distance`` apart, 2 levels."""
+    from tests.multiresolution.test_nested import scene
+    half = distance / 2
+    return scene(**{"velocity.solver": "schwarz", "discretization.remesh_kernel": "mp6",
+                    "discretization.block": 8, "multiresolution.levels": 2,
+                    "domain.capacity": 384, "time.end": 10.0, "initial.vortex": [
+                        {"kind": "lamb-oseen", "center": [-half, 0.1], "circulation": 1.0,
+                         "core": 0.12},
+                        {"kind": "lamb-oseen", "center": [half, -0.1], "circulation": -0.7,
+                         "core": 0.15}]})
+
+
+def patches_table(steps: int = 4):
+    print("\nlevel 1 of two vortices apart: disjoint patches and one rectangle\n"
+          "distance  layout     patches  nodes   grown nodes  error after 1 step  "
+          "Schwarz s/step")
+    for distance in (4.0, 6.0):
+        for layout in ("disjoint", "one rectangle"):
+            with one_rectangle_per_level() if layout == "one rectangle" else nullcontext():
+                with tm.Simulation(two_vortices_apart(distance)) as sim:
+                    sim.step()
+                    error = finest_velocity_error(sim)
+                    before = sim.timers.seconds["schwarz"]
+                    for _ in range(steps):
+                        sim.step()
+                    seconds = (sim.timers.seconds["schwarz"] - before) / steps
+                    boxes = sim._geometry()[1][1]
+                    halo = sim.schwarz["halo"]
+            nodes = sum(nx * ny for _, _, nx, ny in boxes)
+            grown = sum((nx + 2 * halo) * (ny + 2 * halo) for _, _, nx, ny in boxes)
+            print(f"{distance:6.1f}    {layout:13s} {len(boxes):3d}  {nodes:7d}  {grown:9d}"
+                  f"      {error:.2e}           {seconds:.3f}", flush=True)
+
+
+def impulse_drift(solver: str, center) -> float:
+    """Largest change of the linear impulse / (|Gamma| R) over the 8 steps after the
+    fine level appears (elliptical vortex, 2 levels from h = 0.04)."""
+    from tests.multiresolution.test_nested import booked
+    overrides = {"discretization.h": 0.04, "multiresolution.levels": 2,
+                 "discretization.block": 8, "multiresolution.refine_tolerance": 5e-3,
+                 "time.lagrangian_cfl": 0.25, "domain.capacity": 256, "time.end": 1.0,
+                 "velocity.solver": solver, "initial.vortex.0.center": list(center)}
+    with tm.Simulation(tm.load_scene("elliptical-vortex-amr", overrides)) as sim:
+        d0 = sim.diagnostics()
+        start = booked(sim, d0)
+        while sim._level_particles()[1] == 0:
+            sim.step()
+        drift = 0.0
+        for _ in range(8):
+            sim.step()
+            drift = max(drift, np.abs(booked(sim, sim.diagnostics()) - start)[1:3].max())
+    return drift / (abs(d0["circulation"]) * np.sqrt(d0["angular_impulse"] / d0["circulation"]))
+
+
+def impulse_table():
+    print("\nlinear impulse change over the 8 steps after a level appears, / (|Gamma| R)\n"
+          "centre              auto      schwarz")
+    for center in ((0.0, 0.0), (0.0137, 0.0291)):
+        print(f"{str(center):18s}  {impulse_drift('auto', center):.2e}  "
+              f"{impulse_drift('schwarz', center):.2e}", flush=True)
+
+
 if __name__ == "__main__":
     rate_table()
     nested_table()
     representation_table()
     if "--amr" in sys.argv[1:]:
         amr_table()
+    if "--patches" in sys.argv[1:]:
+        patches_table()
+    if "--impulse" in sys.argv[1:]:
+        impulse_table()
