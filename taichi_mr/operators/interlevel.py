@@ -51,6 +51,14 @@ class InterlevelKernels:
         weight = kernel.weight
 
         @ti.func
+        def axis_weights(frac):
+            """W(frac - a), a = 0 .. 2 support - 1: the fixed stencil's weights on one axis."""
+            w = ti.Vector([0.0 * frac] * (2 * support))
+            for a in ti.static(range(2 * support)):
+                w[a] = weight(frac - a)
+            return w
+
+        @ti.func
         def finer_stencil(node, offset, up, i0, j0):
             """Box index of the first node, fractional position and reach of the kernel
             of a particle (node + offset, source index units) on a box of a lattice
@@ -92,13 +100,13 @@ class InterlevelKernels:
             fixed stencil."""
             base, frac = coarser_stencil(node, offset, down, i0, j0)
             strength = w / (down * down)
+            wx, wy = axis_weights(frac[0]), axis_weights(frac[1])
             for a in ti.static(range(2 * support)):
-                wa = weight(frac[0] - a)
                 for b in ti.static(range(2 * support)):
                     ii = base[0] + a
                     jj = base[1] + b
                     if 0 <= ii < nx and 0 <= jj < ny:
-                        target[ii, jj] += strength * wa * weight(frac[1] - b)
+                        target[ii, jj] += strength * wx[a] * wy[b]
 
         @ti.func
         def finer_gather(u: ti.template(), v: ti.template(), node, offset, up, i0, j0,
@@ -128,13 +136,13 @@ class InterlevelKernels:
             base, frac = coarser_stencil(node, offset, down, i0, j0)
             su = 0.0 * frac[0]
             sv = 0.0 * frac[0]
+            wx, wy = axis_weights(frac[0]), axis_weights(frac[1])
             for a in ti.static(range(2 * support)):
-                wa = weight(frac[0] - a)
                 for b in ti.static(range(2 * support)):
                     ii = base[0] + a
                     jj = base[1] + b
                     if 0 <= ii < nx and 0 <= jj < ny:
-                        w = wa * weight(frac[1] - b)
+                        w = wx[a] * wy[b]
                         su += w * u[ii, jj]
                         sv += w * v[ii, jj]
             return ti.Vector([su, sv])
@@ -144,10 +152,10 @@ class InterlevelKernels:
             """Kernel interpolation of two box arrays from the stencil at ``base``."""
             su = 0.0 * frac[0]
             sv = 0.0 * frac[0]
+            wx, wy = axis_weights(frac[0]), axis_weights(frac[1])
             for a in ti.static(range(2 * support)):
-                wa = weight(frac[0] - a)
                 for b in ti.static(range(2 * support)):
-                    w = wa * weight(frac[1] - b)
+                    w = wx[a] * wy[b]
                     su += w * u[base[0] + a, base[1] + b]
                     sv += w * v[base[0] + a, base[1] + b]
             return su, sv
