@@ -11,6 +11,10 @@ the ``[initial.velocity]`` profile, by the remeshed Lagrangian particles of
   bound); a map that would cross them is re-initialised;
 - ``multiresolution.mode = "uniform"``: the same particles on the identity map.
 
+The particles live in NumPy arrays; the map is evaluated by the Taichi kernel of
+:mod:`taichi_mr.kernels.bspline` on the CPU in f64 (the scene must keep
+``backend.arch = "cpu"`` and ``backend.precision = "f64"``).
+
 ``discretization.h`` is the reference spacing: (hi - lo) / h cells, one particle on
 each interior node. ``discretization.remesh_kernel`` remeshes, the diffusion is the
 fourth-order mapped PSE (the ``pse_*`` keys are 2D ones), the step is
@@ -33,6 +37,7 @@ import time as wallclock
 
 import numpy as np
 
+from . import backend
 from .errors import NumericalError, SceneError
 from .multiresolution.adaptive_map import MapAdaptation, MapGuard
 from .multiresolution.burgers import BurgersAGM, central_difference
@@ -52,6 +57,7 @@ class BurgersSimulation(SolverClock, Simulation):
     def __init__(self, scene):
         self.scene = as_scene(scene)
         get = self.scene.get
+        backend.init(get("backend.arch"), get("backend.precision"))
         lo, hi = get("domain.interval")
         self.h = get("discretization.h")
         cells = (hi - lo) / self.h
@@ -141,10 +147,6 @@ class BurgersSimulation(SolverClock, Simulation):
         }
 
     # -- lifetime and checkpoints (see taichi_mr.io.checkpoint) ---------------------
-    def backend_summary(self) -> dict:
-        """The 1D solver is NumPy code in f64 (Taichi is not started)."""
-        return {"arch": "numpy", "precision": "f64", "threads": None}
-
     def close(self) -> None:
         """Nothing to give back: the state is NumPy arrays."""
 

@@ -654,12 +654,6 @@ class Simulation:
             out["effective_viscosity"] = effective_viscosity(J, J0, m["circulation"], self.time)
         return out
 
-    def backend_summary(self) -> dict:
-        """Where the run computes: Taichi's architecture, precision and threads."""
-        settings = backend.settings()
-        return {"arch": settings.arch, "precision": settings.precision,
-                "threads": settings.threads}
-
     # -- lifetime -----------------------------------------------------------------
     def close(self) -> None:
         """Give the lattice storage back; the simulation is unusable afterwards."""

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import tomli_w
 
+from .. import backend
 from ..errors import SceneError, TaichiMRError
 from ..simulation import Callback
 from ..versions import versions
@@ -273,6 +274,7 @@ class RunFolder:
     def summary(self, error: Exception | None = None) -> dict:
         """The content of summary.json."""
         sim = self.sim
+        settings = backend.settings()
         try:
             final = _json_safe(sim.diagnostics())
         except TaichiMRError:      # the state that stopped the run may have none
@@ -289,7 +291,8 @@ class RunFolder:
             if sim.wall_time > 0 else None,
             "peak_particles": sim.peak_particles,
             "final": final,
-            "backend": sim.backend_summary(),
+            "backend": {"arch": settings.arch, "precision": settings.precision,
+                        "threads": settings.threads},
             "versions": versions(),
         }
 

@@ -343,8 +343,9 @@ def _check_equation(scene: dict) -> None:
     if not lo < hi:
         raise SceneError(f"domain.interval must be [lo, hi] with lo < hi, not {[lo, hi]}.")
     if (scene["backend"]["arch"], scene["backend"]["precision"]) != ("cpu", "f64"):
-        raise SceneError("flow.equation 'burgers' is computed by NumPy in f64 on the CPU; "
-                         "leave backend.arch = 'cpu' and backend.precision = 'f64'.")
+        raise SceneError("flow.equation 'burgers' runs on the CPU in f64 (NumPy particles, "
+                         "a Taichi map); leave backend.arch = 'cpu' and backend.precision = "
+                         "'f64'.")
     if scene["output"]["particles"]:
         raise SceneError("output.particles: the field snapshots of a Burgers run already "
                          "hold every particle (fields_<step>.vtu); leave it false.")

@@ -81,7 +81,7 @@ def test_the_command_writes_the_run_folder(tmp_path):
     assert main(["run", "burgers-agm", "--out", str(out), "--quiet",
                  "--set", "output.fields_every=0.25"]) == 0
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "finished" and summary["backend"]["arch"] == "numpy"
+    assert summary["status"] == "finished" and summary["backend"]["arch"] == "cpu"
     assert (out / "velocity.png").stat().st_size > 0
     collection = (out / "fields.pvd").read_text()
     assert collection.count("<DataSet") == 4            # t = 0, 0.25, 0.5, the end
@@ -98,7 +98,7 @@ def test_the_command_writes_the_run_folder(tmp_path):
     ({"multiresolution.mode": "amr"}, "'uniform' or 'agm'"),
     ({"domain.interval": [1.0, -1.0]}, "lo < hi"),
     ({"output.particles": True}, "output.particles"),
-    ({"backend.arch": "gpu"}, "computed by NumPy"),
+    ({"backend.arch": "gpu"}, "runs on the CPU in f64"),
     ({"initial.vortex": [{"kind": "lamb-oseen"}]}, "initial.vortex is for"),
     ({"initial.velocity.kind": "cosine"}, "must be one of 'sine'"),
 ])
