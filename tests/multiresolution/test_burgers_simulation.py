@@ -7,7 +7,7 @@ import meshio
 import numpy as np
 import pytest
 
-from taichi_mr import BurgersSimulation, SceneError, Simulation, load_scene
+from taichi_mr import BurgersSimulation, NumericalError, SceneError, Simulation, load_scene
 from taichi_mr.cli import main
 from taichi_mr.multiresolution.burgers import BASDEVANT_MAX_SLOPE, BASDEVANT_TIME
 
@@ -55,7 +55,7 @@ def test_a_fixed_step_is_taken_and_an_unstable_one_refused():
     sim = burgers({"time.dt": 1e-3, "time.end": 0.01})
     sim.run()
     assert sim.step_count == 10 and sim.time == pytest.approx(0.01, rel=1e-14)
-    with pytest.raises(Exception, match="Lagrangian CFL"):
+    with pytest.raises(NumericalError, match="Lagrangian CFL"):
         burgers({"time.dt": 0.5}).step()
 
 
