@@ -35,6 +35,7 @@ import time as wallclock
 
 import numpy as np
 
+from . import backend
 from .diagnostics import dense_moments
 from .errors import SceneError
 from .lattice import support
@@ -119,10 +120,12 @@ class NestedSimulation(Simulation):
                                             s.get("discretization.pse_core_ratio"), self.stepper)
                                for level in levels]
         self.diffusion = self.diffusions[-1] if self.diffusions else None
+        self.workers = backend.default_threads()
         if self.schwarz is None:
-            self.solvers = [FreeSpaceSolver(level.h, cache_size=32) for level in levels]
+            self.solvers = [FreeSpaceSolver(level.h, self.workers, cache_size=32)
+                            for level in levels]
             # the hole of level l is solved at the spacing of level l - 1
-            self.hole_solvers = [None] + [FreeSpaceSolver(level.h, cache_size=32)
+            self.hole_solvers = [None] + [FreeSpaceSolver(level.h, self.workers, cache_size=32)
                                           for level in levels[:-1]]
         self._warm = None           # the last Schwarz result, the next solve's start
         self._solves = []           # (iterations, residual) of this step's Schwarz solves
@@ -233,12 +236,11 @@ class NestedSimulation(Simulation):
         """Deposit every level's (or every level below ``below``'s) particles with nodes
         in ``cut`` but not in ``exclude`` (level-0 units) onto the dense ``box`` of level
         ``target``."""
-        i0, j0, nx, ny = box
         for k, level in enumerate(self.hierarchy.levels[:below]):
-            s = level.storage
             self.interlevel.deposit_level_to_box(
-                s.omega, s.displacement, work, i0, j0, nx, ny, scaled(cut, 2**k),
-                scaled(exclude or NOTHING, 2**k), *ratios(k, target))
+                level, work, *box, scaled(cut, 2**k), scaled(exclude or NOTHING, 2**k),
+                *ratios(k, target), self.largest[k],
+                bool(self._colour_period(level, self.largest[k])))
 
     def _deposits(self, geometry):
         """Box and hole vorticity of every level, finest first: the hole of level l
@@ -274,14 +276,15 @@ class NestedSimulation(Simulation):
         return works, hole_works
 
     def _solve(self, geometry, stage: int):
-        """Velocity boxes of every level for the particles' current displacements, and
-        the stage velocity of each level's particles: with the free-space solves the
-        sum of the pieces of every level whose cut holds the particle (see
-        :meth:`_add_pieces`), with the Schwarz solver the finest patch holding the
-        particle's deposit (:meth:`_take_patches`)."""
+        """The stage velocity of each level's particles for their current displacements:
+        with the free-space solves the sum of the pieces of every level whose cut holds
+        the particle (see :meth:`_add_pieces`), with the Schwarz solver the finest patch
+        holding the particle's deposit (:meth:`_take_patches`). At the first stage,
+        returns the velocity boxes of every level (for the time step and
+        :meth:`velocity_at`)."""
         levels = self.hierarchy.levels
         if self.schwarz is None:
-            fields, pieces = self._nested_fields(geometry)
+            fields, pieces = self._nested_fields(geometry, stage == 0)
             with self.timers("m2p"):
                 for k, level in enumerate(levels):
                     self._add_pieces(k, level.storage.stage_velocity[stage], geometry,
@@ -358,48 +361,59 @@ class NestedSimulation(Simulation):
             velocities, result = solve_nested(
                 tiers, halo=halo, mode=c["mode"], tol=c["tol"],
                 max_iterations=c["max_iterations"], initial=warm,
-                min_overlap=self.kernel.support * self.hierarchy.levels[-1].h)
+                min_overlap=self.kernel.support * self.hierarchy.levels[-1].h,
+                workers=self.workers)
         self._warm = result
         self._solves.append((result.schwarz_iterations, result.schwarz_residual))
         fields = [[tuple(np.ascontiguousarray(a) for a in uv) for uv in tier]
                   for tier in velocities]
         return fields + [[] for _ in range(len(patches) - len(fields))]
 
-    def _nested_fields(self, geometry):
-        """Velocity boxes of every level (free-space solves level by level, the far
-        field of each through its coarser level less the hole) and the pieces the
-        particles take: each level's own solve, and on the hole of every level l > 0
-        the far field of level l - 1's own solve (that solve less the hole's)."""
+    def _nested_fields(self, geometry, complete: bool):
+        """The pieces the particles take (free-space solves level by level): each
+        level's own solve, and on the hole of every level l > 0 the far field of level
+        l - 1's own solve (that solve less the hole's); with ``complete`` also the
+        velocity boxes of every level (its own solve plus the far field of the coarser
+        levels interpolated onto it), else None for levels l > 0."""
         cuts, boxes, holes = geometry
         levels = self.hierarchy.levels
         fields, near, far = [None] * len(levels), [None] * len(levels), [None] * len(levels)
         timers = self.timers
         with timers("p2m"):
             works, hole_works = self._deposits(geometry)
-        for l, level in enumerate(levels):
+        for l in range(len(levels)):
             if boxes[l] is None:
                 break
             i0, j0, nx, ny = boxes[l]
-            with timers("fft"):
-                near[l] = self.solvers[l].velocity(works[l], nx, ny)
+            near[l] = self._free_space(self.solvers[l], works[l], nx, ny)
             if l == 0:
                 fields[l] = near[l]
                 continue
             hi0, hj0, hnx, hny = holes[l]
-            with timers("fft"):
-                hu, hv = self.hole_solvers[l].velocity(hole_works[l], hnx, hny)
+            hu, hv = self._free_space(self.hole_solvers[l], hole_works[l], hnx, hny)
             a, b = hi0 - boxes[l - 1][0], hj0 - boxes[l - 1][1]
             window = (slice(a, a + hnx), slice(b, b + hny))
             far[l] = tuple(np.ascontiguousarray(c[window] - h[:hnx, :hny])
                            for c, h in zip(near[l - 1], (hu, hv)))
+            if not complete:
+                continue
             u, v = (c.copy() for c in near[l])
             far_u, far_v = (np.ascontiguousarray(c[window] - h[:hnx, :hny])
                             for c, h in zip(fields[l - 1], (hu, hv)))
+            rows = (np.empty((nx, hny)), np.empty((nx, hny)))
             with timers("m2p"):
-                self.interlevel.add_coarse_box_to_fine_box(far_u, far_v, hi0, hj0, u, v,
-                                                           i0, j0, nx, ny)
+                self.interlevel.add_coarse_box_to_fine_box(far_u, far_v, hi0, hj0, *rows, u,
+                                                           v, i0, j0, nx, ny)
             fields[l] = (u, v)
         return fields, (near, far)
+
+    def _free_space(self, solver, work, nx: int, ny: int):
+        """(u, v) of a box from its free-space solver, the kernels of a new box shape
+        booked apart."""
+        with self.timers("kernels"):
+            solver.prepare(nx, ny)
+        with self.timers("fft"):
+            return solver.velocity(work, nx, ny)
 
     def _boxes(self, geometry, fields):
         """(level, box, (u, v)) of every velocity box, coarsest level first: one box per

@@ -29,10 +29,12 @@ built once per remeshing kernel; the ratios are run-time arguments.
 
 
 import functools
+import math
 
 import taichi as ti
 
 from ..kernels.finite import is_finite
+from ..lattice import support
 from ..kernels.remeshing import RemeshKernel, get_remesh_kernel
 
 
@@ -81,7 +83,15 @@ class InterlevelKernels:
             return base, p - shift + (support - 1)
 
         @ti.func
-        def finer_deposit(target: ti.template(), w, node, offset, up, i0, j0, nx, ny):
+        def add(target: ti.template(), ii, jj, value, atomic: ti.template()):
+            if ti.static(atomic):
+                target[ii, jj] += value
+            else:   # the caller guarantees no other thread writes here
+                target[ii, jj] = target[ii, jj] + value
+
+        @ti.func
+        def finer_deposit(target: ti.template(), w, node, offset, up, i0, j0, nx, ny,
+                          atomic: ti.template()):
             """Deposit the particle of node value w onto a box of a lattice ``up`` times
             finer (the loops run at run time)."""
             base, frac, reach = finer_stencil(node, offset, up, i0, j0)
@@ -92,10 +102,11 @@ class InterlevelKernels:
                         ii = base[0] + a
                         jj = base[1] + b
                         if 0 <= ii < nx and 0 <= jj < ny:
-                            target[ii, jj] += w * wa * weight((frac[1] - b) / up)
+                            add(target, ii, jj, w * wa * weight((frac[1] - b) / up), atomic)
 
         @ti.func
-        def coarser_deposit(target: ti.template(), w, node, offset, down, i0, j0, nx, ny):
+        def coarser_deposit(target: ti.template(), w, node, offset, down, i0, j0, nx, ny,
+                            atomic: ti.template()):
             """Deposit the particle onto a box of a lattice ``down`` times coarser: a
             fixed stencil."""
             base, frac = coarser_stencil(node, offset, down, i0, j0)
@@ -106,7 +117,7 @@ class InterlevelKernels:
                     ii = base[0] + a
                     jj = base[1] + b
                     if 0 <= ii < nx and 0 <= jj < ny:
-                        target[ii, jj] += strength * wx[a] * wy[b]
+                        add(target, ii, jj, strength * wx[a] * wy[b], atomic)
 
         @ti.func
         def finer_gather(u: ti.template(), v: ti.template(), node, offset, up, i0, j0,
@@ -148,17 +159,21 @@ class InterlevelKernels:
             return ti.Vector([su, sv])
 
         @ti.func
-        def interpolate_pair(u: ti.template(), v: ti.template(), base, frac):
-            """Kernel interpolation of two box arrays from the stencil at ``base``."""
-            su = 0.0 * frac[0]
-            sv = 0.0 * frac[0]
-            wx, wy = axis_weights(frac[0]), axis_weights(frac[1])
-            for a in ti.static(range(2 * support)):
-                for b in ti.static(range(2 * support)):
-                    w = wx[a] * wy[b]
-                    su += w * u[base[0] + a, base[1] + b]
-                    sv += w * v[base[0] + a, base[1] + b]
-            return su, sv
+        def deposit_node(box: ti.template(), omega: ti.template(), displacement: ti.template(),
+                         i, j, i0, j0, nx, ny, cut, exclude, up, down,
+                         atomic: ti.template()):
+            """Deposit the particle of node (i, j) if its node is in ``cut`` and not in
+            ``exclude``."""
+            w = omega[i, j]
+            inside = cut[0] <= i < cut[2] and cut[1] <= j < cut[3]
+            excluded = exclude[0] <= i < exclude[2] and exclude[1] <= j < exclude[3]
+            if (w != 0 or not is_finite(w)) and inside and not excluded:
+                if up > 1:
+                    finer_deposit(box, w, ti.Vector([i, j]), displacement[i, j], up, i0, j0,
+                                  nx, ny, atomic)
+                else:
+                    coarser_deposit(box, w, ti.Vector([i, j]), displacement[i, j], down, i0,
+                                    j0, nx, ny, atomic)
 
         @ti.kernel
         def deposit_level_to_box(omega: ti.template(), displacement: ti.template(),
@@ -166,18 +181,40 @@ class InterlevelKernels:
                                  nx: ti.i32, ny: ti.i32, cut: ti.types.vector(4, ti.i32),
                                  exclude: ti.types.vector(4, ti.i32), up: ti.i32,
                                  down: ti.i32):
-            """Deposit the particles with nodes in ``cut`` and not in ``exclude``."""
+            """Deposit the particles with nodes in ``cut`` and not in ``exclude``, in
+            parallel over particles with atomic additions."""
             for i, j in omega:
-                w = omega[i, j]
-                inside = cut[0] <= i < cut[2] and cut[1] <= j < cut[3]
-                excluded = exclude[0] <= i < exclude[2] and exclude[1] <= j < exclude[3]
-                if (w != 0 or not is_finite(w)) and inside and not excluded:
-                    if up > 1:
-                        finer_deposit(box, w, ti.Vector([i, j]), displacement[i, j], up,
-                                      i0, j0, nx, ny)
-                    else:
-                        coarser_deposit(box, w, ti.Vector([i, j]), displacement[i, j], down,
-                                        i0, j0, nx, ny)
+                deposit_node(box, omega, displacement, i, j, i0, j0, nx, ny, cut, exclude,
+                             up, down, True)
+
+        @ti.kernel
+        def deposit_tiles_to_box(pointer: ti.template(), omega: ti.template(),
+                                 displacement: ti.template(), box: ti.types.ndarray(),
+                                 i0: ti.i32, j0: ti.i32, nx: ti.i32, ny: ti.i32,
+                                 cut: ti.types.vector(4, ti.i32),
+                                 exclude: ti.types.vector(4, ti.i32), up: ti.i32,
+                                 down: ti.i32, block: ti.template(), tile: ti.i32,
+                                 first: ti.types.vector(2, ti.i32),
+                                 tiles: ti.types.vector(2, ti.i32),
+                                 blocks: ti.types.vector(2, ti.i32)):
+            """The same deposit without atomics: tiles of ``tile`` x ``tile`` blocks
+            from block ``first`` in four passes over the colours of a 2 x 2 pattern,
+            the tiles of one colour in parallel (``tile`` is wide enough that their
+            writes never meet), each tile serially."""
+            for colour in ti.static(range(4)):
+                cx, cy = colour // 2, colour % 2
+                mx, my = (tiles[0] - cx + 1) // 2, (tiles[1] - cy + 1) // 2
+                for t in range(mx * my):
+                    tx, ty = cx + 2 * (t // my), cy + 2 * (t % my)
+                    for p, q in ti.ndrange(tile, tile):
+                        bi = first[0] + tx * tile + p
+                        bj = first[1] + ty * tile + q
+                        if bi < blocks[0] and bj < blocks[1] and ti.is_active(pointer,
+                                                                             [bi, bj]):
+                            for a, b in ti.ndrange(block, block):
+                                deposit_node(box, omega, displacement, bi * block + a,
+                                             bj * block + b, i0, j0, nx, ny, cut, exclude,
+                                             up, down, False)
 
         @ti.kernel
         def add_box_to_level(omega: ti.template(), displacement: ti.template(),
@@ -194,26 +231,44 @@ class InterlevelKernels:
                 excluded = exclude[0] <= i < exclude[2] and exclude[1] <= j < exclude[3]
                 if (w != 0 or not is_finite(w)) and inside and not excluded:
                     node = ti.Vector([i, j])
+                    # each node is one iteration's: no atomic addition needed
                     if up > 1:
-                        velocity[i, j] += finer_gather(u, v, node, displacement[i, j], up,
-                                                       i0, j0, nx, ny)
+                        velocity[i, j] = velocity[i, j] + finer_gather(
+                            u, v, node, displacement[i, j], up, i0, j0, nx, ny)
                     else:
-                        velocity[i, j] += coarser_gather(u, v, node, displacement[i, j],
-                                                         down, i0, j0, nx, ny)
+                        velocity[i, j] = velocity[i, j] + coarser_gather(
+                            u, v, node, displacement[i, j], down, i0, j0, nx, ny)
 
         @ti.kernel
         def add_coarse_box_to_fine_box(cu: ti.types.ndarray(), cv: ti.types.ndarray(),
-                                       ci0: ti.i32, cj0: ti.i32, u: ti.types.ndarray(),
+                                       ci0: ti.i32, cj0: ti.i32, tu: ti.types.ndarray(),
+                                       tv: ti.types.ndarray(), u: ti.types.ndarray(),
                                        v: ti.types.ndarray(), fi0: ti.i32, fj0: ti.i32,
                                        nx: ti.i32, ny: ti.i32):
             """u, v (fine box of nx x ny from fine node (fi0, fj0)) += the coarse box
-            fields cu, cv (from coarse node (ci0, cj0)) interpolated at the fine nodes."""
-            for a, b in ti.ndrange(nx, ny):
+            fields cu, cv (from coarse node (ci0, cj0)) interpolated at the fine nodes,
+            one axis at a time: along x into tu, tv (nx x the coarse box's columns),
+            then along y."""
+            for a, c in ti.ndrange(nx, tu.shape[1]):
                 i = fi0 + a
+                base = i // 2 - (support - 1) - ci0
+                w = axis_weights((i % 2) * 0.5 + (support - 1))
+                su = 0.0 * w[0]
+                sv = 0.0 * w[0]
+                for k in ti.static(range(2 * support)):
+                    su += w[k] * cu[base + k, c]
+                    sv += w[k] * cv[base + k, c]
+                tu[a, c] = su
+                tv[a, c] = sv
+            for a, b in ti.ndrange(nx, ny):
                 j = fj0 + b
-                base = ti.Vector([i // 2, j // 2]) - (support - 1) - ti.Vector([ci0, cj0])
-                frac = ti.Vector([(i % 2) * 0.5, (j % 2) * 0.5]) + (support - 1)
-                su, sv = interpolate_pair(cu, cv, base, frac)
+                base = j // 2 - (support - 1) - cj0
+                w = axis_weights((j % 2) * 0.5 + (support - 1))
+                su = 0.0 * w[0]
+                sv = 0.0 * w[0]
+                for k in ti.static(range(2 * support)):
+                    su += w[k] * tu[a, base + k]
+                    sv += w[k] * tv[a, base + k]
                 u[a, b] += su
                 v[a, b] += sv
 
@@ -248,6 +303,44 @@ class InterlevelKernels:
                                                             j0, nx, ny)
 
         self.take_box_to_level = take_box_to_level
-        self.deposit_level_to_box = deposit_level_to_box
+        self._deposit_atomic = deposit_level_to_box
+        self._deposit_tiles = deposit_tiles_to_box
         self.add_box_to_level = add_box_to_level
         self.add_coarse_box_to_fine_box = add_coarse_box_to_fine_box
+
+    def deposit_level_to_box(self, level, box, i0: int, j0: int, nx: int, ny: int, cut,
+                             exclude, up: int, down: int, largest: float,
+                             coloured: bool) -> None:
+        """Deposit the particles of ``level`` (displaced by at most ``largest`` of its
+        spacings) with nodes in ``cut`` and not in ``exclude`` onto the dense ``box``
+        of a lattice ``up`` times finer or ``down`` times coarser: by tile colours
+        without atomics and in a fixed summation order (``coloured``, on the CPU), or in
+        parallel with atomic additions."""
+        s = level.storage
+        bounds = support.active_node_bounds(level)
+        if bounds is None or not overlaps(bounds, cut):
+            return
+        if not coloured:
+            self._deposit_atomic(s.omega, s.displacement, box, i0, j0, nx, ny, cut, exclude,
+                                 up, down)
+            return
+        tile = self.tile_width(level.block, largest, down)
+        first = [b // level.block for b in bounds[:2]]
+        tiles = [-(-(b // level.block - f) // tile) for b, f in zip(bounds[2:], first)]
+        self._deposit_tiles(s.pointer, s.omega, s.displacement, box, i0, j0, nx, ny, cut,
+                            exclude, up, down, level.block, tile, first, tiles, level.blocks)
+
+    def tile_width(self, block: int, largest: float, down: int) -> int:
+        """Blocks per side of the tiles of :meth:`deposit_level_to_box`: a tile's
+        particles, moved up to ``largest`` source spacings, write up to the kernel's
+        support in target spacings (``down`` source spacings each on a coarser box) and
+        one target spacing of rounding beyond the tile, so two tiles of one colour, a
+        tile apart, never write to the same node when a tile is as wide as twice that."""
+        reach = math.ceil(largest) + (self.kernel.support + 1) * down
+        return max(1, -(-2 * reach // block))
+
+
+def overlaps(bounds, cut) -> bool:
+    """Whether the node rectangle ``bounds`` (i0, j0, i1, j1) meets ``cut``."""
+    return (bounds[0] < cut[2] and cut[0] < bounds[2] and bounds[1] < cut[3]
+            and cut[1] < bounds[3])

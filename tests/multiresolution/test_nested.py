@@ -234,6 +234,19 @@ def test_the_builtin_amr_scene_runs_a_step_through_the_cli(tmp_path):
     assert abs(float(last["circulation"]) - gamma) <= 1e-12 * abs(gamma)
 
 
+def test_a_resumed_run_continues_bit_for_bit(tmp_path):
+    """On the CPU every deposit of the hierarchy sums in a fixed order (tile colours, no
+    atomics), so a run resumed from its checkpoint takes the same steps to the bit."""
+    with tm.Simulation(scene(**{"time.end": 0.01})) as sim:
+        sim.run()
+        path = sim.save_checkpoint(tmp_path / "checkpoint.h5")
+        with tm.Simulation.from_checkpoint(path) as resumed:
+            for _ in range(3):
+                resumed.step()
+                sim.step()
+            assert np.array_equal(resumed.composite()[2], sim.composite()[2])
+
+
 def test_viscous_lamb_oseen_on_three_levels_matches_the_exact_solution():
     """An offset viscous Lamb-Oseen vortex: the AMR error against the exact solution is
     no worse than 1.5x the uniform run's at the finest spacing (each level diffuses its

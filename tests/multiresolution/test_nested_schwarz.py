@@ -81,7 +81,8 @@ def test_an_overlap_within_the_kernel_support_is_refused_before_any_work():
 
 
 def test_a_resumed_run_continues_where_it_stopped(tmp_path):
-    """To round-off: the deposits' atomic additions sum in no fixed order."""
+    """Bit for bit: on the CPU every deposit sums in a fixed order (tile colours, no
+    atomics)."""
     with tm.Simulation(scene(**{**SCHWARZ, "time.end": 0.01})) as sim:
         sim.run()
         path = sim.save_checkpoint(tmp_path / "checkpoint.h5")
@@ -90,7 +91,7 @@ def test_a_resumed_run_continues_where_it_stopped(tmp_path):
             resumed.step()
             sim.step()
             got, want = resumed.composite()[2], sim.composite()[2]
-            assert np.abs(got - want).max() <= 1e-12 * np.abs(want).max()
+            assert np.array_equal(got, want)
             assert resumed.diagnostics()["schwarz_iterations_mean"] == pytest.approx(2.0)
 
 

@@ -1,0 +1,107 @@
+"""Inter-level deposits onto dense boxes: the tiled pass without atomics.
+
+On the CPU the composite deposits of a hierarchy run over tiles of blocks in four
+colour passes, each tile serially (``InterlevelKernels.deposit_level_to_box`` with
+``coloured``). It must give the atomic deposit's box (to round-off: the summation order
+differs), and the tile width must keep two tiles of one colour from writing to the
+same node for any displacement up to the bound.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from taichi_mr.lattice import support
+from taichi_mr.lattice.level import Level
+from taichi_mr.operators.advection import displace
+from taichi_mr.operators.interlevel import interlevel_kernels
+from taichi_mr.operators.transfer import transfer_kernels
+
+N = 256
+BLOCK = 8
+EVERYTHING = np.array([-2**30, -2**30, 2**30, 2**30], dtype=np.int32)
+NOTHING = np.zeros(4, dtype=np.int32)
+
+
+def _displaced_level(largest: float, seed: int = 1) -> Level:
+    """A level with random vorticity on two separate patches of blocks and random
+    displacements of up to ``largest`` spacings per axis."""
+    rng = np.random.default_rng(seed)
+    level = Level(0.1, (0.0, 0.0), shape=(N, N), block=BLOCK)
+    support.write_dense(level, rng.normal(0.3, 1.0, size=(72, 40)), 40, 64)
+    support.write_dense(level, rng.normal(-0.2, 1.0, size=(24, 56)), 152, 120)
+    s = level.storage
+    shift = [np.ascontiguousarray(rng.uniform(-largest, largest, size=(N, N)))
+             for _ in range(2)]
+    transfer_kernels("mp6", False).interpolate_box_to_level(level, s.stage_velocity[0],
+                                                            *shift, 0, 0, N, N, 0.0)
+    displace(s.omega, s.displacement, *s.stage_velocity, np.array([1.0, 0, 0, 0]))
+    return level
+
+
+@pytest.mark.parametrize("largest", [0.0, 2.3, 7.9])
+@pytest.mark.parametrize("up, down", [(1, 1), (1, 2), (1, 4), (2, 1)])
+def test_tiled_deposit_equals_atomic_deposit(largest, up, down):
+    """Tiles and atomics give the same box for deposits onto the same, a coarser and a
+    finer lattice, with a cut and an excluded rectangle."""
+    level = _displaced_level(largest)
+    try:
+        ops = interlevel_kernels("mp6")
+        cut = np.array([48, 0, 200, 230], dtype=np.int32)
+        exclude = np.array([96, 80, 120, 96], dtype=np.int32)
+        scale = up / down
+        i0, j0 = int(-20 * scale), int(-20 * scale)
+        nx = ny = int((N + 40) * scale)
+        boxes = []
+        for coloured in (True, False):
+            box = np.zeros((nx, ny))
+            ops.deposit_level_to_box(level, box, i0, j0, nx, ny, cut, exclude, up, down,
+                                     largest, coloured)
+            boxes.append(box)
+        tiled, atomic = boxes
+        assert np.abs(atomic).max() > 0.1
+        assert np.abs(tiled - atomic).max() <= 1e-13 * np.abs(atomic).max()
+        # the circulation of the deposited particles, in the box's units
+        omega = support.read_dense(level, 0, 0, N, N)
+        kept = np.zeros_like(omega, dtype=bool)
+        kept[cut[0]:cut[2], cut[1]:cut[3]] = True
+        kept[exclude[0]:exclude[2], exclude[1]:exclude[3]] = False
+        expected = omega[kept].sum() * scale**2
+        assert tiled.sum() == pytest.approx(expected, rel=1e-12)
+    finally:
+        level.close()
+
+
+def test_a_level_without_particles_in_the_cut_deposits_nothing():
+    level = _displaced_level(1.0)
+    try:
+        box = np.zeros((64, 64))
+        interlevel_kernels("mp6").deposit_level_to_box(
+            level, box, 0, 0, 64, 64, np.array([0, 0, 16, 16], dtype=np.int32), NOTHING,
+            1, 1, 1.0, True)
+        assert not box.any()
+    finally:
+        level.close()
+
+
+@pytest.mark.parametrize("down", [1, 2, 4])
+@pytest.mark.parametrize("largest", [0.0, 0.5, 3.0, 11.2])
+def test_tiles_of_one_colour_never_write_to_the_same_node(down, largest):
+    """The nodes a tile's particles reach (positions in [0, tile) + [-largest, largest]
+    source spacings, the kernel's support in target spacings around them) and those of
+    the next tile of its colour, two tiles on, are disjoint."""
+    ops = interlevel_kernels("mp6")
+    kernel_support = ops.kernel.support
+    width = ops.tile_width(BLOCK, largest, down) * BLOCK
+
+    def reached(first: float, last: float) -> tuple:
+        """Smallest and largest target node (source units) a particle in [first, last]
+        writes to."""
+        low = (math.floor(first / down) - (kernel_support - 1)) * down
+        high = (math.floor(last / down) + kernel_support) * down
+        return low, high
+
+    _, high = reached(0 - largest, width - 1 + largest)
+    low, _ = reached(2 * width - largest, 3 * width - 1 + largest)
+    assert high < low
