@@ -191,13 +191,26 @@ class NestedSimulation(Simulation):
                 i1, j1 = max(i1, need[2]), max(j1, need[3])
             boxes[l] = self._rounded(i0, j0, i1, j1)
             if l > 0:
-                bi0, bj0, bnx, bny = boxes[l]
-                hole = (bi0 // 2 - S - 1, bj0 // 2 - S - 1,
-                        -(-(bi0 + bnx) // 2) + S + 1, -(-(bj0 + bny) // 2) + S + 1)
-                holes[l] = self._rounded(*hole)
+                # the stencils at level l-1's spacing of every particle in the cut
+                moved = max(math.ceil((self.margins[k] - S - 1) * 2.0 ** (l - 1 - k))
+                            for k in range(count))
+                c = [v * 2 ** (l - 1) for v in cuts[l]]
+                edge = moved + S + 1
+                holes[l] = self._rounded(c[0] - edge, c[1] - edge, c[2] + edge, c[3] + edge)
                 hi0, hj0, hnx, hny = holes[l]
                 need = (hi0, hj0, hi0 + hnx, hj0 + hny)
         return cuts, boxes, holes
+
+    def _complete_window(self, l: int, geometry):
+        """(a0, b0, a1, b1): the nodes of level l's box (l > 0, box indices) whose
+        interpolation stencil at level l-1's spacing lies in the hole: where the box's
+        velocity holds the far field of the coarser levels."""
+        S = self.kernel.support
+        _, boxes, holes = geometry
+        i0, j0, nx, ny = boxes[l]
+        hi0, hj0, hnx, hny = holes[l]
+        return (max(0, 2 * (hi0 + S - 1) - i0), max(0, 2 * (hj0 + S - 1) - j0),
+                min(nx, 2 * (hi0 + hnx - S) - i0), min(ny, 2 * (hj0 + hny - S) - j0))
 
     def _patches(self):
         """Schwarz patches per level, lists of boxes (i0, j0, nx, ny) in level-l units:
@@ -400,10 +413,11 @@ class NestedSimulation(Simulation):
             u, v = (c.copy() for c in near[l])
             far_u, far_v = (np.ascontiguousarray(c[window] - h[:hnx, :hny])
                             for c, h in zip(fields[l - 1], (hu, hv)))
-            rows = (np.empty((nx, hny)), np.empty((nx, hny)))
+            a0, b0, a1, b1 = self._complete_window(l, geometry)
+            rows = (np.empty((a1 - a0, hny)), np.empty((a1 - a0, hny)))
             with timers("m2p"):
                 self.interlevel.add_coarse_box_to_fine_box(far_u, far_v, hi0, hj0, *rows, u,
-                                                           v, i0, j0, nx, ny)
+                                                           v, i0, j0, a0, b0, a1, b1)
             fields[l] = (u, v)
         return fields, (near, far)
 
@@ -438,11 +452,15 @@ class NestedSimulation(Simulation):
                 min(c[2] - edge, i0 + nx - S - 1), min(c[3] - edge, j0 + ny - S - 1))
 
     def _bounds(self, geometry, fields):
-        """Largest velocity gradient and speed over every level's box."""
+        """Largest velocity gradient and speed over every level's box (with the
+        free-space solves, over the part of a finer box that holds the far field)."""
         gradient = speed = 0.0
-        for l, box, field in self._boxes(geometry, fields):
-            g, v = velocity_bounds(field[0], field[1], box[2], box[3],
-                                   self.hierarchy.levels[l].h, False)
+        for l, box, (u, v) in self._boxes(geometry, fields):
+            if self.schwarz is None and l > 0:
+                a0, b0, a1, b1 = self._complete_window(l, geometry)
+                u, v = (np.ascontiguousarray(c[a0:a1, b0:b1]) for c in (u, v))
+                box = (0, 0, a1 - a0, b1 - b0)
+            g, v = velocity_bounds(u, v, box[2], box[3], self.hierarchy.levels[l].h, False)
             gradient, speed = max(gradient, g), max(speed, v)
         return gradient, speed
 

@@ -143,19 +143,25 @@ class InterlevelKernels:
         def coarser_gather(u: ti.template(), v: ti.template(), node, offset, down, i0, j0,
                            nx, ny):
             """The box fields at the particle with the weights of :func:`coarser_deposit`
-            times down^2 (its adjoint)."""
-            base, frac = coarser_stencil(node, offset, down, i0, j0)
-            su = 0.0 * frac[0]
-            sv = 0.0 * frac[0]
-            wx, wy = axis_weights(frac[0]), axis_weights(frac[1])
-            for a in ti.static(range(2 * support)):
-                for b in ti.static(range(2 * support)):
-                    ii = base[0] + a
-                    jj = base[1] + b
-                    if 0 <= ii < nx and 0 <= jj < ny:
-                        w = wx[a] * wy[b]
-                        su += w * u[ii, jj]
-                        sv += w * v[ii, jj]
+            times down^2 (its adjoint); on a box of the particle's own lattice, the node
+            value when the particle sits on its node (the kernel is interpolating)."""
+            su = 0.0 * offset[0]
+            sv = 0.0 * offset[0]
+            if down == 1 and offset[0] == 0 and offset[1] == 0:
+                ii, jj = node[0] - i0, node[1] - j0
+                if 0 <= ii < nx and 0 <= jj < ny:
+                    su, sv = u[ii, jj], v[ii, jj]
+            else:
+                base, frac = coarser_stencil(node, offset, down, i0, j0)
+                wx, wy = axis_weights(frac[0]), axis_weights(frac[1])
+                for a in ti.static(range(2 * support)):
+                    for b in ti.static(range(2 * support)):
+                        ii = base[0] + a
+                        jj = base[1] + b
+                        if 0 <= ii < nx and 0 <= jj < ny:
+                            w = wx[a] * wy[b]
+                            su += w * u[ii, jj]
+                            sv += w * v[ii, jj]
             return ti.Vector([su, sv])
 
         @ti.func
@@ -244,12 +250,12 @@ class InterlevelKernels:
                                        ci0: ti.i32, cj0: ti.i32, tu: ti.types.ndarray(),
                                        tv: ti.types.ndarray(), u: ti.types.ndarray(),
                                        v: ti.types.ndarray(), fi0: ti.i32, fj0: ti.i32,
-                                       nx: ti.i32, ny: ti.i32):
-            """u, v (fine box of nx x ny from fine node (fi0, fj0)) += the coarse box
-            fields cu, cv (from coarse node (ci0, cj0)) interpolated at the fine nodes,
-            one axis at a time: along x into tu, tv (nx x the coarse box's columns),
-            then along y."""
-            for a, c in ti.ndrange(nx, tu.shape[1]):
+                                       a0: ti.i32, b0: ti.i32, a1: ti.i32, b1: ti.i32):
+            """u, v (a fine box from fine node (fi0, fj0)) += the coarse box fields cu,
+            cv (from coarse node (ci0, cj0)) interpolated at the fine box's nodes
+            [a0, a1) x [b0, b1) (box indices), one axis at a time: along x into tu, tv
+            (a1 - a0 x the coarse box's columns), then along y."""
+            for a, c in ti.ndrange((a0, a1), tu.shape[1]):
                 i = fi0 + a
                 base = i // 2 - (support - 1) - ci0
                 w = axis_weights((i % 2) * 0.5 + (support - 1))
@@ -258,17 +264,17 @@ class InterlevelKernels:
                 for k in ti.static(range(2 * support)):
                     su += w[k] * cu[base + k, c]
                     sv += w[k] * cv[base + k, c]
-                tu[a, c] = su
-                tv[a, c] = sv
-            for a, b in ti.ndrange(nx, ny):
+                tu[a - a0, c] = su
+                tv[a - a0, c] = sv
+            for a, b in ti.ndrange((a0, a1), (b0, b1)):
                 j = fj0 + b
                 base = j // 2 - (support - 1) - cj0
                 w = axis_weights((j % 2) * 0.5 + (support - 1))
                 su = 0.0 * w[0]
                 sv = 0.0 * w[0]
                 for k in ti.static(range(2 * support)):
-                    su += w[k] * tu[a, base + k]
-                    sv += w[k] * tv[a, base + k]
+                    su += w[k] * tu[a - a0, base + k]
+                    sv += w[k] * tv[a - a0, base + k]
                 u[a, b] += su
                 v[a, b] += sv
 
