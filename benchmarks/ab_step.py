@@ -11,8 +11,9 @@ own name and sharing this checkout's backend module (Taichi is initialised once)
 
 Prints, per size, min / median ms per step of each stage over the timed steps (after
 two warm-up steps each), ``particle`` = step - fft - kernels, the load average, and
-whether both fields agree to the bit afterwards. The other version's ``fft`` includes
-its FFT kernel precomputation if it books no ``kernels`` stage.
+whether both fields agree to the bit afterwards (else their largest difference). The
+other version's ``fft`` includes its FFT kernel precomputation if it books no
+``kernels`` stage.
 """
 
 import argparse
@@ -49,6 +50,17 @@ def timed_step(sim) -> dict:
     return row
 
 
+def field_agreement(first, second) -> str:
+    """'True' when both vorticity fields agree to the bit, else their largest
+    difference relative to the largest |omega| (or the differing supports)."""
+    (x, y, a), (x2, y2, b) = first.lattice_vorticity(), second.lattice_vorticity()
+    if a.shape != b.shape or x[0, 0] != x2[0, 0] or y[0, 0] != y2[0, 0]:
+        return f"False (boxes {a.shape} and {b.shape})"
+    if np.array_equal(a, b):
+        return "True"
+    return f"False (max difference {np.abs(a - b).max() / np.abs(a).max():.1e} of max |omega|)"
+
+
 def compare(modules: dict, size: int, steps: int, scheme: str) -> dict:
     """Step the versions in turn at one size; returns the simulations, which the
     caller keeps open: both versions share one pool of lattice trees, and a closed
@@ -63,9 +75,8 @@ def compare(modules: dict, size: int, steps: int, scheme: str) -> dict:
     for n in range(steps):
         for name in (list(sims) if n % 2 == 0 else list(sims)[::-1]):
             rows[name].append(timed_step(sims[name]))
-    fields = [np.asarray(sim.lattice_vorticity()[2]) for sim in sims.values()]
     print(f"{size}^2, {steps} steps each, load {load:.2f}-{os.getloadavg()[0]:.2f}; "
-          f"ms per step, min/median; same fields: {np.array_equal(*fields)}")
+          f"ms per step, min/median; same fields: {field_agreement(*sims.values())}")
     columns = NAMES + ["particle", "step"]
     print(f"{'':>6} " + " ".join(f"{k:>13}" for k in columns))
     for name, runs in rows.items():
