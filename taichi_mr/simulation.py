@@ -407,7 +407,9 @@ class Simulation:
         timers = self.timers
         with timers("support"):
             box = self._box()
-        self._displace([])
+        # the remesh put the particles on their nodes, where the first stage's transfers
+        # are copies that do not read the displacement
+        self._largest_displacement = 0.0
         u, v = self._stage_velocity(box, 0)
         with timers("cfl"):
             gradient, speed = velocity_bounds(u, v, box[2], box[3], self.h, self.periodic)
