@@ -247,7 +247,7 @@ def _read_box(omega: ti.template(), values: ti.types.ndarray(), i0: ti.i32, j0: 
 def _add_box(omega: ti.template(), values: ti.types.ndarray(), i0: ti.i32, j0: ti.i32):
     for a, b in ti.ndrange(values.shape[0], values.shape[1]):
         if values[a, b] != 0:
-            omega[i0 + a, j0 + b] += values[a, b]
+            omega[i0 + a, j0 + b] = omega[i0 + a, j0 + b] + values[a, b]   # no atomics
 
 
 def add_dense(level, values: np.ndarray, i0: int, j0: int) -> None:

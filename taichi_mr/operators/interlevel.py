@@ -275,8 +275,8 @@ class InterlevelKernels:
                 for k in ti.static(range(2 * support)):
                     su += w[k] * tu[a - a0, base + k]
                     sv += w[k] * tv[a - a0, base + k]
-                u[a, b] += su
-                v[a, b] += sv
+                u[a, b] = u[a, b] + su     # one iteration per node: no atomics
+                v[a, b] = v[a, b] + sv
 
         @ti.func
         def within(base, width, nx, ny):
