@@ -8,8 +8,12 @@ own name and sharing this checkout's backend module (Taichi is initialised once)
 
     python benchmarks/ab_step.py --other /tmp/base/taichi_mr [--sizes 256 512 1024]
                                  [--steps 6] [--scheme rk2]
+    python benchmarks/ab_step.py --other /tmp/base/taichi_mr --scene elliptical-vortex-amr \
+        --set discretization.h=0.02 --set multiresolution.levels=2 \
+        --set discretization.block=8 --set multiresolution.refine_tolerance=5e-3 \
+        --start 0.9 --steps 10
 
-Prints, per size, min / median ms per step of each stage over the timed steps (after
+Prints, per size (or for the scene), min / median ms per step of each stage over the timed steps (after
 two warm-up steps each), ``particle`` = step - fft - kernels, the load average, and
 whether both fields agree to the bit afterwards (else their largest difference). The
 other version's ``fft`` includes its FFT kernel precomputation if it books no
@@ -26,6 +30,7 @@ import time
 import numpy as np
 
 import taichi_mr as tm
+from taichi_mr.scenes.loader import parse_override
 from uniform_step import scene_for
 
 NAMES = ["fft", "kernels", "p2m", "m2p", "push", "remesh", "support", "cfl"]
@@ -51,33 +56,37 @@ def timed_step(sim) -> dict:
 
 
 def field_agreement(first, second) -> str:
-    """'True' when both vorticity fields agree to the bit, else their largest
-    difference relative to the largest |omega| (or the differing supports)."""
-    (x, y, a), (x2, y2, b) = first.lattice_vorticity(), second.lattice_vorticity()
-    if a.shape != b.shape or x[0, 0] != x2[0, 0] or y[0, 0] != y2[0, 0]:
+    """'True' when both vorticity fields (a hierarchy's composite) agree to the bit,
+    else their largest difference relative to the largest |omega| (or the differing
+    supports)."""
+    (x, y, a), (x2, y2, b) = (sim.composite() if hasattr(sim, "composite")
+                              else sim.lattice_vorticity() for sim in (first, second))
+    if a.shape != b.shape or np.ravel(x)[0] != np.ravel(x2)[0] or np.ravel(y)[0] != np.ravel(y2)[0]:
         return f"False (boxes {a.shape} and {b.shape})"
     if np.array_equal(a, b):
         return "True"
     return f"False (max difference {np.abs(a - b).max() / np.abs(a).max():.1e} of max |omega|)"
 
 
-def compare(modules: dict, size: int, steps: int, scheme: str) -> dict:
-    """Step the versions in turn at one size; returns the simulations, which the
-    caller keeps open: both versions share one pool of lattice trees, and a closed
-    tree of one version would be handed to the other at the next size."""
-    sims = {name: module.Simulation(scene_for(size, scheme))
-            for name, module in modules.items()}
-    for _ in range(2):
-        for sim in sims.values():
+def compare(modules: dict, label: str, scene_of, steps: int, start: float = 0.0) -> dict:
+    """Step the versions in turn on the scene ``scene_of(module)`` (run to ``start``
+    first); returns the simulations, which the caller keeps open: both versions share
+    one pool of lattice trees, and a closed tree of one version would be handed to the
+    other at the next size."""
+    sims = {name: module.Simulation(scene_of(module)) for name, module in modules.items()}
+    for sim in sims.values():
+        sim.run(start)
+        for _ in range(2):
             sim.step()
     rows = {name: [] for name in sims}
     load = os.getloadavg()[0]
     for n in range(steps):
         for name in (list(sims) if n % 2 == 0 else list(sims)[::-1]):
             rows[name].append(timed_step(sims[name]))
-    print(f"{size}^2, {steps} steps each, load {load:.2f}-{os.getloadavg()[0]:.2f}; "
+    print(f"{label}, {steps} steps each, load {load:.2f}-{os.getloadavg()[0]:.2f}; "
           f"ms per step, min/median; same fields: {field_agreement(*sims.values())}")
-    columns = NAMES + ["particle", "step"]
+    stages = {k for runs in rows.values() for r in runs for k in r} - {"particle", "step"}
+    columns = NAMES + sorted(stages - set(NAMES)) + ["particle", "step"]
     print(f"{'':>6} " + " ".join(f"{k:>13}" for k in columns))
     for name, runs in rows.items():
         cells = [f"{min(r.get(k, 0) for r in runs):6.1f}/"
@@ -92,12 +101,24 @@ def main():
     parser.add_argument("--sizes", type=int, nargs="+", default=[256, 512, 1024])
     parser.add_argument("--steps", type=int, default=6)
     parser.add_argument("--scheme", default="rk2")
+    parser.add_argument("--scene", help="a scene (built-in name or TOML) instead of sizes")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="scene overrides for --scene (values parsed as in the CLI)")
+    parser.add_argument("--start", type=float, default=0.0,
+                        help="with --scene, the time both run to before the timed steps")
     args = parser.parse_args()
     tm.backend.init()
     modules = {"other": import_other(args.other), "this": tm}
     kept = []
+    if args.scene:
+        overrides = dict(parse_override(item) for item in args.set)
+        kept.append(compare(modules, f"{args.scene} from t = {args.start:g}",
+                            lambda module: module.load_scene(args.scene, overrides),
+                            args.steps, args.start))
+        return
     for size in args.sizes:
-        kept.append(compare(modules, size, args.steps, args.scheme))
+        kept.append(compare(modules, f"{size}^2", lambda module: scene_for(size, args.scheme),
+                            args.steps))
 
 
 if __name__ == "__main__":

@@ -111,7 +111,7 @@ class NestedSimulation(Simulation):
         s = self.scene
         levels = self.hierarchy.levels
         self.transfer = transfer_kernels(self.kernel.name, False)
-        self.interlevel = interlevel_kernels(self.kernel.name)
+        self.interlevel = interlevel_kernels(self.kernel.name, 2 ** (len(levels) - 1))
         # Diffusion is linear and each level's share is smooth, so each level diffuses
         # its own share with its own PSE (and its own sub-steps).
         self.diffusions = []
@@ -131,7 +131,7 @@ class NestedSimulation(Simulation):
         self._solves = []           # (iterations, residual) of this step's Schwarz solves
         self.schwarz_last = (0, 0.0)
         self.schwarz_solves = self.schwarz_iteration_total = 0
-        self.margins = [self.level.block] * len(levels)
+        self.margins = [self._margin_for(0.0, 0.0, granularity=2)] * len(levels)
         self.largest = [0.0] * len(levels)
         self._start_clock()
         self.adaptations = 0
@@ -490,7 +490,9 @@ class NestedSimulation(Simulation):
         with timers("cfl"):
             gradient, speed = self._bounds(geometry, fields)
         dt = self._choose_dt(gradient, dt, until)
-        margins = [self._margin_for(speed, dt, level.h) for level in levels]
+        # margins in pairs of nodes, not whole blocks: a coarse level's margin, doubled,
+        # widens every finer box (they only grow, so the boxes keep their shapes)
+        margins = [self._margin_for(speed, dt, level.h, granularity=2) for level in levels]
         if margins != self.margins and any(m > n for m, n in zip(margins, self.margins)):
             self.margins = [max(m, n) for m, n in zip(margins, self.margins)]
             with timers("support"):

@@ -364,14 +364,18 @@ class Simulation:
         u, v = self._stage_velocity(box, 0)
         return velocity_bounds(u, v, box[2], box[3], self.h, self.periodic)[0]
 
-    def _margin_for(self, speed: float, dt: float, h: float | None = None) -> int:
-        """Box margin (nodes of spacing h, whole blocks) holding every stage position of
-        a step of dt (and, for the split scheme, of its three sweeps)."""
+    def _margin_for(self, speed: float, dt: float, h: float | None = None,
+                    granularity: int | None = None) -> int:
+        """Box margin (nodes of spacing h) holding every stage position of a step of dt
+        (and, for the split scheme, of its three sweeps): whole blocks, at least
+        ``MARGIN_BLOCKS``, or a multiple of ``granularity`` nodes."""
         h = self.h if h is None else h
         travel = 1.5 * speed * dt / h if math.isfinite(speed) else 0.0
         needed = math.ceil(travel) + self.kernel.support + 2
         if self._split:     # the second x sweep reads velocity past the first's remesh
             needed += self.kernel.support
+        if granularity is not None:
+            return -(-needed // granularity) * granularity
         block = self.level.block
         return max(MARGIN_BLOCKS * block, -(-needed // block) * block)
 

@@ -39,16 +39,18 @@ from ..kernels.remeshing import RemeshKernel, get_remesh_kernel
 
 
 @functools.lru_cache(maxsize=None)
-def interlevel_kernels(kernel_name: str) -> "InterlevelKernels":
-    """The inter-level kernels for one remeshing kernel (cached)."""
-    return InterlevelKernels(get_remesh_kernel(kernel_name))
+def interlevel_kernels(kernel_name: str, max_ratio: int = 2) -> "InterlevelKernels":
+    """The inter-level kernels for one remeshing kernel and spacing ratios up to
+    ``max_ratio`` between the levels they join (cached)."""
+    return InterlevelKernels(get_remesh_kernel(kernel_name), max_ratio)
 
 
 class InterlevelKernels:
     """Taichi kernels of restriction, prolongation and composite box deposits."""
 
-    def __init__(self, kernel: RemeshKernel):
+    def __init__(self, kernel: RemeshKernel, max_ratio: int = 2):
         self.kernel = kernel
+        self.max_ratio = max_ratio
         support = kernel.support
         weight = kernel.weight
 
@@ -58,6 +60,15 @@ class InterlevelKernels:
             w = ti.Vector([0.0 * frac] * (2 * support))
             for a in ti.static(range(2 * support)):
                 w[a] = weight(frac - a)
+            return w
+
+        @ti.func
+        def finer_weights(frac, up):
+            """W((frac - a) / up), a = 0 .. 2 support up - 1: the weights on one axis of
+            a particle's own kernel on a lattice ``up`` <= ``max_ratio`` times finer."""
+            w = ti.Vector([0.0 * frac] * (2 * support * max_ratio))
+            for a in range(2 * support * up):
+                w[a] = weight((frac - a) / up)
             return w
 
         @ti.func
@@ -95,14 +106,14 @@ class InterlevelKernels:
             """Deposit the particle of node value w onto a box of a lattice ``up`` times
             finer (the loops run at run time)."""
             base, frac, reach = finer_stencil(node, offset, up, i0, j0)
+            wx, wy = finer_weights(frac[0], up), finer_weights(frac[1], up)
             for a in range(2 * reach):
-                wa = weight((frac[0] - a) / up)
-                if wa != 0:
+                if wx[a] != 0:
                     for b in range(2 * reach):
                         ii = base[0] + a
                         jj = base[1] + b
                         if 0 <= ii < nx and 0 <= jj < ny:
-                            add(target, ii, jj, w * wa * weight((frac[1] - b) / up), atomic)
+                            add(target, ii, jj, w * wx[a] * wy[b], atomic)
 
         @ti.func
         def coarser_deposit(target: ti.template(), w, node, offset, down, i0, j0, nx, ny,
@@ -125,16 +136,16 @@ class InterlevelKernels:
             """The box fields at the particle with the weights of :func:`finer_deposit`
             over up^2 (its adjoint)."""
             base, frac, reach = finer_stencil(node, offset, up, i0, j0)
+            wx, wy = finer_weights(frac[0], up), finer_weights(frac[1], up)
             su = 0.0 * frac[0]
             sv = 0.0 * frac[0]
             for a in range(2 * reach):
-                wa = weight((frac[0] - a) / up)
-                if wa != 0:
+                if wx[a] != 0:
                     for b in range(2 * reach):
                         ii = base[0] + a
                         jj = base[1] + b
                         if 0 <= ii < nx and 0 <= jj < ny:
-                            w = wa * weight((frac[1] - b) / up)
+                            w = wx[a] * wy[b]
                             su += w * u[ii, jj]
                             sv += w * v[ii, jj]
             return ti.Vector([su, sv]) / (up * up)
@@ -322,6 +333,9 @@ class InterlevelKernels:
         of a lattice ``up`` times finer or ``down`` times coarser: by tile colours
         without atomics and in a fixed summation order (``coloured``, on the CPU), or in
         parallel with atomic additions."""
+        if up > self.max_ratio:
+            raise ValueError(f"a deposit {up} times finer needs interlevel_kernels(..., "
+                             f"max_ratio >= {up}), not {self.max_ratio}")
         s = level.storage
         bounds = support.active_node_bounds(level)
         if bounds is None or not overlaps(bounds, cut):

@@ -41,13 +41,13 @@ def _displaced_level(largest: float, seed: int = 1) -> Level:
 
 
 @pytest.mark.parametrize("largest", [0.0, 2.3, 7.9])
-@pytest.mark.parametrize("up, down", [(1, 1), (1, 2), (1, 4), (2, 1)])
+@pytest.mark.parametrize("up, down", [(1, 1), (1, 2), (1, 4), (2, 1), (4, 1)])
 def test_tiled_deposit_equals_atomic_deposit(largest, up, down):
     """Tiles and atomics give the same box for deposits onto the same, a coarser and a
     finer lattice, with a cut and an excluded rectangle."""
     level = _displaced_level(largest)
     try:
-        ops = interlevel_kernels("mp6")
+        ops = interlevel_kernels("mp6", 4)
         cut = np.array([48, 0, 200, 230], dtype=np.int32)
         exclude = np.array([96, 80, 120, 96], dtype=np.int32)
         scale = up / down
@@ -73,11 +73,21 @@ def test_tiled_deposit_equals_atomic_deposit(largest, up, down):
         level.close()
 
 
+def test_a_deposit_finer_than_the_kernels_were_built_for_is_refused():
+    level = _displaced_level(1.0)
+    try:
+        with pytest.raises(ValueError, match="max_ratio"):
+            interlevel_kernels("mp6", 2).deposit_level_to_box(
+                level, np.zeros((8, 8)), 0, 0, 8, 8, EVERYTHING, NOTHING, 4, 1, 1.0, True)
+    finally:
+        level.close()
+
+
 def test_a_level_without_particles_in_the_cut_deposits_nothing():
     level = _displaced_level(1.0)
     try:
         box = np.zeros((64, 64))
-        interlevel_kernels("mp6").deposit_level_to_box(
+        interlevel_kernels("mp6", 4).deposit_level_to_box(
             level, box, 0, 0, 64, 64, np.array([0, 0, 16, 16], dtype=np.int32), NOTHING,
             1, 1, 1.0, True)
         assert not box.any()
@@ -91,7 +101,7 @@ def test_tiles_of_one_colour_never_write_to_the_same_node(down, largest):
     """The nodes a tile's particles reach (positions in [0, tile) + [-largest, largest]
     source spacings, the kernel's support in target spacings around them) and those of
     the next tile of its colour, two tiles on, are disjoint."""
-    ops = interlevel_kernels("mp6")
+    ops = interlevel_kernels("mp6", 4)
     kernel_support = ops.kernel.support
     width = ops.tile_width(BLOCK, largest, down) * BLOCK
 
