@@ -6,7 +6,8 @@ finest spacing, M'6, half the Lagrangian CFL), the uniform run at the finest AMR
 spacing, and the AMR hierarchy at each refine tolerance given. Errors are the
 vorticity at the reference's nodes (every other node) against the reference,
 relative to its max |omega|, in the max norm and in L2. Every configuration first
-runs a few steps to compile its kernels, so the wall times are of the stepping.
+runs a few steps to compile its kernels (a hierarchy with all its levels), so the wall
+times are of the stepping.
 
     python benchmarks/amr_elliptical.py --end 1.5 --tolerances 1e-3,2e-3
     python benchmarks/amr_elliptical.py --h 0.02 --levels 2 --block 8 --tolerances 5e-3
@@ -27,8 +28,14 @@ import taichi_mr as tm
 
 
 def run(overrides: dict, end: float):
-    """(simulation, wall seconds) of the elliptical vortex run to ``end``."""
-    warm = tm.Simulation(tm.load_scene("elliptical-vortex", {**overrides, "time.end": 0.02}))
+    """(simulation, wall seconds) of the elliptical vortex run to ``end``, after a short
+    run of the same scene that compiles the kernels (a hierarchy's with every level
+    populated from the start, so that no level compiles its kernels in the timed run)."""
+    warm = {**overrides, "time.end": 0.02}
+    if overrides.get("multiresolution.mode") == "amr":
+        warm |= {"multiresolution.refine_tolerance": 1e-12,
+                 "multiresolution.coarsen_tolerance": 1e-13}
+    warm = tm.Simulation(tm.load_scene("elliptical-vortex", warm))
     warm.run()
     warm.close()
     sim = tm.Simulation(tm.load_scene("elliptical-vortex", {**overrides, "time.end": end}))
