@@ -29,13 +29,13 @@ built once per remeshing kernel; the ratios are run-time arguments.
 
 
 import functools
-import math
 
 import taichi as ti
 
 from ..kernels.finite import is_finite
 from ..lattice import support
 from ..kernels.remeshing import RemeshKernel, get_remesh_kernel
+from . import tiles
 
 
 @functools.lru_cache(maxsize=None)
@@ -193,34 +193,29 @@ class InterlevelKernels:
                 deposit_node(box, omega, displacement, i, j, i0, j0, nx, ny, cut, exclude,
                              up, down, True)
 
+        @ti.func
+        def deposit_block(bi, bj, box: ti.template(), omega: ti.template(),
+                          displacement: ti.template(), i0, j0, nx, ny, cut, exclude, up,
+                          down, block: ti.template()):
+            """Deposit one block's particles (those :func:`deposit_node` takes),
+            serially and without atomics."""
+            for a, b in ti.ndrange(block, block):
+                deposit_node(box, omega, displacement, bi * block + a, bj * block + b, i0,
+                             j0, nx, ny, cut, exclude, up, down, False)
+
         @ti.kernel
         def deposit_tiles_to_box(pointer: ti.template(), omega: ti.template(),
                                  displacement: ti.template(), box: ti.types.ndarray(),
                                  i0: ti.i32, j0: ti.i32, nx: ti.i32, ny: ti.i32,
                                  cut: ti.types.vector(4, ti.i32),
                                  exclude: ti.types.vector(4, ti.i32), up: ti.i32,
-                                 down: ti.i32, block: ti.template(), tile: ti.i32,
-                                 first: ti.types.vector(2, ti.i32),
-                                 tiles: ti.types.vector(2, ti.i32),
-                                 blocks: ti.types.vector(2, ti.i32)):
-            """The same deposit without atomics: tiles of ``tile`` x ``tile`` blocks
-            from block ``first`` in four passes over the colours of a 2 x 2 pattern,
-            the tiles of one colour in parallel (``tile`` is wide enough that their
-            writes never meet), each tile serially."""
-            for colour in ti.static(range(4)):
-                cx, cy = colour // 2, colour % 2
-                mx, my = (tiles[0] - cx + 1) // 2, (tiles[1] - cy + 1) // 2
-                for t in range(mx * my):
-                    tx, ty = cx + 2 * (t // my), cy + 2 * (t % my)
-                    for p, q in ti.ndrange(tile, tile):
-                        bi = first[0] + tx * tile + p
-                        bj = first[1] + ty * tile + q
-                        if bi < blocks[0] and bj < blocks[1] and ti.is_active(pointer,
-                                                                             [bi, bj]):
-                            for a, b in ti.ndrange(block, block):
-                                deposit_node(box, omega, displacement, bi * block + a,
-                                             bj * block + b, i0, j0, nx, ny, cut, exclude,
-                                             up, down, False)
+                                 down: ti.i32, block: ti.template(),
+                                 layout: ti.types.vector(8, ti.i32)):
+            """The same deposit without atomics, over the tiles of ``layout``
+            (:mod:`.tiles`) in four colour passes."""
+            tiles.visit_tiles(pointer, layout, -1, deposit_block,
+                              (box, omega, displacement, i0, j0, nx, ny, cut, exclude, up,
+                               down, block))
 
         @ti.kernel
         def add_box_to_level(omega: ti.template(), displacement: ti.template(),
@@ -330,11 +325,10 @@ class InterlevelKernels:
             self._deposit_atomic(s.omega, s.displacement, box, i0, j0, nx, ny, cut, exclude,
                                  up, down)
             return
-        tile = self.tile_width(level.block, largest, down)
-        first = [b // level.block for b in bounds[:2]]
-        tiles = [-(-(b // level.block - f) // tile) for b, f in zip(bounds[2:], first)]
+        layout = tiles.tiles_over_bounds(bounds, level.block, level.blocks,
+                                         self.tile_width(level.block, largest, down))
         self._deposit_tiles(s.pointer, s.omega, s.displacement, box, i0, j0, nx, ny, cut,
-                            exclude, up, down, level.block, tile, first, tiles, level.blocks)
+                            exclude, up, down, level.block, layout.packed())
 
     def tile_width(self, block: int, largest: float, down: int) -> int:
         """Blocks per side of the tiles of :meth:`deposit_level_to_box`: a tile's
@@ -342,8 +336,7 @@ class InterlevelKernels:
         support in target spacings (``down`` source spacings each on a coarser box) and
         one target spacing of rounding beyond the tile, so two tiles of one colour, a
         tile apart, never write to the same node when a tile is as wide as twice that."""
-        reach = math.ceil(largest) + (self.kernel.support + 1) * down
-        return max(1, -(-2 * reach // block))
+        return tiles.tile_width(block, largest, (self.kernel.support + 1) * down)
 
 
 def overlaps(bounds, cut) -> bool:
