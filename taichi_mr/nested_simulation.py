@@ -252,8 +252,7 @@ class NestedSimulation(Simulation):
         for k, level in enumerate(self.hierarchy.levels[:below]):
             self.interlevel.deposit_level_to_box(
                 level, work, *box, scaled(cut, 2**k), scaled(exclude or NOTHING, 2**k),
-                *ratios(k, target), self.largest[k],
-                bool(self._colour_period(level, self.largest[k])))
+                *ratios(k, target), self.largest[k], self._tiled())
 
     def _deposits(self, geometry):
         """Box and hole vorticity of every level, finest first: the hole of level l
@@ -273,12 +272,11 @@ class NestedSimulation(Simulation):
             work = self.solvers[l].workspace(nx, ny)
             finer = l + 1 < count and boxes[l + 1] is not None
             level = self.hierarchy.levels[l]
-            period = self._colour_period(level, self.largest[l])
-            if l == count - 1 and period:
-                # the finest level's own particles, all in its cut: by block colours,
-                # without atomics, as on a uniform level; then the coarser ones
-                self.transfer.deposit_level_to_box(level, work, *boxes[l], period,
-                                                   self.largest[l])
+            if l == count - 1 and self._tiled():
+                # the finest level's own particles, all in its cut: by tiles, without
+                # atomics, as on a uniform level; then the coarser ones
+                self.transfer.deposit_level_to_box(level, work, *boxes[l], self.largest[l],
+                                                   True)
                 self._deposit(work, l, boxes[l], cuts[l], None, below=l)
             else:
                 self._deposit(work, l, boxes[l], cuts[l], cuts[l + 1] if finer else None)

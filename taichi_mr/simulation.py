@@ -314,18 +314,15 @@ class Simulation:
                                                    i0, j0, nx, ny, self._largest_displacement)
         return u, v
 
-    def _colour_period(self, level=None, largest=None) -> int:
-        """Colour period for scatters without atomics (0: use atomics, as on the GPU)."""
-        if backend.ensure_initialized().arch != "cpu":
-            return 0
-        if level is None:
-            level, largest = self.level, self._largest_displacement
-        return self.transfer.colour_period(level, largest)
+    def _tiled(self) -> bool:
+        """Whether scatters run by tiles without atomics (on the CPU; the GPU's use
+        atomic additions)."""
+        return backend.ensure_initialized().arch == "cpu"
 
     def _deposit_to_box(self, work, box) -> None:
         """P2M of the particles (at their current displacement) onto the dense box."""
-        self.transfer.deposit_level_to_box(self.level, work, *box, self._colour_period(),
-                                           self._largest_displacement)
+        self.transfer.deposit_level_to_box(self.level, work, *box,
+                                           self._largest_displacement, self._tiled())
 
     def _displace(self, coefficients) -> float:
         largest = self._displace_level(self.level, coefficients, self._max_displacement())
@@ -488,16 +485,10 @@ class Simulation:
 
     def _remesh_level(self, level, largest: float, axis: int | None = None) -> None:
         """Remesh a level into its scratch field (tensor product; with ``axis``, the 1D
-        kernel along that axis for particles displaced along it only): by block colours
-        without atomics on the CPU (faster, and bit-reproducible), with atomics on the
-        GPU or where colours clash."""
-        period = self._colour_period(level, largest)
-        if period:
-            self.transfer.remesh_level_by_colours(level, period, axis)
-        else:
-            s = level.storage
-            self.transfer.remesh_level(s.omega, s.displacement, s.scratch, *level.shape,
-                                       axis)
+        kernel along that axis for particles displaced along it only): by tiles without
+        atomics on the CPU (faster, and bit-reproducible), with atomics on the GPU or
+        where a periodic lattice cannot be tiled."""
+        self.transfer.remesh_level(level, largest, axis, self._tiled())
 
     def _release(self) -> None:
         if self.periodic:

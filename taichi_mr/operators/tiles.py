@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import taichi as ti
 
+from ..lattice import support
+
 FIRST, COUNT, WIDTH, BLOCKS = 0, 2, 4, 6     # offsets of the packed layout's pairs
 
 
@@ -67,6 +69,33 @@ def tiles_over_bounds(bounds, block: int, blocks: tuple, width: int,
     first = tuple(b // block for b in bounds[:2])
     count = tuple(-(-(b // block - f) // w) for b, f, w in zip(bounds[2:], first, widths))
     return Tiles(first, count, widths, tuple(blocks))
+
+
+def periodic_tiles(blocks: tuple, width: int, axis: int = -1) -> Tiles | None:
+    """Tiles covering a whole periodic lattice (indices wrap): along each coloured
+    axis the narrowest tiles of at least ``width`` blocks that tile it in an even
+    number (an odd number would put two tiles of one colour side by side across the
+    wrap); None when there are none."""
+    widths = []
+    for n, k in zip(blocks, _pattern(axis)):
+        fits = [w for w in range(width, n // 2 + 1) if n % (2 * w) == 0]
+        if k == 2 and not fits:
+            return None
+        widths.append(fits[0] if k == 2 else 1)
+    count = tuple(n // w for n, w in zip(blocks, widths))
+    return Tiles((0, 0), count, tuple(widths), tuple(blocks))
+
+
+def level_tiles(level, width: int, axis: int = -1) -> Tiles | None:
+    """The tiles of a scatter of ``level``'s particles: over its active blocks, or over
+    the whole lattice when it is periodic; None when a periodic lattice cannot be
+    tiled or no block is active (scatter with atomics then)."""
+    if level.periodic:
+        return periodic_tiles(level.blocks, width, axis)
+    bounds = support.active_node_bounds(level)
+    if bounds is None:
+        return None
+    return tiles_over_bounds(bounds, level.block, level.blocks, width, axis)
 
 
 @ti.func

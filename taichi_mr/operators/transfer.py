@@ -13,10 +13,10 @@ sum_n q_n f_n = sum_p w_p f(p).
 
 Targets are a dense box (an ndarray covering nodes [i0, i0 + nx) x [j0, j0 + ny),
 the input of the FFT solvers) or the level's sparse field (indices wrap modulo the
-lattice shape when the level is periodic). The remesh onto the sparse field comes in two
-variants: parallel over particles with atomic additions, and in passes over block
-colours without atomics (blocks whose indices agree modulo a period that grows with
-the largest displacement cannot touch the same node). All kernels are built once per
+lattice shape when the level is periodic). The scatters of a level's particles (the
+remesh onto its sparse field, P2M onto a box) come in two variants: parallel over
+particles with atomic additions, and over tiles of blocks in colour passes without
+atomics, in a fixed summation order (:mod:`.tiles`). All kernels are built once per
 (remeshing kernel, periodicity) and compiled once per field they are given.
 
 Line variants serve the dimension-split scheme (Magni & Cottet 2012; Cottet, Etancelin,
@@ -24,7 +24,7 @@ Perignon & Picard 2014): particles displaced along one axis only are remeshed wi
 the 1D kernel along that axis (``remesh_level(..., axis=a)``, the same node sum as the
 tensor product, whose other factor is W(0) = 1, with ``width`` instead of ``width^2``
 terms), and M2P along one axis (``interpolate_box_to_level_along``) gives the push its
-stage velocities on the line. Block colours then only need to alternate along the axis.
+stage velocities on the line. Tile colours then alternate along that axis only.
 
 All remeshing kernels are interpolating (W(0) = 1, W(k) = 0 for nonzero integers k),
 so when every particle of a level sits on its node (largest displacement 0, as at the
@@ -36,7 +36,6 @@ the full transfers, to the bit for finite fields).
 
 
 import functools
-import math
 
 import numpy as np
 import taichi as ti
@@ -44,6 +43,7 @@ import taichi as ti
 from ..backend import real_dtype
 from ..kernels.finite import is_finite
 from ..kernels.remeshing import RemeshKernel, get_remesh_kernel
+from . import tiles
 
 
 @functools.lru_cache(maxsize=None)
@@ -207,38 +207,22 @@ class TransferKernels:
                     scatter(target, w, ti.Vector([i, j]), displacement[i, j], i0, j0, nx, ny,
                             False, axis)
 
-        @ti.func
-        def in_colour(bi, bj, period, ci, cj, axis: ti.template()):
-            """Whether block (bi, bj) has colour (ci, cj): both indices modulo the period
-            for the tensor product, only the index along ``axis`` for a line remesh."""
-            yes = True
-            if ti.static(axis != 1):
-                yes = bi % period == ci
-            if ti.static(axis != 0):
-                yes = yes and bj % period == cj
-            return yes
+        @ti.kernel
+        def remesh_level_tiled(pointer: ti.template(), omega: ti.template(),
+                               displacement: ti.template(), target: ti.template(),
+                               nx: ti.i32, ny: ti.i32, block: ti.template(),
+                               layout: ti.types.vector(8, ti.i32), axis: ti.template()):
+            tiles.visit_tiles(pointer, layout, axis, deposit_block,
+                              (omega, displacement, target, 0, 0, nx, ny, block, axis))
 
         @ti.kernel
-        def remesh_level_coloured(pointer: ti.template(), omega: ti.template(),
-                                  displacement: ti.template(), target: ti.template(),
-                                  nx: ti.i32, ny: ti.i32, block: ti.template(),
-                                  period: ti.i32, ci: ti.i32, cj: ti.i32,
-                                  axis: ti.template()):
-            for bi, bj in pointer:
-                if in_colour(bi, bj, period, ci, cj, axis):
-                    deposit_block(bi, bj, omega, displacement, target, 0, 0, nx, ny, block,
-                                  axis)
-
-        @ti.kernel
-        def deposit_level_to_box_coloured(pointer: ti.template(), omega: ti.template(),
-                                          displacement: ti.template(),
-                                          box: ti.types.ndarray(), i0: ti.i32, j0: ti.i32,
-                                          nx: ti.i32, ny: ti.i32, block: ti.template(),
-                                          period: ti.i32, ci: ti.i32, cj: ti.i32):
-            for bi, bj in pointer:
-                if in_colour(bi, bj, period, ci, cj, -1):
-                    deposit_block(bi, bj, omega, displacement, box, i0, j0, nx, ny, block,
-                                  -1)
+        def deposit_level_to_box_tiled(pointer: ti.template(), omega: ti.template(),
+                                       displacement: ti.template(), box: ti.types.ndarray(),
+                                       i0: ti.i32, j0: ti.i32, nx: ti.i32, ny: ti.i32,
+                                       block: ti.template(),
+                                       layout: ti.types.vector(8, ti.i32)):
+            tiles.visit_tiles(pointer, layout, -1, deposit_block,
+                              (omega, displacement, box, i0, j0, nx, ny, block, -1))
 
         @ti.kernel
         def interpolate_box_to_level(omega: ti.template(), displacement: ti.template(),
@@ -306,9 +290,9 @@ class TransferKernels:
 
         self._deposit_level_to_box = deposit_level_to_box
         self._copy_level_to_box = copy_level_to_box
-        self._remesh_level_kernel = remesh_level
-        self._remesh_level_coloured = remesh_level_coloured
-        self._deposit_level_to_box_coloured = deposit_level_to_box_coloured
+        self._remesh_level_atomic = remesh_level
+        self._remesh_level_tiled = remesh_level_tiled
+        self._deposit_level_to_box_tiled = deposit_level_to_box_tiled
 
         self._interpolate_box_to_level = interpolate_box_to_level
         self._read_box_at_nodes = read_box_at_nodes
@@ -317,52 +301,49 @@ class TransferKernels:
         self.interpolate_field_to_points = interpolate_field_to_points
         self.deposit_points_to_field = deposit_points_to_field
 
-    def colour_period(self, level, max_displacement: float) -> int:
-        """Blocks per colour period k such that blocks whose indices agree modulo k never
-        write to the same node after moving up to ``max_displacement`` nodes; 0 when
-        a periodic lattice's block count is not a multiple of k (use atomics then)."""
-        reach = 2 * (math.ceil(max_displacement) + self.kernel.support) - 2
-        period = 2 + reach // level.block
-        if level.periodic and (level.blocks[0] % period or level.blocks[1] % period):
-            return 0
-        return period
+    def scatter_tiles(self, level, largest: float,
+                      axis: int | None = None) -> "tiles.Tiles | None":
+        """The tiles of a scatter without atomics of ``level``'s particles, moved up to
+        ``largest`` nodes (along ``axis`` only for a line remesh); None where the
+        scatter must use atomics (see :func:`.tiles.level_tiles`)."""
+        return tiles.level_tiles(level, self.tile_width(level.block, largest), _axis(axis))
 
-    def remesh_level(self, omega, displacement, target, nx: int, ny: int,
-                     axis: int | None = None) -> None:
-        """Remesh particles (strengths ``omega`` at their displacements) into ``target``
-        with atomic additions: the tensor product, or with ``axis`` = 0 or 1 the 1D
-        kernel along that axis (for particles displaced along it only)."""
-        self._remesh_level_kernel(omega, displacement, target, nx, ny, _axis(axis))
+    def tile_width(self, block: int, largest: float) -> int:
+        """Blocks per side of the tiles of a scatter of particles moved up to
+        ``largest`` nodes: each writes up to the kernel's support beyond its position."""
+        return tiles.tile_width(block, largest, self.kernel.support)
 
-    def remesh_level_by_colours(self, level, period: int, axis: int | None = None) -> None:
-        """Remesh a level into its scratch field in passes over block colours, without
-        atomics and in a fixed summation order (so bit-reproducibly): period^2 passes
-        for the tensor product, ``period`` passes along ``axis`` for a line remesh."""
-        s = level.storage
+    def remesh_level(self, level, largest: float, axis: int | None = None,
+                     tiled: bool = False) -> None:
+        """Remesh a level's particles, moved up to ``largest`` nodes, into its scratch
+        field: the tensor product, or with ``axis`` = 0 or 1 the 1D kernel along that
+        axis (for particles displaced along it only). With ``tiled`` (on the CPU) by
+        tiles without atomics, in a fixed summation order (bit-reproducibly), where the
+        lattice allows; else with atomic additions."""
+        layout = self.scatter_tiles(level, largest, axis) if tiled else None
         axis = _axis(axis)
-        colours = [range(period) if axis != 1 else [0], range(period) if axis != 0 else [0]]
-        for ci in colours[0]:
-            for cj in colours[1]:
-                self._remesh_level_coloured(s.pointer, s.omega, s.displacement, s.scratch,
-                                            level.shape[0], level.shape[1], level.block,
-                                            period, ci, cj, axis)
-
-    def deposit_level_to_box(self, level, box, i0, j0, nx, ny, period: int,
-                             largest: float) -> None:
-        """P2M of a level's particles, displaced by at most ``largest`` nodes, onto a
-        dense box: a copy when they sit on their nodes (``largest`` = 0), else by block
-        colours without atomics (``period`` > 0) or with atomic additions."""
         s = level.storage
+        if layout is None:
+            self._remesh_level_atomic(s.omega, s.displacement, s.scratch, *level.shape,
+                                      axis)
+        else:
+            self._remesh_level_tiled(s.pointer, s.omega, s.displacement, s.scratch,
+                                     *level.shape, level.block, layout.packed(), axis)
+
+    def deposit_level_to_box(self, level, box, i0, j0, nx, ny, largest: float,
+                             tiled: bool) -> None:
+        """P2M of a level's particles, displaced by at most ``largest`` nodes, onto a
+        dense box: a copy when they sit on their nodes (``largest`` = 0), else by tiles
+        without atomics (``tiled``, as :meth:`remesh_level`) or with atomic additions."""
+        s = level.storage
+        layout = self.scatter_tiles(level, largest) if tiled and largest else None
         if largest == 0:
             self._copy_level_to_box(s.omega, box, i0, j0)
-        elif period:
-            for ci in range(period):
-                for cj in range(period):
-                    self._deposit_level_to_box_coloured(s.pointer, s.omega, s.displacement,
-                                                        box, i0, j0, nx, ny, level.block,
-                                                        period, ci, cj)
-        else:
+        elif layout is None:
             self._deposit_level_to_box(s.omega, s.displacement, box, i0, j0, nx, ny)
+        else:
+            self._deposit_level_to_box_tiled(s.pointer, s.omega, s.displacement, box, i0,
+                                             j0, nx, ny, level.block, layout.packed())
 
     def interpolate_box_to_level(self, level, velocity, u, v, i0, j0, nx, ny,
                                  largest: float) -> None:

@@ -3,7 +3,7 @@
 A line remesh (particles displaced along one axis, 1D kernel along it) conserves the
 moments 0..m of the kernel along that axis and every moment of the other coordinate;
 it equals the tensor product for such particles (the other factor is W(0) = 1), and its
-block-colour pass (no atomics) equals the atomic one. The split scheme
+pass over tile colours (no atomics) equals the atomic one. The split scheme
 (``discretization.remesh_scheme = "split"``) conserves circulation and linear impulse
 and converges on the inviscid Taylor-Green cell at the order it delivers at a fixed
 Lagrangian CFL (docs/convergence.md, "Dimension-split remeshing").
@@ -52,14 +52,11 @@ def _particles(level):
     return i, j, omega[i, j], d[i, j]
 
 
-def _remesh(level, name: str, axis, period: int) -> np.ndarray:
-    """The scratch field after a remesh (block colours when period > 0), then cleared."""
-    ops = transfer_kernels(name, level.periodic)
+def _remesh(level, name: str, axis, tiled: bool) -> np.ndarray:
+    """The scratch field after a remesh (by tiles without atomics when ``tiled``), then
+    cleared."""
     s = level.storage
-    if period:
-        ops.remesh_level_by_colours(level, period, axis)
-    else:
-        ops.remesh_level(s.omega, s.displacement, s.scratch, N, N, axis)
+    transfer_kernels(name, level.periodic).remesh_level(level, 2.5, axis, tiled)
     out = support.read_dense(level, 0, 0, N, N, field=s.scratch)
     deactivate_blocks(s.scratch_pointer)
     return out
@@ -76,7 +73,7 @@ def test_line_remesh_conserves_moments(name, axis):
         assert np.abs(d[:, 1 - axis]).max() == 0 and np.abs(d[:, axis]).max() > 2
         centre = N / 2         # moments about the middle keep their terms moderate
         position = np.stack([i, j], axis=1) - centre + d
-        remeshed = _remesh(level, name, axis, 0)
+        remeshed = _remesh(level, name, axis, False)
         ii, jj = np.nonzero(remeshed)
         q = remeshed[ii, jj]
         node = np.stack([ii, jj], axis=1) - centre
@@ -99,27 +96,25 @@ def test_line_remesh_conserves_moments(name, axis):
 @pytest.mark.parametrize("name", KERNELS)
 @pytest.mark.parametrize("periodic", [False, True])
 @pytest.mark.parametrize("axis", [0, 1])
-def test_line_remesh_equals_tensor_product_and_colours_equal_atomics(name, periodic, axis):
+def test_line_remesh_equals_tensor_product_and_tiles_equal_atomics(name, periodic, axis):
     """For particles displaced along one axis the line remesh is the tensor product;
-    the passes over block colours (along the axis only) give the atomic result."""
+    the passes over tile colours (along the axis only) give the atomic result."""
     level = _displaced_level(periodic, axis, seed=1)
     try:
-        ops = transfer_kernels(name, periodic)
-        period = ops.colour_period(level, 2.5)
-        assert period > 0
-        tensor = _remesh(level, name, None, 0)
-        line = _remesh(level, name, axis, 0)
-        coloured = _remesh(level, name, axis, period)
+        assert transfer_kernels(name, periodic).scatter_tiles(level, 2.5, axis) is not None
+        tensor = _remesh(level, name, None, False)
+        line = _remesh(level, name, axis, False)
+        tiled = _remesh(level, name, axis, True)
         scale = np.abs(tensor).max()
         assert np.abs(line - tensor).max() <= 1e-13 * scale
-        assert np.abs(coloured - line).max() <= 1e-13 * scale
+        assert np.abs(tiled - line).max() <= 1e-13 * scale
     finally:
         level.close()
 
 
 def test_line_remesh_refuses_an_unknown_axis():
     with pytest.raises(ValueError, match="axis"):
-        transfer_kernels("mp4", False).remesh_level(None, None, None, N, N, 2)
+        transfer_kernels("mp4", False).remesh_level(None, 1.0, 2)
 
 
 def test_split_scheme_is_opt_in_and_conserves_circulation_and_impulse():
