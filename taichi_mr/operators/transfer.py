@@ -336,10 +336,11 @@ class TransferKernels:
         dense box: a copy when they sit on their nodes (``largest`` = 0), else by tiles
         without atomics (``tiled``, as :meth:`remesh_level`) or with atomic additions."""
         s = level.storage
-        layout = self.scatter_tiles(level, largest) if tiled and largest else None
         if largest == 0:
             self._copy_level_to_box(s.omega, box, i0, j0)
-        elif layout is None:
+            return
+        layout = self.scatter_tiles(level, largest) if tiled else None
+        if layout is None:
             self._deposit_level_to_box(s.omega, s.displacement, box, i0, j0, nx, ny)
         else:
             self._deposit_level_to_box_tiled(s.pointer, s.omega, s.displacement, box, i0,
