@@ -20,7 +20,7 @@ from taichi_mr.operators.advection import displace
 from taichi_mr.operators.transfer import transfer_kernels
 
 KERNELS = sorted(REMESH_KERNELS)
-N = 128
+N = 256          # the lattice of test_interlevel.py: the pooled tree is reused
 BLOCK = 8
 
 
@@ -33,8 +33,8 @@ def _displaced_level(periodic: bool, largest: float, seed: int = 2) -> Level:
     if periodic:
         support.activate_all_blocks(level)
     corner = 0 if periodic else 24
-    support.write_dense(level, rng.normal(0.3, 1.0, size=(48, 40)), corner, corner)
-    support.write_dense(level, rng.normal(-0.2, 1.0, size=(16, 40)), 88, 72)
+    support.write_dense(level, rng.normal(0.3, 1.0, size=(72, 40)), corner, corner)
+    support.write_dense(level, rng.normal(-0.2, 1.0, size=(24, 56)), 152, 120)
     s = level.storage
     shift = [np.ascontiguousarray(rng.uniform(-largest, largest, size=(N, N)))
              for _ in range(2)]
@@ -109,18 +109,19 @@ def test_periodic_lattices_are_tiled_whole_in_even_numbers(blocks, width, axis, 
 
 
 def test_a_periodic_level_that_cannot_be_tiled_is_remeshed_with_atomics():
-    """25 blocks per axis: the tiled remesh falls back to atomic additions."""
-    level = Level(0.1, (0.0, 0.0), shape=(100, 100), periodic=True, block=4)
+    """Two blocks per axis and tiles two blocks wide: the tiled remesh falls back to
+    atomic additions."""
+    level = Level(0.1, (0.0, 0.0), shape=(32, 32), periodic=True)
     try:
         support.activate_all_blocks(level)
-        support.write_dense(level, np.ones((1, 1)), 99, 0)
+        support.write_dense(level, np.ones((1, 1)), 31, 0)
         ops = transfer_kernels("mp4", True)
-        assert ops.scatter_tiles(level, 0.5) is None
+        assert ops.scatter_tiles(level, 7.5) is None
         s = level.storage
-        s.displacement[99, 0] = [0.5, -0.25]
-        ops.remesh_level(level, 0.5, None, True)
-        remeshed = support.read_dense(level, 0, 0, 100, 100, field=s.scratch)
+        s.displacement[31, 0] = [0.5, -0.25]
+        ops.remesh_level(level, 7.5, None, True)
+        remeshed = support.read_dense(level, 0, 0, 32, 32, field=s.scratch)
         assert remeshed.sum() == pytest.approx(1.0, rel=1e-14)
-        assert remeshed[0, 0] != 0 and remeshed[98, 99] != 0    # wrapped on both axes
+        assert remeshed[0, 0] != 0 and remeshed[30, 31] != 0    # wrapped on both axes
     finally:
         level.close()
