@@ -94,13 +94,6 @@ class InterlevelKernels:
             return base, p - shift + (support - 1)
 
         @ti.func
-        def add(target: ti.template(), ii, jj, value, atomic: ti.template()):
-            if ti.static(atomic):
-                target[ii, jj] += value
-            else:   # the caller guarantees no other thread writes here
-                target[ii, jj] = target[ii, jj] + value
-
-        @ti.func
         def finer_deposit(target: ti.template(), w, node, offset, up, i0, j0, nx, ny,
                           atomic: ti.template()):
             """Deposit the particle of node value w onto a box of a lattice ``up`` times
@@ -113,7 +106,7 @@ class InterlevelKernels:
                         ii = base[0] + a
                         jj = base[1] + b
                         if 0 <= ii < nx and 0 <= jj < ny:
-                            add(target, ii, jj, w * wx[a] * wy[b], atomic)
+                            tiles.add(target, ii, jj, w * wx[a] * wy[b], atomic)
 
         @ti.func
         def coarser_deposit(target: ti.template(), w, node, offset, down, i0, j0, nx, ny,
@@ -128,7 +121,7 @@ class InterlevelKernels:
                     ii = base[0] + a
                     jj = base[1] + b
                     if 0 <= ii < nx and 0 <= jj < ny:
-                        add(target, ii, jj, strength * wx[a] * wy[b], atomic)
+                        tiles.add(target, ii, jj, strength * wx[a] * wy[b], atomic)
 
         @ti.func
         def finer_gather(u: ti.template(), v: ti.template(), node, offset, up, i0, j0,

@@ -99,6 +99,16 @@ def level_tiles(level, width: int, axis: int = -1) -> Tiles | None:
 
 
 @ti.func
+def add(target: ti.template(), ii, jj, value, atomic: ti.template()):
+    """target[ii, jj] += value: an atomic addition, or a plain one where the caller
+    guarantees that no other thread writes there (a tile's serial writes)."""
+    if ti.static(atomic):
+        target[ii, jj] += value
+    else:
+        target[ii, jj] = target[ii, jj] + value
+
+
+@ti.func
 def _tiles_of_colour_along(layout, colour: ti.template(), axis: ti.template()):
     """Tiles of ``colour`` per axis and the colour's index per axis."""
     kx, ky = ti.static(_pattern(axis))

@@ -100,19 +100,12 @@ class TransferKernels:
             return ii, jj
 
         @ti.func
-        def add(target: ti.template(), ii, jj, value, atomic: ti.template()):
-            if ti.static(atomic):
-                target[ii, jj] += value
-            else:   # the caller guarantees no other thread writes here
-                target[ii, jj] = target[ii, jj] + value
-
-        @ti.func
         def deposit(target: ti.template(), strength, origin, offset, i0, j0, nx, ny,
                     atomic: ti.template() = True):
             base, wx, wy = stencil(origin, offset)
             for a, b in ti.static(ti.ndrange(width, width)):
                 ii, jj = node(base, a, b, i0, j0, nx, ny)
-                add(target, ii, jj, strength * wx[a] * wy[b], atomic)
+                tiles.add(target, ii, jj, strength * wx[a] * wy[b], atomic)
 
         @ti.func
         def deposit_line(target: ti.template(), strength, origin, offset, i0, j0, nx, ny,
@@ -120,7 +113,7 @@ class TransferKernels:
             base, w = line_stencil(origin, offset, axis)
             for a in ti.static(range(width)):
                 ii, jj = node(base, a * (1 - axis), a * axis, i0, j0, nx, ny)
-                add(target, ii, jj, strength * w[a], atomic)
+                tiles.add(target, ii, jj, strength * w[a], atomic)
 
         @ti.func
         def scatter(target: ti.template(), strength, origin, offset, i0, j0, nx, ny,
