@@ -214,10 +214,10 @@ class InterlevelKernels:
                                  cut: ti.types.vector(4, ti.i32),
                                  exclude: ti.types.vector(4, ti.i32), up: ti.i32,
                                  down: ti.i32, block: ti.template(),
-                                 layout: ti.types.vector(8, ti.i32)):
-            """The same deposit without atomics, over the tiles of ``layout``
-            (:mod:`.tiles`) in four colour passes."""
-            tiles.visit_tiles(pointer, layout, -1, deposit_block,
+                                 layout: ti.types.vector(8, ti.i32), colour: ti.i32):
+            """The same deposit without atomics, over the tiles of ``colour`` of
+            ``layout`` (:mod:`.tiles`)."""
+            tiles.visit_tiles(pointer, layout, colour, -1, deposit_block,
                               (box, omega, displacement, i0, j0, nx, ny, cut, exclude, up,
                                down, block))
 
@@ -334,8 +334,9 @@ class InterlevelKernels:
             return
         layout = tiles.tiles_over_bounds(bounds, level.block, level.blocks,
                                          self.tile_width(level.block, largest, down))
-        self._deposit_tiles(s.pointer, s.omega, s.displacement, box, i0, j0, nx, ny, cut,
-                            exclude, up, down, level.block, layout.packed())
+        tiles.launch_colours(self._deposit_tiles, -1, s.pointer, s.omega, s.displacement,
+                             box, i0, j0, nx, ny, cut, exclude, up, down, level.block,
+                             layout.packed())
 
     def tile_width(self, block: int, largest: float, down: int) -> int:
         """Blocks per side of the tiles of :meth:`deposit_level_to_box`: a tile's

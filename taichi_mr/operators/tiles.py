@@ -6,13 +6,16 @@ instead over tiles of blocks in a fixed colour pattern: 2 x 2 for writes that sp
 along both axes, 2 x 1 (or 1 x 2) for writes along one axis only, whose tiles are one
 block wide across it. A tile is at least twice as wide as the reach of its particles'
 writes beyond it along a coloured axis, so two tiles of one colour, two tiles apart,
-never write to the same node: one kernel launch runs the colours in turn, the tiles of
-one colour in parallel, each tile serially, in a summation order that does not depend
-on the threads (bit-reproducible).
+never write to the same node: the colours run in turn, one kernel launch each, the
+tiles of one colour in parallel, each tile serially, in a summation order that does not
+depend on the threads (bit-reproducible).
 
 The layout (:class:`Tiles`) is computed on the Python side and passed to the kernels
 as one packed vector; :func:`visit_tiles` runs a block's work over the active blocks
-of a layout in that order, at the top level of a kernel.
+of one colour of a layout, at the top level of a kernel, and :func:`launch_colours`
+launches such a kernel once per colour. The colour is a run-time argument, not an
+unrolled loop: one compiled copy of the block's work serves every colour (unrolled,
+the four copies quadrupled the compile time of every tiled kernel).
 """
 
 
@@ -98,6 +101,12 @@ def level_tiles(level, width: int, axis: int = -1) -> Tiles | None:
     return tiles_over_bounds(bounds, level.block, level.blocks, width, axis)
 
 
+def launch_colours(kernel, axis: int, *args) -> None:
+    """kernel(*args, colour) for each colour of a scatter along ``axis`` in turn."""
+    for colour in range(colours(axis)):
+        kernel(*args, colour)
+
+
 @ti.func
 def add(target: ti.template(), ii, jj, value, atomic: ti.template()):
     """target[ii, jj] += value: an atomic addition, or a plain one where the caller
@@ -109,23 +118,23 @@ def add(target: ti.template(), ii, jj, value, atomic: ti.template()):
 
 
 @ti.func
-def _tiles_of_colour_along(layout, colour: ti.template(), axis: ti.template()):
+def _tiles_of_colour_along(layout, colour, axis: ti.template()):
     """Tiles of ``colour`` per axis and the colour's index per axis."""
     kx, ky = ti.static(_pattern(axis))
-    cx, cy = ti.static(colour // ky, colour % ky)
+    cx, cy = colour // ky, colour % ky
     return ((layout[COUNT] - cx + kx - 1) // kx, (layout[COUNT + 1] - cy + ky - 1) // ky,
             cx, cy)
 
 
 @ti.func
-def _tiles_of_colour(layout, colour: ti.template(), axis: ti.template()):
+def _tiles_of_colour(layout, colour, axis: ti.template()):
     """Number of tiles of ``colour`` (0 .. colours(axis) - 1) in ``layout``."""
     mx, my, _, _ = _tiles_of_colour_along(layout, colour, axis)
     return mx * my
 
 
 @ti.func
-def _tile_block(layout, colour: ti.template(), t, p, q, axis: ti.template()):
+def _tile_block(layout, colour, t, p, q, axis: ti.template()):
     """Block (p, q) of tile ``t`` (0 .. _tiles_of_colour - 1) of ``colour``."""
     kx, ky = ti.static(_pattern(axis))
     _, my, cx, cy = _tiles_of_colour_along(layout, colour, axis)
@@ -145,15 +154,14 @@ def _holds(pointer: ti.template(), layout, bi, bj):
 
 
 @ti.func
-def visit_tiles(pointer: ti.template(), layout, axis: ti.template(), visit: ti.template(),
-                args: ti.template()):
-    """visit(bi, bj, *args) for every active block (bi, bj) of ``pointer`` in the
-    packed ``layout`` of a scatter along ``axis`` (-1: both axes): the colours in turn,
-    the tiles of one colour in parallel (when called at a kernel's top level), the
-    blocks of a tile serially."""
-    for colour in ti.static(range(colours(axis))):
-        for t in range(_tiles_of_colour(layout, colour, axis)):
-            for p, q in ti.ndrange(layout[WIDTH], layout[WIDTH + 1]):
-                bi, bj = _tile_block(layout, colour, t, p, q, axis)
-                if _holds(pointer, layout, bi, bj):
-                    visit(bi, bj, *args)
+def visit_tiles(pointer: ti.template(), layout, colour, axis: ti.template(),
+                visit: ti.template(), args: ti.template()):
+    """visit(bi, bj, *args) for every active block (bi, bj) of ``pointer`` in the tiles
+    of ``colour`` (0 .. colours(axis) - 1) of the packed ``layout`` of a scatter along
+    ``axis`` (-1: both axes): the tiles in parallel (when called at a kernel's top
+    level), the blocks of a tile serially."""
+    for t in range(_tiles_of_colour(layout, colour, axis)):
+        for p, q in ti.ndrange(layout[WIDTH], layout[WIDTH + 1]):
+            bi, bj = _tile_block(layout, colour, t, p, q, axis)
+            if _holds(pointer, layout, bi, bj):
+                visit(bi, bj, *args)

@@ -204,8 +204,9 @@ class TransferKernels:
         def remesh_level_tiled(pointer: ti.template(), omega: ti.template(),
                                displacement: ti.template(), target: ti.template(),
                                nx: ti.i32, ny: ti.i32, block: ti.template(),
-                               layout: ti.types.vector(8, ti.i32), axis: ti.template()):
-            tiles.visit_tiles(pointer, layout, axis, deposit_block,
+                               layout: ti.types.vector(8, ti.i32), axis: ti.template(),
+                               colour: ti.i32):
+            tiles.visit_tiles(pointer, layout, colour, axis, deposit_block,
                               (omega, displacement, target, 0, 0, nx, ny, block, axis))
 
         @ti.kernel
@@ -213,8 +214,9 @@ class TransferKernels:
                                        displacement: ti.template(), box: ti.types.ndarray(),
                                        i0: ti.i32, j0: ti.i32, nx: ti.i32, ny: ti.i32,
                                        block: ti.template(),
-                                       layout: ti.types.vector(8, ti.i32)):
-            tiles.visit_tiles(pointer, layout, -1, deposit_block,
+                                       layout: ti.types.vector(8, ti.i32),
+                                       colour: ti.i32):
+            tiles.visit_tiles(pointer, layout, colour, -1, deposit_block,
                               (omega, displacement, box, i0, j0, nx, ny, block, -1))
 
         @ti.kernel
@@ -320,8 +322,9 @@ class TransferKernels:
             self._remesh_level_atomic(s.omega, s.displacement, s.scratch, *level.shape,
                                       axis)
         else:
-            self._remesh_level_tiled(s.pointer, s.omega, s.displacement, s.scratch,
-                                     *level.shape, level.block, layout.packed(), axis)
+            tiles.launch_colours(self._remesh_level_tiled, axis, s.pointer, s.omega,
+                                 s.displacement, s.scratch, *level.shape, level.block,
+                                 layout.packed(), axis)
 
     def deposit_level_to_box(self, level, box, i0, j0, nx, ny, largest: float,
                              tiled: bool) -> None:
@@ -336,8 +339,9 @@ class TransferKernels:
         if layout is None:
             self._deposit_level_to_box(s.omega, s.displacement, box, i0, j0, nx, ny)
         else:
-            self._deposit_level_to_box_tiled(s.pointer, s.omega, s.displacement, box, i0,
-                                             j0, nx, ny, level.block, layout.packed())
+            tiles.launch_colours(self._deposit_level_to_box_tiled, -1, s.pointer, s.omega,
+                                 s.displacement, box, i0, j0, nx, ny, level.block,
+                                 layout.packed())
 
     def interpolate_box_to_level(self, level, velocity, u, v, i0, j0, nx, ny,
                                  largest: float) -> None:
