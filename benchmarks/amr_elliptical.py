@@ -44,6 +44,18 @@ def run(overrides: dict, end: float):
     return sim, time.perf_counter() - started
 
 
+def reference_samples(common: dict, h: float, cfl: float, end: float):
+    """(points, vorticity, wall seconds) of a uniform reference at spacing ``h`` and
+    Lagrangian CFL ``cfl`` run to ``end``: its vorticity at every other node."""
+    ref, seconds = run({**common, "discretization.h": h, "time.lagrangian_cfl": cfl,
+                        "domain.capacity": 2048}, end)
+    x, y, w = ref.lattice_vorticity()
+    points = np.stack([x[::2, ::2].ravel(), y[::2, ::2].ravel()], axis=1)
+    wanted = w[::2, ::2].ravel()
+    ref.close()
+    return points, wanted, seconds
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--h", type=float, default=0.04, help="level-0 spacing")

@@ -39,19 +39,8 @@ def _fill(field: ti.template(), n: ti.i32):
 def fill(level, n: int) -> None:
     """Write every field placed in the level's blocks on n x n nodes (a run touches
     them all: the stage velocities every step, the PSE rates when viscous)."""
-    s = level.storage
-    for field in (s.omega, s.displacement, *s.stage_velocity, *s.stage_rate, s.mask,
-                  s.scratch):
+    for field in level.storage.node_fields():
         _fill(field, n)
-
-
-def field_bytes(level) -> int:
-    """Bytes per node of the fields placed in a level's blocks (particle and scratch)."""
-    s = level.storage
-    scalars = [s.omega, *s.stage_rate, s.scratch]
-    vectors = [s.displacement, *s.stage_velocity]
-    size = {ti.f64: 8, ti.f32: 4}[backend.real_dtype()]
-    return size * (len(scalars) + 2 * len(vectors)) + 1        # + the u8 activity mask
 
 
 def main() -> None:
@@ -73,7 +62,7 @@ def main() -> None:
         print(f"| {n * n:,} | {grown / 1e6:.1f} | {grown / (n * n):.0f} |")
     slope, intercept = np.polyfit(nodes, growth, 1)
     print(f"\nslope: {slope:.0f} bytes per particle per level (fields placed in the blocks: "
-          f"{field_bytes(level)} bytes); intercept {intercept / 1e6:.1f} MB")
+          f"{level.storage.node_bytes()} bytes); intercept {intercept / 1e6:.1f} MB")
     level.close()
 
 

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from amr_elliptical import run        # the same warm-up and timed run
+from amr_elliptical import reference_samples, run        # the same warm-up and timed run
 from taichi_mr.io.figures import save_vorticity_png
 
 COMMON = {"discretization.remesh_kernel": "mp6"}
@@ -96,13 +96,8 @@ def main() -> None:
     parser.add_argument("--figures", help="folder for each run's vorticity PNGs at the end")
     args = parser.parse_args()
     common = {**COMMON, "time.lagrangian_cfl": args.cfl}
-    ref, ref_seconds = run({**common, "discretization.h": args.reference_h,
-                            "time.lagrangian_cfl": args.cfl / 2, "domain.capacity": 2048},
-                           args.end)
-    x, y, w = ref.lattice_vorticity()
-    points = np.stack([x[::2, ::2].ravel(), y[::2, ::2].ravel()], axis=1)
-    wanted = w[::2, ::2].ravel()
-    ref.close()
+    points, wanted, ref_seconds = reference_samples(common, args.reference_h,
+                                                    args.cfl / 2, args.end)
     print(f"elliptical vortex to t = {args.end:g}, M'6, CFL {args.cfl:g}; reference "
           f"h = {args.reference_h:g} ({ref_seconds:.0f} s)")
     print(f"{'run':30s} {'wall s':>7s} {'steps':>5s} {'particles':>9s} {'max err':>9s} "

@@ -45,6 +45,12 @@ def deactivate_blocks(block_pointer) -> None:
     _deactivate_cells(block_pointer)
 
 
+def _element_bytes(field) -> int:
+    """Bytes of one element of a scalar or vector field."""
+    scalar = {ti.f64: 8, ti.f32: 4, ti.i32: 4, ti.u8: 1}[field.dtype]
+    return scalar * (field.n if isinstance(field, ti.MatrixField) else 1)
+
+
 def _group(blocks: tuple) -> int:
     """Blocks per side of a coarse pointer cell (the largest of 8, 4, 2, 1 that fits)."""
     return next(g for g in (8, 4, 2, 1) if blocks[0] % g == 0 and blocks[1] % g == 0)
@@ -85,6 +91,15 @@ class LatticeStorage:
         builder.dense(ti.ij, blocks).place(self.block_peak, self.block_flag,
                                            self.block_refined)
         self.tree = builder.finalize()
+
+    def node_fields(self) -> list:
+        """Every field placed in the blocks: the particle state and the remesh scratch."""
+        return [self.omega, self.displacement, *self.stage_velocity, *self.stage_rate,
+                self.mask, self.scratch]
+
+    def node_bytes(self) -> int:
+        """Bytes per node of :meth:`node_fields` (what one more particle stores)."""
+        return sum(_element_bytes(field) for field in self.node_fields())
 
     def clear(self) -> None:
         """Deactivate every block (values of pointer leaves are freed, not kept) and
