@@ -9,7 +9,11 @@ steps of the size ladder, so a timed step may need one); ``fft`` is the transfor
 alone, and the ratios use it. The load average is printed with every size.
 
     python benchmarks/uniform_step.py [--sizes 256 512 1024] [--steps 10] [--scheme rk2]
-        [--arch cpu|gpu] [--precision f64|f32]
+        [--arch cpu|gpu] [--precision f64|f32] [--png scaling.png]
+
+``--png`` plots the time per step (less the precomputation of FFT kernels for new box
+shapes, a one-off per shape) and of its FFTs against the particles, log-log, with
+N log N through the smallest size for reference.
 
 On a CUDA GPU (``--arch gpu``) the same table is printed with the GPU named; stage
 timers synchronise the device at the end of every stage.
@@ -69,6 +73,30 @@ def measure(size: int, steps: int, scheme: str, arch: str = "cpu",
             "step_over_fft": step / stages["fft"], "step_over_velocity": step / velocity}
 
 
+def plot_scaling(rows: list, path: str, title: str) -> None:
+    """Time per step (less new kernel shapes) and of its FFTs against particles, with
+    N log N for reference."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    n = np.array([r["particles"] for r in rows])
+    kernels = np.array([1e3 * r["stages"].get("kernels", 0.0) for r in rows])
+    step = np.array([1e3 * r["step"] for r in rows]) - kernels
+    fft = np.array([1e3 * r["stages"].get("fft", 0.0) for r in rows])
+    fig, ax = plt.subplots(figsize=(5.5, 4), constrained_layout=True)
+    ax.loglog(n, step, "o-", label="step (new FFT kernel shapes excluded)")
+    ax.loglog(n, fft, "s-", label="FFTs (two solves)")
+    ax.loglog(n, step[0] * n * np.log(n) / (n[0] * np.log(n[0])), "k--",
+              label="N log N through the first step")
+    ax.set_xlabel("particles N")
+    ax.set_ylabel("ms per step")
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.savefig(path, dpi=120)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[256, 512, 1024])
@@ -76,8 +104,10 @@ def main():
     parser.add_argument("--scheme", default="rk2")
     parser.add_argument("--arch", choices=tm.backend.ARCHS, default="cpu")
     parser.add_argument("--precision", choices=tm.backend.PRECISIONS, default="f64")
+    parser.add_argument("--png", help="plot of the time per step against the particles")
     args = parser.parse_args()
     tm.backend.init(args.arch, args.precision)
+    rows = []
     names = ["fft", "kernels", "p2m", "m2p", "push", "remesh", "support", "cfl"]
     header = (f"{'target':>7} {'particles':>10} {'step ms':>8} {'Mpart-steps/s':>13} "
               + " ".join(f"{n + ' ms':>9}" for n in names)
@@ -93,6 +123,10 @@ def main():
               f"{r['rate'] / 1e6:13.2f} {cells} {r['step_over_fft']:8.2f} "
               f"{r['step_over_velocity']:8.2f} {load:4.2f}-{os.getloadavg()[0]:4.2f}",
               flush=True)
+        rows.append(r)
+    if args.png:
+        plot_scaling(rows, args.png, f"uniform inviscid step, {args.scheme}, {args.arch}, "
+                                     f"{args.precision}")
 
 
 if __name__ == "__main__":
