@@ -3,7 +3,9 @@
 d omega_p / dt = sum_q W_q m_{p+q} (omega_{p+q} - omega_p), with the stencil W of
 :func:`taichi_mr.kernels.pse.lattice_stencil` (already scaled by nu / eps^2) and m the
 activity mask: only pairs of active nodes exchange, so every exchange is symmetric
-and a diffusion step conserves circulation to round-off. Before diffusing, the
+and a diffusion step conserves circulation to round-off. The rates read the source
+and the mask from dense boxes over the nodes the stencils reach (copied from the
+sparse level once per stage), not through the level's pointer lookups. Before diffusing, the
 support is dilated by one block so that vorticity can spread. Each step is split into
 as many sub-steps of the chosen Runge-Kutta scheme as its real stability interval
 requires.
@@ -13,6 +15,7 @@ requires.
 import numpy as np
 import taichi as ti
 
+from ..backend import numpy_real
 from ..lattice.level import deactivate_blocks
 
 from ..kernels.pse import get_pse_kernel, lattice_stencil
@@ -22,26 +25,65 @@ from ..stepping.timestep import diffusion_substeps
 
 
 @ti.kernel
-def _pse_rate(omega: ti.template(), source: ti.template(), mask: ti.template(),
-              rate: ti.template(), offsets: ti.types.ndarray(), weights: ti.types.ndarray(),
-              nx: ti.i32, ny: ti.i32, periodic: ti.template()):
+def _copy_to_box(omega: ti.template(), source: ti.template(), box: ti.types.ndarray(),
+                 i0: ti.i32, j0: ti.i32):
+    """box[i - i0, j - j0] = source[i, j] at the level's active nodes."""
+    for i, j in omega:
+        box[i - i0, j - j0] = source[i, j]
+
+
+@ti.func
+def _neighbour(a, b, offset, nx, ny, periodic: ti.template()):
+    """Box indices of the node ``offset`` from (a, b), and whether it is in the box (on
+    a periodic level the box is the whole lattice and indices wrap)."""
+    ii = a + offset[0]
+    jj = b + offset[1]
+    inside = True
+    if ti.static(periodic):
+        ii = ii % nx
+        jj = jj % ny
+    else:
+        # beyond the box lie nodes no active node reaches, or beyond the index range
+        # (which hold nothing and must not be read)
+        inside = 0 <= ii < nx and 0 <= jj < ny
+    return ii, jj, inside
+
+
+@ti.kernel
+def _pse_connectivity(omega: ti.template(), mask: ti.types.ndarray(),
+                      connected: ti.types.ndarray(), offsets: ti.types.ndarray(),
+                      weights: ti.types.ndarray(), i0: ti.i32, j0: ti.i32,
+                      periodic: ti.template()):
+    """connected = sum_q W_q m_{p+q} at the active nodes, on a dense box from (i0, j0)."""
+    nx, ny = mask.shape[0], mask.shape[1]
     for i, j in omega:
         total = 0.0
-        connected = 0.0
+        a, b = i - i0, j - j0
         for q in range(weights.shape[0]):
-            ii = i + offsets[q, 0]
-            jj = j + offsets[q, 1]
-            inside = True
-            if ti.static(periodic):
-                ii = ii % nx
-                jj = jj % ny
-            else:
-                # nodes beyond the index range hold nothing (and must not be read)
-                inside = 0 <= ii < nx and 0 <= jj < ny
+            ii, jj, inside = _neighbour(a, b, (offsets[q, 0], offsets[q, 1]), nx, ny,
+                                        periodic)
+            if inside:
+                total += weights[q] * ti.cast(mask[ii, jj], ti.f64)
+        connected[a, b] = total
+
+
+@ti.kernel
+def _pse_rate(omega: ti.template(), source: ti.types.ndarray(),
+              connected: ti.types.ndarray(), rate: ti.template(),
+              offsets: ti.types.ndarray(), weights: ti.types.ndarray(), i0: ti.i32,
+              j0: ti.i32, periodic: ti.template()):
+    """The PSE rate at the active nodes from a dense box of the source (from node
+    (i0, j0)) and the nodes' connectivity."""
+    nx, ny = source.shape[0], source.shape[1]
+    for i, j in omega:
+        total = 0.0
+        a, b = i - i0, j - j0
+        for q in range(weights.shape[0]):
+            ii, jj, inside = _neighbour(a, b, (offsets[q, 0], offsets[q, 1]), nx, ny,
+                                        periodic)
             if inside:
                 total += weights[q] * source[ii, jj]
-                connected += weights[q] * ti.cast(mask[ii, jj], ti.f64)
-        rate[i, j] = total - connected * source[i, j]
+        rate[i, j] = total - connected[a, b] * source[a, b]
 
 
 @ti.kernel
@@ -73,17 +115,18 @@ class IsotropicPSE:
         """Sub-steps needed for a diffusion step of length dt."""
         return diffusion_substeps(dt, self.max_rate, self.bound, self.safety)
 
-    def step(self, dt: float) -> int:
-        """Diffuse the level's vorticity over dt; returns the number of sub-steps."""
-        level = self.level
-        s = level.storage
-        if not level.periodic:
-            support.dilate_support(level)
-        support.mark_active_nodes(level)
-        n = self.substeps(dt)
-        h = dt / n
+    def _substeps(self, n: int, h: float, box) -> None:
+        """n sub-steps of length h, the rates read from dense copies over ``box``."""
+        s = self.level.storage
         rates = s.stage_rate
         a, b = self.stepper.a, self.stepper.b
+        i0, j0, nx, ny = box
+        values = np.zeros((nx, ny), dtype=numpy_real())
+        mask = np.zeros((nx, ny), dtype=np.uint8)
+        connected = np.zeros((nx, ny))
+        _copy_to_box(s.omega, s.mask, mask, i0, j0)
+        _pse_connectivity(s.omega, mask, connected, self.offsets, self.weights, i0, j0,
+                          self.level.periodic)
         for _ in range(n):
             for k in range(self.stepper.stages):
                 coefficients = np.zeros(4)
@@ -93,11 +136,38 @@ class IsotropicPSE:
                 else:
                     _combine(s.omega, s.scratch, *rates, coefficients)
                     source = s.scratch
-                _pse_rate(s.omega, source, s.mask, rates[k], self.offsets, self.weights,
-                          level.shape[0], level.shape[1], level.periodic)
+                _copy_to_box(s.omega, source, values, i0, j0)
+                _pse_rate(s.omega, values, connected, rates[k], self.offsets,
+                          self.weights, i0, j0, self.level.periodic)
             coefficients = np.zeros(4)
             coefficients[:self.stepper.stages] = h * b
             _combine(s.omega, s.omega, *rates, coefficients)
+
+    def _box(self):
+        """(i0, j0, nx, ny): the nodes the stencils of the active nodes reach, within
+        the index range (the whole lattice when periodic); None when none is active."""
+        level = self.level
+        if level.periodic:
+            return (0, 0, *level.shape)
+        bounds = support.active_node_bounds(level)
+        if bounds is None:
+            return None
+        r = self.stencil.radius
+        i0, j0 = max(bounds[0] - r, 0), max(bounds[1] - r, 0)
+        i1, j1 = min(bounds[2] + r, level.shape[0]), min(bounds[3] + r, level.shape[1])
+        return i0, j0, i1 - i0, j1 - j0
+
+    def step(self, dt: float) -> int:
+        """Diffuse the level's vorticity over dt; returns the number of sub-steps."""
+        level = self.level
+        s = level.storage
+        if not level.periodic:
+            support.dilate_support(level)
+        support.mark_active_nodes(level)
+        n = self.substeps(dt)
+        box = self._box()
+        if box is not None:
+            self._substeps(n, dt / n, box)
         deactivate_blocks(s.scratch_pointer)
         self.last_substeps = n
         return n
