@@ -33,20 +33,26 @@ def _copy_to_box(omega: ti.template(), source: ti.template(), box: ti.types.ndar
 
 
 @ti.func
-def _neighbour(a, b, offset, nx, ny, periodic: ti.template()):
-    """Box indices of the node ``offset`` from (a, b), and whether it is in the box (on
-    a periodic level the box is the whole lattice and indices wrap)."""
-    ii = a + offset[0]
-    jj = b + offset[1]
-    inside = True
-    if ti.static(periodic):
-        ii = ii % nx
-        jj = jj % ny
-    else:
-        # beyond the box lie nodes no active node reaches, or beyond the index range
-        # (which hold nothing and must not be read)
-        inside = 0 <= ii < nx and 0 <= jj < ny
-    return ii, jj, inside
+def _stencil_sum(values: ti.template(), a, b, offsets: ti.template(),
+                 weights: ti.template(), periodic: ti.template()):
+    """sum_q W_q values[(a, b) + offset_q] over a dense box (on a periodic level the
+    whole lattice, indices wrapping)."""
+    nx, ny = values.shape[0], values.shape[1]
+    total = 0.0
+    for q in range(weights.shape[0]):
+        ii = a + offsets[q, 0]
+        jj = b + offsets[q, 1]
+        inside = True
+        if ti.static(periodic):
+            ii = ii % nx
+            jj = jj % ny
+        else:
+            # beyond the box lie nodes no active node reaches, or beyond the index range
+            # (which hold nothing and must not be read)
+            inside = 0 <= ii < nx and 0 <= jj < ny
+        if inside:
+            total += weights[q] * ti.cast(values[ii, jj], ti.f64)
+    return total
 
 
 @ti.kernel
@@ -55,16 +61,9 @@ def _pse_connectivity(omega: ti.template(), mask: ti.types.ndarray(),
                       weights: ti.types.ndarray(), i0: ti.i32, j0: ti.i32,
                       periodic: ti.template()):
     """connected = sum_q W_q m_{p+q} at the active nodes, on a dense box from (i0, j0)."""
-    nx, ny = mask.shape[0], mask.shape[1]
     for i, j in omega:
-        total = 0.0
-        a, b = i - i0, j - j0
-        for q in range(weights.shape[0]):
-            ii, jj, inside = _neighbour(a, b, (offsets[q, 0], offsets[q, 1]), nx, ny,
-                                        periodic)
-            if inside:
-                total += weights[q] * ti.cast(mask[ii, jj], ti.f64)
-        connected[a, b] = total
+        connected[i - i0, j - j0] = _stencil_sum(mask, i - i0, j - j0, offsets, weights,
+                                                 periodic)
 
 
 @ti.kernel
@@ -74,15 +73,9 @@ def _pse_rate(omega: ti.template(), source: ti.types.ndarray(),
               j0: ti.i32, periodic: ti.template()):
     """The PSE rate at the active nodes from a dense box of the source (from node
     (i0, j0)) and the nodes' connectivity."""
-    nx, ny = source.shape[0], source.shape[1]
     for i, j in omega:
-        total = 0.0
         a, b = i - i0, j - j0
-        for q in range(weights.shape[0]):
-            ii, jj, inside = _neighbour(a, b, (offsets[q, 0], offsets[q, 1]), nx, ny,
-                                        periodic)
-            if inside:
-                total += weights[q] * source[ii, jj]
+        total = _stencil_sum(source, a, b, offsets, weights, periodic)
         rate[i, j] = total - connected[a, b] * source[a, b]
 
 
