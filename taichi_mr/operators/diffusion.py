@@ -3,10 +3,11 @@
 d omega_p / dt = sum_q W_q m_{p+q} (omega_{p+q} - omega_p), with the stencil W of
 :func:`taichi_mr.kernels.pse.lattice_stencil` (already scaled by nu / eps^2) and m the
 activity mask: only pairs of active nodes exchange, so every exchange is symmetric
-and a diffusion step conserves circulation to round-off. The rates read the source
-and the mask from dense boxes over the nodes the stencils reach (copied from the
-sparse level once per stage), not through the level's pointer lookups. Before diffusing, the
-support is dilated by one block so that vorticity can spread. Each step is split into
+and a diffusion step conserves circulation to round-off. The rates gather from a dense
+box over the nodes the stencils reach (the source copied onto it once per stage, the
+connectivity sum_q W_q m_{p+q} computed once per step), not through the level's
+pointer lookups. Before diffusing, the support is dilated by one block so that
+vorticity can spread. Each step is split into
 as many sub-steps of the chosen Runge-Kutta scheme as its real stability interval
 requires.
 """
@@ -15,7 +16,7 @@ requires.
 import numpy as np
 import taichi as ti
 
-from ..backend import numpy_real
+from ..backend import real_dtype
 from ..lattice.level import deactivate_blocks
 
 from ..kernels.pse import get_pse_kernel, lattice_stencil
@@ -103,6 +104,7 @@ class IsotropicPSE:
         self.bound = stepper.stability_bound()
         self.safety = safety
         self.last_substeps = 0
+        self._boxes = None
 
     def substeps(self, dt: float) -> int:
         """Sub-steps needed for a diffusion step of length dt."""
@@ -114,9 +116,7 @@ class IsotropicPSE:
         rates = s.stage_rate
         a, b = self.stepper.a, self.stepper.b
         i0, j0, nx, ny = box
-        values = np.zeros((nx, ny), dtype=numpy_real())
-        mask = np.zeros((nx, ny), dtype=np.uint8)
-        connected = np.zeros((nx, ny))
+        values, mask, connected = self._dense_boxes(nx, ny)
         _copy_to_box(s.omega, s.mask, mask, i0, j0)
         _pse_connectivity(s.omega, mask, connected, self.offsets, self.weights, i0, j0,
                           self.level.periodic)
@@ -135,6 +135,16 @@ class IsotropicPSE:
             coefficients = np.zeros(4)
             coefficients[:self.stepper.stages] = h * b
             _combine(s.omega, s.omega, *rates, coefficients)
+
+    def _dense_boxes(self, nx: int, ny: int) -> tuple:
+        """Zeroed device arrays (source, mask, connectivity) of nx x ny nodes, kept
+        between steps while the box keeps its shape."""
+        if self._boxes is None or self._boxes[0].shape != (nx, ny):
+            self._boxes = (ti.ndarray(real_dtype(), (nx, ny)), ti.ndarray(ti.u8, (nx, ny)),
+                           ti.ndarray(ti.f64, (nx, ny)))
+        for box in self._boxes:
+            box.fill(0)
+        return self._boxes
 
     def _box(self):
         """(i0, j0, nx, ny): the nodes the stencils of the active nodes reach, within
