@@ -7,7 +7,8 @@ they use) and the steps after.
 Prints the seconds spent building the simulation, in its first ``--steps`` steps and in
 as many steps after them. The default is the nested scene of docs/performance.md
 ("Compile time"). Taichi's offline cache keeps compiled kernels between processes but
-not the transformation of their Python source, which is most of a first step's time.
+not the transformation of their Python source; ``TI_OFFLINE_CACHE=0`` turns it off (a
+fresh machine's first run).
 """
 
 import argparse
@@ -20,12 +21,6 @@ NESTED = ["discretization.h=0.02", "multiresolution.levels=2", "discretization.b
           "multiresolution.refine_tolerance=5e-3"]
 
 
-def timed(action) -> float:
-    start = time.perf_counter()
-    action()
-    return time.perf_counter() - start
-
-
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scene", default="elliptical-vortex-amr")
@@ -35,16 +30,14 @@ def main():
     args = parser.parse_args()
     overrides = dict(parse_override(item) for item in (args.set or NESTED))
     tm.backend.init()
-    holder = {}
-    build = timed(lambda: holder.setdefault(
-        "sim", tm.Simulation(tm.load_scene(args.scene, overrides))))
-    sim = holder["sim"]
-
-    def steps():
+    start = time.perf_counter()
+    sim = tm.Simulation(tm.load_scene(args.scene, overrides))
+    marks = [time.perf_counter()]
+    for _ in range(2):
         for _ in range(args.steps):
             sim.step()
-
-    first, after = timed(steps), timed(steps)
+        marks.append(time.perf_counter())
+    build, first, after = marks[0] - start, marks[1] - marks[0], marks[2] - marks[1]
     print(f"{args.scene}: build {build:.1f} s, first {args.steps} steps {first:.1f} s, "
           f"next {args.steps} steps {after:.2f} s")
 
