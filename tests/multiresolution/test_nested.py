@@ -219,6 +219,7 @@ def test_the_builtin_amr_scene_runs_a_step_through_the_cli(tmp_path):
     from taichi_mr.cli import main
     out = tmp_path / "run"
     assert main(["run", "elliptical-vortex-amr", "--set", "discretization.h=0.08",
+                 "--set", "multiresolution.levels=2",
                  "--set", "domain.capacity=256", "--set", "time.end=0.02", "--out", str(out),
                  "--quiet"]) == 0
     assert main(["resume", str(out / "checkpoint.h5"), "--until", "0.04", "--quiet"]) == 0
