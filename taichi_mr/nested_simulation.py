@@ -133,6 +133,7 @@ class NestedSimulation(Simulation):
         self.schwarz_solves = self.schwarz_iteration_total = 0
         self.margins = [self._margin_for(0.0, 0.0, granularity=2)] * len(levels)
         self.largest = [0.0] * len(levels)
+        self._remesh_buffers = {}
         self._start_clock()
         self.adaptations = 0
         self._adapt_args = (s.get("multiresolution.refine_tolerance"),
@@ -473,6 +474,25 @@ class NestedSimulation(Simulation):
         self._displace_all([])
         return self._bounds(geometry, self._solve(geometry, 0))[0]
 
+    def _remesh_level_through_box(self, l: int) -> None:
+        """Remesh level l through a dense box over its support and margin (which holds
+        every particle's stencil), in a flat buffer kept between steps (the box's
+        shape changes with the support; its memory is not allocated anew)."""
+        level = self.hierarchy.levels[l]
+        bounds = support.active_node_bounds(level)
+        if bounds is None:
+            return
+        m = self.margins[l]
+        box = (bounds[0] - m, bounds[1] - m, bounds[2] - bounds[0] + 2 * m,
+               bounds[3] - bounds[1] + 2 * m)
+        size = box[2] * box[3]
+        buffer = self._remesh_buffers.get(l)
+        if buffer is None or buffer.size < size:
+            buffer = self._remesh_buffers[l] = np.empty(size + size // 4)
+        work = buffer[:size].reshape(box[2:])
+        work.fill(0.0)
+        self._remesh_through_box(level, self.largest[l], box, work)
+
     def step(self, dt: float | None = None, until: float | None = None) -> float:
         """Advance every level one step and return the dt taken."""
         started = wallclock.perf_counter()
@@ -507,8 +527,7 @@ class NestedSimulation(Simulation):
             for l, level in enumerate(levels):
                 self.largest[l] = self._displace_level(
                     level, dt / level.h * b, self.margins[l] - self.kernel.support - 1)
-                self._remesh_level(level, self.largest[l])
-                support.replace_from_scratch(level)
+                self._remesh_level_through_box(l)
         if self.diffusions and dt > 0:
             with timers("diffusion"):
                 for diffusion in self.diffusions:

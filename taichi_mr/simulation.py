@@ -403,7 +403,6 @@ class Simulation:
         ``until`` the step is shortened so as not to pass that time.
         """
         started = wallclock.perf_counter()
-        level = self.level
         a, b = self.stepper.a, self.stepper.b
         timers = self.timers
         with timers("support"):
@@ -431,8 +430,7 @@ class Simulation:
                 self._stage_velocity(box, stage)
             self._displace(scale * b)
             with timers("remesh"):
-                self._remesh()
-                support.replace_from_scratch(level)
+                self._remesh(box)
         if self.diffusion is not None and dt > 0:
             with timers("diffusion"):
                 self.diffusion.step(dt)
@@ -484,8 +482,21 @@ class Simulation:
             self._remesh_level(level, self._largest_displacement, axis)
             support.replace_from_scratch(level)
 
-    def _remesh(self) -> None:
-        self._remesh_level(self.level, self._largest_displacement)
+    def _remesh(self, box) -> None:
+        """Remesh the particles through the step's dense box (the velocity solve's
+        workspace, free once the last stage is solved)."""
+        self._remesh_through_box(self.level, self._largest_displacement, box,
+                                 self.solver.workspace(*box[2:]))
+
+    def _remesh_through_box(self, level, largest: float, box, work) -> None:
+        """Remesh a level's particles, moved up to ``largest`` nodes, through a zeroed
+        dense box ``work`` on nodes ``box`` = (i0, j0, nx, ny) that holds every
+        particle's stencil: P2M onto the box (by tiles without atomics on the CPU, in
+        the remesh's summation order), whose blocks that hold vorticity then become
+        the level's support and values. Half the time of a remesh into the sparse
+        scratch field, whose every write looks up (and activates) its block."""
+        self.transfer.deposit_level_to_box(level, work, *box, largest, self._tiled())
+        support.replace_from_box(level, work, *box[:2])
 
     def _remesh_level(self, level, largest: float, axis: int | None = None) -> None:
         """Remesh a level into its scratch field (tensor product; with ``axis``, the 1D

@@ -141,6 +141,28 @@ def test_support_dilation_and_full_activation_activate_blocks():
         level.close()
 
 
+def test_a_box_replaces_the_vorticity_and_support_block_by_block():
+    """The blocks a box touches take its values where they hold any (NaN included),
+    0 on their nodes outside it; blocks it leaves empty are freed."""
+    from taichi_mr.lattice.level import Level
+    level = Level(0.1, (0.0, 0.0), (128, 128), block=16)
+    try:
+        support.write_dense(level, np.ones((40, 40)), 30, 30)     # blocks 1..4 per axis
+        assert support.active_block_count(level) == 16
+        box = np.zeros((50, 50))            # nodes 20..69: blocks 1..4 per axis
+        box[45, 2] = 2.0                    # node (65, 22): block (4, 1)
+        box[0, 49] = np.nan                 # node (20, 69): block (1, 4)
+        support.replace_from_box(level, box, 20, 20)
+        b0, c0, flags = support.active_block_map(level)
+        assert (b0, c0) == (1, 1) and np.argwhere(flags).tolist() == [[0, 3], [3, 0]]
+        values = support.read_dense(level, 0, 0, 128, 128)
+        assert values[65, 22] == 2.0 and np.isnan(values[20, 69])
+        held = np.isfinite(values) & (values != 0)
+        assert np.argwhere(held).tolist() == [[65, 22]]
+    finally:
+        level.close()
+
+
 def test_aspect_ratio_is_independent_of_the_sign_of_the_vorticity():
     from taichi_mr.diagnostics import aspect_ratio
     assert aspect_ratio(4.0, 0.0, 1.0) == pytest.approx(2.0)
