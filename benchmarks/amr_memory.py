@@ -3,8 +3,8 @@
 Every level of a hierarchy (``multiresolution.mode = "amr"``) is a
 :class:`~taichi_mr.lattice.level.Level`, the same as a uniform run's. This script
 builds one level with the lattice of the finest level of ``elliptical-vortex-amr``
-(16,384 nodes per axis, blocks of 16), writes every field of its blocks (particle state and
-remesh scratch) on a square of ``n`` x ``n`` nodes for growing ``n``, and reads the
+(16,384 nodes per axis, blocks of 16), writes every field of its blocks (the particle
+state) on a square of ``n`` x ``n`` nodes for growing ``n``, and reads the
 process's resident set size (``/proc/self/statm``) after each. The slope of the resident growth
 against the active nodes is what one more particle costs on a level (the fields
 placed in its blocks, and Taichi's allocator); it is compared with the fields' own

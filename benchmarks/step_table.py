@@ -24,7 +24,7 @@ adaptation (ms per step), state bytes per particle (the fields placed in a level
 blocks, :meth:`LevelStorage.node_bytes`), and the effective bandwidth of the particle
 work (everything but the velocity solves): the compulsory traffic of a particle-step
 (vorticity read and written, displacement written and read, one stage velocity
-written and read per Runge-Kutta stage, the remesh scratch written and read, and when
+written and read per Runge-Kutta stage, the remesh's dense box written and read, and when
 viscous one PSE rate per stage) over the particle time, also as a fraction of the
 copy bandwidth that a parallel Taichi copy of 2 x 256 MiB reaches in the same run.
 The mapped level keeps its state in NumPy arrays: no bytes or bandwidth.

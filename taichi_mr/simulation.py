@@ -479,8 +479,8 @@ class Simulation:
                     s.omega, s.displacement, s.stage_velocity[stage], component, *box, axis)
         self._displace(scale * b)
         with self.timers("remesh"):
-            self._remesh_level(level, self._largest_displacement, axis)
-            support.replace_from_scratch(level)
+            self._remesh_through_box(level, self._largest_displacement, box,
+                                     self.solver.workspace(*box[2:]), axis)
 
     def _remesh(self, box) -> None:
         """Remesh the particles through the step's dense box (the velocity solve's
@@ -488,22 +488,18 @@ class Simulation:
         self._remesh_through_box(self.level, self._largest_displacement, box,
                                  self.solver.workspace(*box[2:]))
 
-    def _remesh_through_box(self, level, largest: float, box, work) -> None:
+    def _remesh_through_box(self, level, largest: float, box, work,
+                            axis: int | None = None) -> None:
         """Remesh a level's particles, moved up to ``largest`` nodes, through a zeroed
         dense box ``work`` on nodes ``box`` = (i0, j0, nx, ny) that holds every
-        particle's stencil: P2M onto the box (by tiles without atomics on the CPU, in
-        the remesh's summation order), whose blocks that hold vorticity then become
-        the level's support and values. Half the time of a remesh into the sparse
-        scratch field, whose every write looks up (and activates) its block."""
-        self.transfer.deposit_level_to_box(level, work, *box, largest, self._tiled())
+        particle's stencil (tensor product; with ``axis``, the 1D kernel along that
+        axis for particles displaced along it only): P2M onto the box, by tiles without
+        atomics on the CPU (bit-reproducible), with atomics on the GPU or where a
+        periodic lattice cannot be tiled; the box's blocks that hold vorticity then
+        become the level's support and values. Half the time of a scatter into the
+        sparse field, whose every write looks up (and activates) its block."""
+        self.transfer.deposit_level_to_box(level, work, *box, largest, self._tiled(), axis)
         support.replace_from_box(level, work, *box[:2])
-
-    def _remesh_level(self, level, largest: float, axis: int | None = None) -> None:
-        """Remesh a level into its scratch field (tensor product; with ``axis``, the 1D
-        kernel along that axis for particles displaced along it only): by tiles without
-        atomics on the CPU (faster, and bit-reproducible), with atomics on the GPU or
-        where a periodic lattice cannot be tiled."""
-        self.transfer.remesh_level(level, largest, axis, self._tiled())
 
     def _release(self) -> None:
         if self.periodic:

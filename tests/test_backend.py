@@ -127,12 +127,12 @@ def test_closed_level_releases_its_storage_once():
 def test_node_bytes_are_the_bytes_of_the_fields_in_a_block():
     """What one more particle stores, against the fields' own NumPy copies (f64:
     vorticity 8, displacement 16, four stage velocities 64, four PSE rates 32, the u8
-    mask 1, the remesh scratch 8)."""
+    mask 1)."""
     level = Level(0.1, (0.0, 0.0), SHAPES[0])
     try:
         nodes = SHAPES[0][0] * SHAPES[0][1]
         copies = sum(field.to_numpy().nbytes for field in level.storage.node_fields())
-        assert level.storage.node_bytes() == copies // nodes == 129
+        assert level.storage.node_bytes() == copies // nodes == 121
     finally:
         level.close()
 

@@ -9,9 +9,10 @@ whole box, every block active.
 
 Per node the level stores the vorticity ``omega`` (circulation over h^2), the
 particle displacement from its node in units of h, the Runge-Kutta stage velocities,
-the PSE stage rates and an activity mask; a second sparse field ``scratch`` receives
-remeshed values. Per block it keeps a flag ``block_refined``: in a hierarchy of nested
-levels, 1 where a finer level owns the block's area. The storage is taken from a pool (see :mod:`taichi_mr.backend`).
+the PSE stage rates and an activity mask (a remesh goes through a dense box, see
+:func:`taichi_mr.lattice.support.replace_from_box`). Per block it keeps a flag
+``block_refined``: in a hierarchy of nested levels, 1 where a finer level owns the
+block's area. The storage is taken from a pool (see :mod:`taichi_mr.backend`).
 """
 
 
@@ -81,10 +82,6 @@ class LatticeStorage:
         for node_field in (self.omega, self.displacement, *self.stage_velocity,
                            *self.stage_rate, self.mask):
             self.pointer.dense(ti.ij, (block, block)).place(node_field)
-        self.scratch = ti.field(real)
-        self.scratch_coarse_pointer = builder.pointer(ti.ij, coarse)
-        self.scratch_pointer = self.scratch_coarse_pointer.pointer(ti.ij, (group, group))
-        self.scratch_pointer.dense(ti.ij, (block, block)).place(self.scratch)
         self.block_peak = ti.field(real)
         self.block_flag = ti.field(ti.i32)
         self.block_refined = ti.field(ti.u8)
@@ -93,9 +90,9 @@ class LatticeStorage:
         self.tree = builder.finalize()
 
     def node_fields(self) -> list:
-        """Every field placed in the blocks: the particle state and the remesh scratch."""
+        """Every field placed in the blocks: the particle state."""
         return [self.omega, self.displacement, *self.stage_velocity, *self.stage_rate,
-                self.mask, self.scratch]
+                self.mask]
 
     def node_bytes(self) -> int:
         """Bytes per node of :meth:`node_fields` (what one more particle stores)."""
@@ -105,7 +102,6 @@ class LatticeStorage:
         """Deactivate every block (values of pointer leaves are freed, not kept) and
         clear the refinement flags."""
         deactivate_blocks(self.pointer)
-        deactivate_blocks(self.scratch_pointer)
         self.block_refined.fill(0)
 
 

@@ -12,8 +12,6 @@ iteration per active block, no atomics on the nodes.
 import numpy as np
 import taichi as ti
 
-from .level import deactivate_blocks
-
 from ..kernels.finite import is_finite
 
 
@@ -201,69 +199,6 @@ def _copy_active(source: ti.template(), target: ti.template()):
         target[i, j] = source[i, j]
 
 
-@ti.kernel
-def _keep_only(pointer: ti.template(), keep: ti.template()):
-    for bi, bj in pointer:
-        if not ti.is_active(keep, [bi, bj]):
-            ti.deactivate(pointer, [bi, bj])
-
-
-def replace_from_scratch(level) -> None:
-    """Make the scratch field the level's vorticity (support included); clear scratch.
-
-    Blocks active in both keep their storage: only blocks that leave the support are
-    freed and only blocks that join it are allocated (and zero-filled), not all of
-    them every step. The other node fields of a kept block (displacement, stage
-    values) are rewritten at every step before they are read."""
-    s = level.storage
-    _keep_only(s.pointer, s.scratch_pointer)
-    _copy_active(s.scratch, s.omega)
-    deactivate_blocks(s.scratch_pointer)
-
-
-@ti.kernel
-def _replace_from_box(pointer: ti.template(), omega: ti.template(),
-                      values: ti.types.ndarray(), i0: ti.i32, j0: ti.i32, b0: ti.i32,
-                      b1: ti.i32, c0: ti.i32, c1: ti.i32, block: ti.template()):
-    for bi, bj in ti.ndrange((b0, b1), (c0, c1)):
-        held = False
-        for a, b in ti.ndrange(block, block):
-            x = _box_value(values, bi * block + a - i0, bj * block + b - j0)
-            if x != 0 or not is_finite(x):
-                held = True
-        if held:
-            for a, b in ti.ndrange(block, block):
-                i = bi * block + a
-                j = bj * block + b
-                omega[i, j] = _box_value(values, i - i0, j - j0)
-        elif ti.is_active(pointer, [bi, bj]):
-            ti.deactivate(pointer, [bi, bj])
-
-
-@ti.func
-def _box_value(values: ti.template(), a, b):
-    """values[a, b], or 0 outside the box."""
-    x = 0.0 * values[0, 0]
-    if 0 <= a < values.shape[0] and 0 <= b < values.shape[1]:
-        x = values[a, b]
-    return x
-
-
-def replace_from_box(level, values: np.ndarray, i0: int, j0: int) -> None:
-    """Make a dense box of values on nodes [i0, i0+nx) x [j0, j0+ny) the level's
-    vorticity, support included: the blocks the box touches that hold a nonzero (or
-    non-finite) value become active and take the box's values (0 outside it), the
-    others are freed. The box must cover the level's active blocks. Blocks active
-    before and after keep their storage (their other node fields are rewritten at
-    every step before they are read)."""
-    block = level.block
-    b0, c0 = max(i0 // block, 0), max(j0 // block, 0)
-    b1 = min(-(-(i0 + values.shape[0]) // block), level.blocks[0])
-    c1 = min(-(-(j0 + values.shape[1]) // block), level.blocks[1])
-    _replace_from_box(level.storage.pointer, level.omega, values, i0, j0, b0, b1, c0, c1,
-                      block)
-
-
 def copy_field(source, target) -> None:
     """target = source on the active nodes of source (activating target's blocks)."""
     _copy_active(source, target)
@@ -310,3 +245,46 @@ def read_dense(level, i0: int, j0: int, nx: int, ny: int, field=None) -> np.ndar
     out = np.zeros((nx, ny), dtype=np.float64)
     _read_box(level.omega if field is None else field, out, i0, j0)
     return out
+
+
+@ti.kernel
+def _replace_from_box(pointer: ti.template(), omega: ti.template(),
+                      values: ti.types.ndarray(), i0: ti.i32, j0: ti.i32, b0: ti.i32,
+                      b1: ti.i32, c0: ti.i32, c1: ti.i32, block: ti.template()):
+    for bi, bj in ti.ndrange((b0, b1), (c0, c1)):
+        held = False
+        for a, b in ti.ndrange(block, block):
+            x = _box_value(values, bi * block + a - i0, bj * block + b - j0)
+            if x != 0 or not is_finite(x):
+                held = True
+        if held:
+            for a, b in ti.ndrange(block, block):
+                i = bi * block + a
+                j = bj * block + b
+                omega[i, j] = _box_value(values, i - i0, j - j0)
+        elif ti.is_active(pointer, [bi, bj]):
+            ti.deactivate(pointer, [bi, bj])
+
+
+@ti.func
+def _box_value(values: ti.template(), a, b):
+    """values[a, b], or 0 outside the box."""
+    x = 0.0 * values[0, 0]
+    if 0 <= a < values.shape[0] and 0 <= b < values.shape[1]:
+        x = values[a, b]
+    return x
+
+
+def replace_from_box(level, values: np.ndarray, i0: int, j0: int) -> None:
+    """Make a dense box of values on nodes [i0, i0+nx) x [j0, j0+ny) the level's
+    vorticity, support included: the blocks the box touches that hold a nonzero (or
+    non-finite) value become active and take the box's values (0 outside it), the
+    others are freed. The box must cover the level's active blocks. Blocks active
+    before and after keep their storage (their other node fields are rewritten at
+    every step before they are read)."""
+    block = level.block
+    b0, c0 = max(i0 // block, 0), max(j0 // block, 0)
+    b1 = min(-(-(i0 + values.shape[0]) // block), level.blocks[0])
+    c1 = min(-(-(j0 + values.shape[1]) // block), level.blocks[1])
+    _replace_from_box(level.storage.pointer, level.omega, values, i0, j0, b0, b1, c0, c1,
+                      block)

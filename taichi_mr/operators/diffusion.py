@@ -17,7 +17,6 @@ import numpy as np
 import taichi as ti
 
 from ..backend import real_dtype
-from ..lattice.level import deactivate_blocks
 
 from ..kernels.pse import get_pse_kernel, lattice_stencil
 from ..lattice import support
@@ -80,13 +79,30 @@ def _pse_rate(omega: ti.template(), source: ti.types.ndarray(),
         rate[i, j] = total - connected[a, b] * source[a, b]
 
 
+@ti.func
+def _combination(omega: ti.template(), r0: ti.template(), r1: ti.template(),
+                 r2: ti.template(), r3: ti.template(), c, i, j):
+    """omega + sum_k c_k r_k at node (i, j)."""
+    return (omega[i, j] + c[0] * r0[i, j] + c[1] * r1[i, j] + c[2] * r2[i, j]
+            + c[3] * r3[i, j])
+
+
 @ti.kernel
-def _combine(omega: ti.template(), target: ti.template(), r0: ti.template(),
-             r1: ti.template(), r2: ti.template(), r3: ti.template(),
-             c: ti.types.vector(4, ti.f64)):
+def _combine(omega: ti.template(), r0: ti.template(), r1: ti.template(),
+             r2: ti.template(), r3: ti.template(), c: ti.types.vector(4, ti.f64)):
+    """omega += sum_k c_k r_k (a Runge-Kutta step's end)."""
     for i, j in omega:
-        target[i, j] = (omega[i, j] + c[0] * r0[i, j] + c[1] * r1[i, j] + c[2] * r2[i, j]
-                        + c[3] * r3[i, j])
+        omega[i, j] = _combination(omega, r0, r1, r2, r3, c, i, j)
+
+
+@ti.kernel
+def _combine_to_box(omega: ti.template(), r0: ti.template(), r1: ti.template(),
+                    r2: ti.template(), r3: ti.template(), c: ti.types.vector(4, ti.f64),
+                    box: ti.types.ndarray(), i0: ti.i32, j0: ti.i32):
+    """box[i - i0, j - j0] = omega + sum_k c_k r_k at the level's active nodes (a
+    Runge-Kutta stage's source)."""
+    for i, j in omega:
+        box[i - i0, j - j0] = _combination(omega, r0, r1, r2, r3, c, i, j)
 
 
 class IsotropicPSE:
@@ -125,16 +141,14 @@ class IsotropicPSE:
                 coefficients = np.zeros(4)
                 coefficients[:k] = h * a[k, :k]
                 if k == 0:
-                    source = s.omega
+                    _copy_to_box(s.omega, s.omega, values, i0, j0)
                 else:
-                    _combine(s.omega, s.scratch, *rates, coefficients)
-                    source = s.scratch
-                _copy_to_box(s.omega, source, values, i0, j0)
+                    _combine_to_box(s.omega, *rates, coefficients, values, i0, j0)
                 _pse_rate(s.omega, values, connected, rates[k], self.offsets,
                           self.weights, i0, j0, self.level.periodic)
             coefficients = np.zeros(4)
             coefficients[:self.stepper.stages] = h * b
-            _combine(s.omega, s.omega, *rates, coefficients)
+            _combine(s.omega, *rates, coefficients)
 
     def _dense_boxes(self, nx: int, ny: int) -> tuple:
         """Zeroed device arrays (source, mask, connectivity) of nx x ny nodes, kept
@@ -163,7 +177,6 @@ class IsotropicPSE:
     def step(self, dt: float) -> int:
         """Diffuse the level's vorticity over dt; returns the number of sub-steps."""
         level = self.level
-        s = level.storage
         if not level.periodic:
             support.dilate_support(level)
         support.mark_active_nodes(level)
@@ -171,6 +184,5 @@ class IsotropicPSE:
         box = self._box()
         if box is not None:
             self._substeps(n, dt / n, box)
-        deactivate_blocks(s.scratch_pointer)
         self.last_substeps = n
         return n

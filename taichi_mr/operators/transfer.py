@@ -12,19 +12,21 @@ with the same kernel reproduces polynomials up to degree m. The pair is adjoint:
 sum_n q_n f_n = sum_p w_p f(p).
 
 Targets are a dense box (an ndarray covering nodes [i0, i0 + nx) x [j0, j0 + ny),
-the input of the FFT solvers) or the level's sparse field (indices wrap modulo the
-lattice shape when the level is periodic). The scatters of a level's particles (the
-remesh onto its sparse field, P2M onto a box) come in two variants: parallel over
-particles with atomic additions, and over tiles of blocks in colour passes without
-atomics, in a fixed summation order (:mod:`.tiles`). All kernels are built once per
-(remeshing kernel, periodicity) and compiled once per field they are given.
+the input of the FFT solvers and of the remesh, see
+:meth:`taichi_mr.Simulation._remesh_through_box`) or the level's sparse field
+(indices wrap modulo the lattice shape when the level is periodic). The scatter of a
+level's particles onto a box comes in two variants: parallel over particles with
+atomic additions, and over tiles of blocks in colour passes without atomics, in a
+fixed summation order (:mod:`.tiles`). All kernels are built once per (remeshing
+kernel, periodicity) and compiled once per field they are given.
 
 Line variants serve the dimension-split scheme (Magni & Cottet 2012; Cottet, Etancelin,
 Perignon & Picard 2014): particles displaced along one axis only are remeshed with
-the 1D kernel along that axis (``remesh_level(..., axis=a)``, the same node sum as the
-tensor product, whose other factor is W(0) = 1, with ``width`` instead of ``width^2``
-terms), and M2P along one axis (``interpolate_box_to_level_along``) gives the push its
-stage velocities on the line. Tile colours then alternate along that axis only.
+the 1D kernel along that axis (``deposit_level_to_box(..., axis=a)``, the same node sum
+as the tensor product, whose other factor is W(0) = 1, with ``width`` instead of
+``width^2`` terms), and M2P along one axis (``interpolate_box_to_level_along``) gives
+the push its stage velocities on the line. Tile colours then alternate along that
+axis only.
 
 All remeshing kernels are interpolating (W(0) = 1, W(k) = 0 for nonzero integers k),
 so when every particle of a level sits on its node (largest displacement 0, as at the
@@ -164,11 +166,12 @@ class TransferKernels:
         @ti.kernel
         def deposit_level_to_box(omega: ti.template(), displacement: ti.template(),
                                  box: ti.types.ndarray(), i0: ti.i32, j0: ti.i32,
-                                 nx: ti.i32, ny: ti.i32):
+                                 nx: ti.i32, ny: ti.i32, axis: ti.template()):
             for i, j in omega:
                 w = omega[i, j]
                 if w != 0 or not is_finite(w):   # NaN must propagate, not vanish
-                    deposit(box, w, ti.Vector([i, j]), displacement[i, j], i0, j0, nx, ny)
+                    scatter(box, w, ti.Vector([i, j]), displacement[i, j], i0, j0, nx, ny,
+                            True, axis)
 
         @ti.kernel
         def copy_level_to_box(omega: ti.template(), box: ti.types.ndarray(), i0: ti.i32,
@@ -177,15 +180,6 @@ class TransferKernels:
                 w = omega[i, j]
                 if w != 0 or not is_finite(w):
                     box[i - i0, j - j0] = w
-
-        @ti.kernel
-        def remesh_level(omega: ti.template(), displacement: ti.template(),
-                         target: ti.template(), nx: ti.i32, ny: ti.i32, axis: ti.template()):
-            for i, j in omega:
-                w = omega[i, j]
-                if w != 0 or not is_finite(w):   # NaN must propagate, not vanish
-                    scatter(target, w, ti.Vector([i, j]), displacement[i, j], 0, 0, nx, ny,
-                            True, axis)
 
         @ti.func
         def deposit_block(bi, bj, omega: ti.template(), displacement: ti.template(),
@@ -201,23 +195,14 @@ class TransferKernels:
                             False, axis)
 
         @ti.kernel
-        def remesh_level_tiled(pointer: ti.template(), omega: ti.template(),
-                               displacement: ti.template(), target: ti.template(),
-                               nx: ti.i32, ny: ti.i32, block: ti.template(),
-                               layout: ti.types.vector(8, ti.i32), axis: ti.template(),
-                               colour: ti.i32):
-            tiles.visit_tiles(pointer, layout, colour, axis, deposit_block,
-                              (omega, displacement, target, 0, 0, nx, ny, block, axis))
-
-        @ti.kernel
         def deposit_level_to_box_tiled(pointer: ti.template(), omega: ti.template(),
                                        displacement: ti.template(), box: ti.types.ndarray(),
                                        i0: ti.i32, j0: ti.i32, nx: ti.i32, ny: ti.i32,
                                        block: ti.template(),
                                        layout: ti.types.vector(8, ti.i32),
-                                       colour: ti.i32):
-            tiles.visit_tiles(pointer, layout, colour, -1, deposit_block,
-                              (omega, displacement, box, i0, j0, nx, ny, block, -1))
+                                       axis: ti.template(), colour: ti.i32):
+            tiles.visit_tiles(pointer, layout, colour, axis, deposit_block,
+                              (omega, displacement, box, i0, j0, nx, ny, block, axis))
 
         @ti.kernel
         def interpolate_box_to_level(omega: ti.template(), displacement: ti.template(),
@@ -285,8 +270,6 @@ class TransferKernels:
 
         self._deposit_level_to_box = deposit_level_to_box
         self._copy_level_to_box = copy_level_to_box
-        self._remesh_level_atomic = remesh_level
-        self._remesh_level_tiled = remesh_level_tiled
         self._deposit_level_to_box_tiled = deposit_level_to_box_tiled
 
         self._interpolate_box_to_level = interpolate_box_to_level
@@ -308,40 +291,27 @@ class TransferKernels:
         ``largest`` nodes: each writes up to the kernel's support beyond its position."""
         return tiles.tile_width(block, largest, self.kernel.support)
 
-    def remesh_level(self, level, largest: float, axis: int | None = None,
-                     tiled: bool = False) -> None:
-        """Remesh a level's particles, moved up to ``largest`` nodes, into its scratch
-        field: the tensor product, or with ``axis`` = 0 or 1 the 1D kernel along that
-        axis (for particles displaced along it only). With ``tiled`` (on the CPU) by
-        tiles without atomics, in a fixed summation order (bit-reproducibly), where the
-        lattice allows; else with atomic additions."""
-        layout = self.scatter_tiles(level, largest, axis) if tiled else None
-        axis = _axis(axis)
-        s = level.storage
-        if layout is None:
-            self._remesh_level_atomic(s.omega, s.displacement, s.scratch, *level.shape,
-                                      axis)
-        else:
-            tiles.launch_colours(self._remesh_level_tiled, axis, s.pointer, s.omega,
-                                 s.displacement, s.scratch, *level.shape, level.block,
-                                 layout.packed(), axis)
-
     def deposit_level_to_box(self, level, box, i0, j0, nx, ny, largest: float,
-                             tiled: bool) -> None:
+                             tiled: bool, axis: int | None = None) -> None:
         """P2M of a level's particles, displaced by at most ``largest`` nodes, onto a
-        dense box: a copy when they sit on their nodes (``largest`` = 0), else by tiles
-        without atomics (``tiled``, as :meth:`remesh_level`) or with atomic additions."""
+        dense box (a periodic level's: the whole lattice, indices wrapping): the tensor
+        product, or with ``axis`` = 0 or 1 the 1D kernel along that axis (for particles
+        displaced along it only). A copy when they sit on their nodes (``largest`` =
+        0); else with ``tiled`` (on the CPU) by tiles without atomics, in a fixed
+        summation order (bit-reproducibly), where the lattice allows; else with atomic
+        additions."""
+        line = _axis(axis)
         s = level.storage
         if largest == 0:
             self._copy_level_to_box(s.omega, box, i0, j0)
             return
-        layout = self.scatter_tiles(level, largest) if tiled else None
+        layout = self.scatter_tiles(level, largest, axis) if tiled else None
         if layout is None:
-            self._deposit_level_to_box(s.omega, s.displacement, box, i0, j0, nx, ny)
+            self._deposit_level_to_box(s.omega, s.displacement, box, i0, j0, nx, ny, line)
         else:
-            tiles.launch_colours(self._deposit_level_to_box_tiled, -1, s.pointer, s.omega,
+            tiles.launch_colours(self._deposit_level_to_box_tiled, line, s.pointer, s.omega,
                                  s.displacement, box, i0, j0, nx, ny, level.block,
-                                 layout.packed())
+                                 layout.packed(), line)
 
     def interpolate_box_to_level(self, level, velocity, u, v, i0, j0, nx, ny,
                                  largest: float) -> None:

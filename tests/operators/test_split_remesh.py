@@ -17,7 +17,7 @@ import pytest
 from taichi_mr import Simulation, load_scene
 from taichi_mr.kernels.remeshing import REMESH_KERNELS, get_remesh_kernel
 from taichi_mr.lattice import support
-from taichi_mr.lattice.level import Level, deactivate_blocks
+from taichi_mr.lattice.level import Level
 from taichi_mr.operators.advection import displace
 from taichi_mr.operators.transfer import transfer_kernels
 from taichi_mr.studies.errors import exact_vorticity_errors, fitted_order
@@ -53,12 +53,11 @@ def _particles(level):
 
 
 def _remesh(level, name: str, axis, tiled: bool) -> np.ndarray:
-    """The scratch field after a remesh (by tiles without atomics when ``tiled``), then
-    cleared."""
-    s = level.storage
-    transfer_kernels(name, level.periodic).remesh_level(level, 2.5, axis, tiled)
-    out = support.read_dense(level, 0, 0, N, N, field=s.scratch)
-    deactivate_blocks(s.scratch_pointer)
+    """The level's particles remeshed onto a dense box of the whole lattice (by tiles
+    without atomics when ``tiled``)."""
+    out = np.zeros((N, N))
+    transfer_kernels(name, level.periodic).deposit_level_to_box(level, out, 0, 0, N, N,
+                                                                2.5, tiled, axis)
     return out
 
 
@@ -114,7 +113,8 @@ def test_line_remesh_equals_tensor_product_and_tiles_equal_atomics(name, periodi
 
 def test_line_remesh_refuses_an_unknown_axis():
     with pytest.raises(ValueError, match="axis"):
-        transfer_kernels("mp4", False).remesh_level(None, 1.0, 2)
+        transfer_kernels("mp4", False).deposit_level_to_box(None, None, 0, 0, 1, 1, 1.0,
+                                                            False, 2)
 
 
 def test_split_scheme_is_opt_in_and_conserves_circulation_and_impulse():

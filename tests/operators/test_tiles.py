@@ -1,7 +1,7 @@
 """Scatters of a level by tiles without atomics (:mod:`taichi_mr.operators.tiles`).
 
-On the CPU the remesh of a level onto its scratch field and its P2M onto a dense box
-run over tiles of blocks in colour passes, each tile serially. They must give the
+On the CPU the P2M of a level onto a dense box (the remesh's and the velocity solve's)
+runs over tiles of blocks in colour passes, each tile serially. They must give the
 atomic scatter's values (to round-off: the summation order differs), the tile width
 must keep two tiles of one colour from writing to the same node, and a periodic
 lattice is tiled whole, in an even number of tiles per coloured axis, or not at all.
@@ -14,7 +14,7 @@ import pytest
 
 from taichi_mr.kernels.remeshing import REMESH_KERNELS
 from taichi_mr.lattice import support
-from taichi_mr.lattice.level import Level, deactivate_blocks
+from taichi_mr.lattice.level import Level
 from taichi_mr.operators import tiles
 from taichi_mr.operators.advection import displace
 from taichi_mr.operators.transfer import transfer_kernels
@@ -47,10 +47,10 @@ def _displaced_level(periodic: bool, largest: float, seed: int = 2) -> Level:
 @pytest.mark.parametrize("name", KERNELS)
 @pytest.mark.parametrize("periodic", [False, True])
 @pytest.mark.parametrize("largest", [0.7, 7.9])
-def test_tiled_remesh_and_deposit_equal_atomic_ones(name, periodic, largest):
-    """The tensor-product remesh onto the scratch field and the P2M onto a dense box
-    (the whole lattice when periodic, indices wrapping) give the atomic results, with
-    tiles one block wide and several blocks wide."""
+def test_tiled_deposit_equals_the_atomic_one(name, periodic, largest):
+    """The P2M onto a dense box (the whole lattice when periodic, indices wrapping)
+    gives the atomic result and keeps the circulation, with tiles one block wide and
+    several blocks wide."""
     level = _displaced_level(periodic, largest)
     try:
         ops = transfer_kernels(name, periodic)
@@ -58,21 +58,17 @@ def test_tiled_remesh_and_deposit_equal_atomic_ones(name, periodic, largest):
         assert layout is not None
         assert layout.width[0] >= ops.tile_width(BLOCK, largest)
         assert (layout.width[0] > 1) == (largest > 1)
-        s = level.storage
-        remeshed, boxes = [], []
         i0, j0, nx, ny = (0, 0, N, N) if periodic else (8, 4, N - 8, N - 4)
+        boxes = []
         for tiled in (True, False):
-            ops.remesh_level(level, largest, None, tiled)
-            remeshed.append(support.read_dense(level, 0, 0, N, N, field=s.scratch))
-            deactivate_blocks(s.scratch_pointer)
             box = np.zeros((nx, ny))
             ops.deposit_level_to_box(level, box, i0, j0, nx, ny, largest, tiled)
             boxes.append(box)
-        for tiled, atomic in (remeshed, boxes):
-            assert np.abs(atomic).max() > 0.1
-            assert np.abs(tiled - atomic).max() <= 1e-13 * np.abs(atomic).max()
+        tiled, atomic = boxes
+        assert np.abs(atomic).max() > 0.1
+        assert np.abs(tiled - atomic).max() <= 1e-13 * np.abs(atomic).max()
         omega = support.read_dense(level, 0, 0, N, N)
-        assert remeshed[0].sum() == pytest.approx(omega.sum(), rel=1e-12)
+        assert tiled.sum() == pytest.approx(omega.sum(), rel=1e-12)
     finally:
         level.close()
 
@@ -117,10 +113,9 @@ def test_a_periodic_level_that_cannot_be_tiled_is_remeshed_with_atomics():
         support.write_dense(level, np.ones((1, 1)), 31, 0)
         ops = transfer_kernels("mp4", True)
         assert ops.scatter_tiles(level, 7.5) is None
-        s = level.storage
-        s.displacement[31, 0] = [0.5, -0.25]
-        ops.remesh_level(level, 7.5, None, True)
-        remeshed = support.read_dense(level, 0, 0, 32, 32, field=s.scratch)
+        level.storage.displacement[31, 0] = [0.5, -0.25]
+        remeshed = np.zeros((32, 32))
+        ops.deposit_level_to_box(level, remeshed, 0, 0, 32, 32, 7.5, True)
         assert remeshed.sum() == pytest.approx(1.0, rel=1e-14)
         assert remeshed[0, 0] != 0 and remeshed[30, 31] != 0    # wrapped on both axes
     finally:
