@@ -55,7 +55,7 @@ import scipy.fft as sfft
 
 import taichi_mr as tm
 from taichi_mr.lattice import support
-from taichi_mr.simulation import box_size
+from taichi_mr.velocity.freespace import box_size
 from taichi_mr.velocity import freespace
 from taichi_mr.velocity.freespace import FreeSpaceSolver
 

@@ -46,8 +46,8 @@ from .operators.diffusion import IsotropicPSE
 from .operators.interlevel import interlevel_kernels
 from .operators.transfer import transfer_kernels
 from .scenes.initial import total_vorticity
-from .simulation import Simulation, box_size, register_mode
-from .velocity.freespace import FreeSpaceSolver
+from .simulation import Simulation, register_mode
+from .velocity.freespace import FreeSpaceSolver, box_size
 from .velocity.nbody import biot_savart
 from .velocity.schwarz import INTERPOLATION_ORDER, Level as PatchLevel, solve_nested
 

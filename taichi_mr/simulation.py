@@ -38,19 +38,11 @@ from .scenes.schema import Scene
 from .stepping.runge_kutta import get_runge_kutta
 from .stepping.timestep import check_lagrangian_cfl, lagrangian_dt
 from .timing import StageTimers
-from .velocity.freespace import FreeSpaceSolver
+from .velocity.freespace import FreeSpaceSolver, box_size
 from .velocity.nbody import biot_savart
 from .velocity.periodic import PeriodicSolver
 
 MARGIN_BLOCKS = 1
-
-
-def box_size(nodes: int) -> int:
-    """Round a box side up on a coarse ladder (multiples of 64, then steps of about a
-    eighth of the size), so that a moving support reuses a few cached FFT kernels."""
-    nodes = int(nodes)          # velocity_at passes NumPy integers
-    step = max(64, (1 << max(nodes - 1, 1).bit_length()) // 8)
-    return -(-nodes // step) * step
 
 
 @dataclass

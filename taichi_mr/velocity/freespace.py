@@ -14,11 +14,18 @@ converges like the Fourier transform of omega decays). That kernel, and its spec
 derivatives for the velocity u = d psi/dy, v = -d psi/dx, are then applied by Hockney
 and Eastwood's zero-padded convolution on a grid of about 2 nx x 2 ny, with the
 transforms pruned to the nonzero rows of the input and the wanted rows of the output
-(three quarters of the work of full 2D transforms). Kernels are precomputed once per
-box shape and cached. The padded row input, the padded spectrum and the spectral
-product are kept between calls and transformed in place (``overwrite_x``): arrays of
-the padded size are not allocated anew, whose fresh pages the operating system would
-have to fault in and zero at every solve.
+(three quarters of the work of full 2D transforms). The padded row input, the padded
+spectrum and the spectral product are kept between calls and transformed in place
+(``overwrite_x``): arrays of the padded size are not allocated anew, whose fresh pages
+the operating system would have to fault in and zero at every solve.
+
+The lattice kernels serve every box whose diagonal is below L, so one L serves many
+box shapes: L is rounded up on the box-size ladder (:func:`box_size`), and the
+kernels of that L are computed once, at offsets 0 .. L/h per axis (one quadrant: G_L
+is even in x and y, so psi is even-even, u odd in y and v odd in x) by type-1 cosine
+and sine transforms of G_L^ on the quadrant of a grid of period P >= 2 L / h + 2,
+half the work of the full inverse transform. A new box shape under the same L then
+costs the three forward transforms of its padded kernels only.
 """
 
 from __future__ import annotations
@@ -28,6 +35,14 @@ from collections import OrderedDict
 import numpy as np
 import scipy.fft as sfft
 from scipy.special import j0, j1
+
+
+def box_size(nodes: int) -> int:
+    """Round a box side up on a coarse ladder (multiples of 64, then steps of about a
+    eighth of the size), so that a moving support reuses a few cached FFT kernels."""
+    nodes = int(nodes)          # velocity_at passes NumPy integers
+    step = max(64, (1 << max(nodes - 1, 1).bit_length()) // 8)
+    return -(-nodes // step) * step
 
 
 def truncated_green_hat(k: np.ndarray, L: float) -> np.ndarray:
@@ -41,7 +56,46 @@ def truncated_green_hat(k: np.ndarray, L: float) -> np.ndarray:
     return out
 
 
+def quadrant_kernels(h: float, span: int, workers: int = 1) -> dict:
+    """The lattice kernels of G_L, L = span h, at offsets (a, b), 0 <= a, b <= span:
+    "psi" (even in both), "u" = d psi/dy (odd in b) and "v" = -d psi/dx (odd in a),
+    each (span + 1, span + 1): the inverse DFT of G_L^ (and of i ky G_L^, -i kx G_L^)
+    on a periodic grid of even period P >= 2 span + 2, by type-1 cosine and sine
+    transforms of its quadrant (the Nyquist derivatives set to zero)."""
+    half = sfft.next_fast_len(span + 1, real=True)
+    period = 2 * half
+    k = 2 * np.pi * np.arange(half + 1) / (period * h)
+    L = span * h
+    ghat = truncated_green_hat(np.hypot(k[:, None], k[None, :]), L)
+    scale = 1.0 / period**2
+
+    def odd(values, axis):
+        """sum_m i k_m values_m e^{2 pi i m n / P} along ``axis`` over m in (-P/2, P/2]:
+        -2 sum_{m=1}^{P/2-1} k_m values_m sin(2 pi m n / P), n = 0 .. P/2."""
+        inner = [slice(None)] * 2
+        inner[axis] = slice(1, half)
+        weights = k[1:half].reshape((-1, 1) if axis == 0 else (1, -1))
+        out = np.zeros(values.shape)
+        target = [slice(None)] * 2
+        target[axis] = slice(1, half)
+        out[tuple(target)] = -sfft.dst(weights * values[tuple(inner)], type=1, axis=axis,
+                                       workers=workers)
+        return out
+
+    def even(values, axis):
+        return sfft.dct(values, type=1, axis=axis, workers=workers)
+
+    n = span + 1
+    return {
+        "psi": scale * even(even(ghat, 0), 1)[:n, :n],
+        "u": scale * even(odd(ghat, 1), 0)[:n, :n],
+        "v": -scale * odd(even(ghat, 1), 0)[:n, :n],
+    }
+
+
 _KERNEL_CACHE: OrderedDict = OrderedDict()
+_QUADRANT_CACHE: OrderedDict = OrderedDict()
+QUADRANT_CACHE_BYTES = 256 * 2**20      # kept quadrants; the newest is always kept
 
 
 class FreeSpaceSolver:
@@ -86,39 +140,36 @@ class FreeSpaceSolver:
         if key in self._cache:
             self._cache.move_to_end(key)
             return self._cache[key]
-        h = self.h
-        L = 1.0001 * h * np.hypot(nx, ny)
-        span = int(np.ceil(L / h))
-        px = sfft.next_fast_len(nx + span + 2, real=True)
-        py = sfft.next_fast_len(ny + span + 2, real=True)
-        kx = 2 * np.pi * sfft.fftfreq(px, d=h)[:, None]
-        ky = 2 * np.pi * sfft.rfftfreq(py, d=h)[None, :]
-        ghat = truncated_green_hat(np.hypot(kx, ky), L)
-        ikx = 1j * kx
-        iky = 1j * ky
-        if px % 2 == 0:
-            ikx[px // 2] = 0.0          # no Nyquist derivative
-        if py % 2 == 0:
-            iky[:, -1] = 0.0
-        spatial = {
-            "psi": sfft.irfft2(ghat, s=(px, py), workers=self.workers),
-            "u": sfft.irfft2(iky * ghat, s=(px, py), workers=self.workers),
-            "v": sfft.irfft2(-ikx * ghat, s=(px, py), workers=self.workers),
-        }
+        quadrants = self._quadrants(box_size(np.ceil(1.0001 * np.hypot(nx, ny))))
         mx, my = self.padded_shape(nx, ny)
-        ix = np.r_[0:nx, mx - nx + 1:mx]     # offsets 0..nx-1 and -(nx-1)..-1
-        sx = np.r_[0:nx, px - nx + 1:px]
-        iy = np.r_[0:ny, my - ny + 1:my]
-        sy = np.r_[0:ny, py - ny + 1:py]
+        parity = {"psi": (1, 1), "u": (1, -1), "v": (-1, 1)}     # even 1, odd -1
         kernels = {}
-        for name, g in spatial.items():
+        for name, quadrant in quadrants.items():
+            # offsets 0 .. n-1 at indices 0 .. n-1, offsets -(n-1) .. -1 at the end
+            px, py = parity[name]
+            q = quadrant[:nx, :ny]
             small = np.zeros((mx, my))
-            small[np.ix_(ix, iy)] = g[np.ix_(sx, sy)]
+            small[:nx, :ny] = q
+            small[:nx, my - ny + 1:] = py * q[:, :0:-1]
+            small[mx - nx + 1:, :ny] = px * q[:0:-1]
+            small[mx - nx + 1:, my - ny + 1:] = px * py * q[:0:-1, :0:-1]
             kernels[name] = sfft.rfft2(small, workers=self.workers)
         self._cache[key] = kernels
         if len(self._cache) > self._cache_size:
             self._cache.popitem(last=False)
         return kernels
+
+    def _quadrants(self, span: int) -> dict:
+        """:func:`quadrant_kernels` of this spacing and ``span`` (cached)."""
+        key = (self.h, span)
+        if key in _QUADRANT_CACHE:
+            _QUADRANT_CACHE.move_to_end(key)
+            return _QUADRANT_CACHE[key]
+        quadrants = _QUADRANT_CACHE[key] = quadrant_kernels(self.h, span, self.workers)
+        while (len(_QUADRANT_CACHE) > 1 and QUADRANT_CACHE_BYTES
+               < sum(q.nbytes for kept in _QUADRANT_CACHE.values() for q in kept.values())):
+            _QUADRANT_CACHE.popitem(last=False)
+        return quadrants
 
     def _kept(self, nx: int, ny: int):
         """The kept arrays of a box shape: the box rows padded with zero columns
