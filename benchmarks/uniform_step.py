@@ -11,9 +11,9 @@ alone, and the ratios use it. The load average is printed with every size.
     python benchmarks/uniform_step.py [--sizes 256 512 1024] [--steps 10] [--scheme rk2]
         [--arch cpu|gpu] [--precision f64|f32] [--png scaling.png]
 
-``--png`` plots the time per step (less the precomputation of FFT kernels for new box
-shapes, a one-off per shape) and of its FFTs against the particles, log-log, with
-N log N through the smallest size for reference.
+``--png`` plots the time per step (with and without the precomputation of FFT kernels
+for new box shapes, a one-off per shape) and of its FFTs against the particles,
+log-log, with N log N through the smallest size for reference.
 
 On a CUDA GPU (``--arch gpu``) the same table is printed with the GPU named; stage
 timers synchronise the device at the end of every stage.
@@ -74,20 +74,21 @@ def measure(size: int, steps: int, scheme: str, arch: str = "cpu",
 
 
 def plot_scaling(rows: list, path: str, title: str) -> None:
-    """Time per step (less new kernel shapes) and of its FFTs against particles, with
-    N log N for reference."""
+    """Time per step (with and without new kernel shapes) and of its FFTs against
+    particles, with N log N for reference."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
     n = np.array([r["particles"] for r in rows])
     kernels = np.array([1e3 * r["stages"].get("kernels", 0.0) for r in rows])
-    step = np.array([1e3 * r["step"] for r in rows]) - kernels
+    whole = np.array([1e3 * r["step"] for r in rows])
     fft = np.array([1e3 * r["stages"].get("fft", 0.0) for r in rows])
     fig, ax = plt.subplots(figsize=(5.5, 4), constrained_layout=True)
-    ax.loglog(n, step, "o-", label="step (new FFT kernel shapes excluded)")
+    ax.loglog(n, whole, "o-", label="step")
+    ax.loglog(n, whole - kernels, "^:", label="step less the FFT kernels of new shapes")
     ax.loglog(n, fft, "s-", label="FFTs (two solves)")
-    ax.loglog(n, step[0] * n * np.log(n) / (n[0] * np.log(n[0])), "k--",
+    ax.loglog(n, whole[0] * n * np.log(n) / (n[0] * np.log(n[0])), "k--",
               label="N log N through the first step")
     ax.set_xlabel("particles N")
     ax.set_ylabel("ms per step")
