@@ -10,11 +10,15 @@ import taichi as ti
 
 from ..kernels.finite import is_finite
 
+# Runge-Kutta coefficients as kernels take them: a float64 array (a vector argument
+# costs a kernel launch three times as much)
+COEFFICIENTS = ti.types.ndarray(dtype=ti.f64, ndim=1)
+
 
 @ti.kernel
 def displace(omega: ti.template(), displacement: ti.template(), k0: ti.template(),
              k1: ti.template(), k2: ti.template(), k3: ti.template(),
-             c: ti.types.vector(4, ti.f64)) -> ti.f64:
+             c: COEFFICIENTS) -> ti.f64:
     """displacement = sum_s c_s k_s on every particle; returns max |component|
     (infinity when any displacement is NaN or infinite)."""
     largest = 0.0

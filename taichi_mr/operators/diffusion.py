@@ -17,11 +17,11 @@ import numpy as np
 import taichi as ti
 
 from ..backend import real_dtype
-
 from ..kernels.pse import get_pse_kernel, lattice_stencil
 from ..lattice import support
 from ..stepping.runge_kutta import RungeKutta
 from ..stepping.timestep import diffusion_substeps
+from .advection import COEFFICIENTS
 
 
 @ti.kernel
@@ -81,7 +81,7 @@ def _pse_rate(omega: ti.template(), source: ti.types.ndarray(),
 
 @ti.func
 def _combination(omega: ti.template(), r0: ti.template(), r1: ti.template(),
-                 r2: ti.template(), r3: ti.template(), c, i, j):
+                 r2: ti.template(), r3: ti.template(), c: ti.template(), i, j):
     """omega + sum_k c_k r_k at node (i, j)."""
     return (omega[i, j] + c[0] * r0[i, j] + c[1] * r1[i, j] + c[2] * r2[i, j]
             + c[3] * r3[i, j])
@@ -89,7 +89,7 @@ def _combination(omega: ti.template(), r0: ti.template(), r1: ti.template(),
 
 @ti.kernel
 def _combine(omega: ti.template(), r0: ti.template(), r1: ti.template(),
-             r2: ti.template(), r3: ti.template(), c: ti.types.vector(4, ti.f64)):
+             r2: ti.template(), r3: ti.template(), c: COEFFICIENTS):
     """omega += sum_k c_k r_k (a Runge-Kutta step's end)."""
     for i, j in omega:
         omega[i, j] = _combination(omega, r0, r1, r2, r3, c, i, j)
@@ -97,7 +97,7 @@ def _combine(omega: ti.template(), r0: ti.template(), r1: ti.template(),
 
 @ti.kernel
 def _combine_to_box(omega: ti.template(), r0: ti.template(), r1: ti.template(),
-                    r2: ti.template(), r3: ti.template(), c: ti.types.vector(4, ti.f64),
+                    r2: ti.template(), r3: ti.template(), c: COEFFICIENTS,
                     box: ti.types.ndarray(), i0: ti.i32, j0: ti.i32):
     """box[i - i0, j - j0] = omega + sum_k c_k r_k at the level's active nodes (a
     Runge-Kutta stage's source)."""

@@ -30,6 +30,7 @@ built once per remeshing kernel; the ratios are run-time arguments.
 
 import functools
 
+import numpy as np
 import taichi as ti
 
 from ..kernels.finite import is_finite
@@ -170,8 +171,8 @@ class InterlevelKernels:
 
         @ti.func
         def deposit_node(box: ti.template(), omega: ti.template(), displacement: ti.template(),
-                         i, j, i0, j0, nx, ny, cut, exclude, up, down,
-                         atomic: ti.template()):
+                         i, j, i0, j0, nx, ny, cut: ti.template(),
+                         exclude: ti.template(), up, down, atomic: ti.template()):
             """Deposit the particle of node (i, j) if its node is in ``cut`` and not in
             ``exclude``."""
             w = omega[i, j]
@@ -188,9 +189,8 @@ class InterlevelKernels:
         @ti.kernel
         def deposit_level_to_box(omega: ti.template(), displacement: ti.template(),
                                  box: ti.types.ndarray(), i0: ti.i32, j0: ti.i32,
-                                 nx: ti.i32, ny: ti.i32, cut: ti.types.vector(4, ti.i32),
-                                 exclude: ti.types.vector(4, ti.i32), up: ti.i32,
-                                 down: ti.i32):
+                                 nx: ti.i32, ny: ti.i32, cut: tiles.INTEGERS,
+                                 exclude: tiles.INTEGERS, up: ti.i32, down: ti.i32):
             """Deposit the particles with nodes in ``cut`` and not in ``exclude``, in
             parallel over particles with atomic additions."""
             for i, j in omega:
@@ -199,8 +199,9 @@ class InterlevelKernels:
 
         @ti.func
         def deposit_block(bi, bj, box: ti.template(), omega: ti.template(),
-                          displacement: ti.template(), i0, j0, nx, ny, cut, exclude, up,
-                          down, block: ti.template()):
+                          displacement: ti.template(), i0, j0, nx, ny,
+                          cut: ti.template(), exclude: ti.template(), up, down,
+                          block: ti.template()):
             """Deposit one block's particles (those :func:`deposit_node` takes),
             serially and without atomics."""
             for a, b in ti.ndrange(block, block):
@@ -211,10 +212,9 @@ class InterlevelKernels:
         def deposit_tiles_to_box(pointer: ti.template(), omega: ti.template(),
                                  displacement: ti.template(), box: ti.types.ndarray(),
                                  i0: ti.i32, j0: ti.i32, nx: ti.i32, ny: ti.i32,
-                                 cut: ti.types.vector(4, ti.i32),
-                                 exclude: ti.types.vector(4, ti.i32), up: ti.i32,
+                                 cut: tiles.INTEGERS, exclude: tiles.INTEGERS, up: ti.i32,
                                  down: ti.i32, block: ti.template(),
-                                 layout: ti.types.vector(8, ti.i32), colour: ti.i32):
+                                 layout: tiles.INTEGERS, colour: ti.i32):
             """The same deposit without atomics, over the tiles of ``colour`` of
             ``layout`` (:mod:`.tiles`)."""
             tiles.visit_tiles(pointer, layout, colour, -1, deposit_block,
@@ -225,8 +225,8 @@ class InterlevelKernels:
         def add_box_to_level(omega: ti.template(), displacement: ti.template(),
                              velocity: ti.template(), u: ti.types.ndarray(),
                              v: ti.types.ndarray(), i0: ti.i32, j0: ti.i32, nx: ti.i32,
-                             ny: ti.i32, cut: ti.types.vector(4, ti.i32),
-                             exclude: ti.types.vector(4, ti.i32), up: ti.i32, down: ti.i32):
+                             ny: ti.i32, cut: tiles.INTEGERS, exclude: tiles.INTEGERS,
+                             up: ti.i32, down: ti.i32):
             """velocity += (u, v) of the box at the particles that
             :func:`deposit_level_to_box` deposits with the same arguments, with the
             weights of their deposit (its adjoint)."""
@@ -328,6 +328,7 @@ class InterlevelKernels:
         bounds = support.active_node_bounds(level)
         if bounds is None or not overlaps(bounds, cut):
             return
+        cut, exclude = (np.asarray(r, dtype=np.int32) for r in (cut, exclude))
         if not coloured:
             self._deposit_atomic(s.omega, s.displacement, box, i0, j0, nx, ny, cut, exclude,
                                  up, down)

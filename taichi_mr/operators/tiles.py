@@ -22,11 +22,13 @@ the four copies quadrupled the compile time of every tiled kernel).
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import taichi as ti
 
 from ..lattice import support
 
 FIRST, COUNT, WIDTH, BLOCKS = 0, 2, 4, 6     # offsets of the packed layout's pairs
+INTEGERS = ti.types.ndarray(dtype=ti.i32, ndim=1)   # a packed layout, as kernels take it
 
 
 def tile_width(block: int, largest: float, reach: int) -> int:
@@ -58,9 +60,11 @@ class Tiles:
     width: tuple
     blocks: tuple
 
-    def packed(self) -> list:
-        """The layout as the kernels take it (offsets FIRST, COUNT, WIDTH, BLOCKS)."""
-        return [*self.first, *self.count, *self.width, *self.blocks]
+    def packed(self) -> np.ndarray:
+        """The layout as the kernels take it (offsets FIRST, COUNT, WIDTH, BLOCKS): an
+        int32 array (a vector argument costs a kernel launch three times as much)."""
+        return np.array([*self.first, *self.count, *self.width, *self.blocks],
+                        dtype=np.int32)
 
 
 def tiles_over_bounds(bounds, block: int, blocks: tuple, width: int,
@@ -118,7 +122,7 @@ def add(target: ti.template(), ii, jj, value, atomic: ti.template()):
 
 
 @ti.func
-def _tiles_of_colour_along(layout, colour, axis: ti.template()):
+def _tiles_of_colour_along(layout: ti.template(), colour, axis: ti.template()):
     """Tiles of ``colour`` per axis and the colour's index per axis."""
     kx, ky = ti.static(_pattern(axis))
     cx, cy = colour // ky, colour % ky
@@ -127,14 +131,14 @@ def _tiles_of_colour_along(layout, colour, axis: ti.template()):
 
 
 @ti.func
-def _tiles_of_colour(layout, colour, axis: ti.template()):
+def _tiles_of_colour(layout: ti.template(), colour, axis: ti.template()):
     """Number of tiles of ``colour`` (0 .. colours(axis) - 1) in ``layout``."""
     mx, my, _, _ = _tiles_of_colour_along(layout, colour, axis)
     return mx * my
 
 
 @ti.func
-def _tile_block(layout, colour, t, p, q, axis: ti.template()):
+def _tile_block(layout: ti.template(), colour, t, p, q, axis: ti.template()):
     """Block (p, q) of tile ``t`` (0 .. _tiles_of_colour - 1) of ``colour``."""
     kx, ky = ti.static(_pattern(axis))
     _, my, cx, cy = _tiles_of_colour_along(layout, colour, axis)
@@ -144,7 +148,7 @@ def _tile_block(layout, colour, t, p, q, axis: ti.template()):
 
 
 @ti.func
-def _holds(pointer: ti.template(), layout, bi, bj):
+def _holds(pointer: ti.template(), layout: ti.template(), bi, bj):
     """Whether block (bi, bj) lies in the lattice and is active (the last tiles may
     reach beyond the lattice's blocks)."""
     active = False
@@ -154,7 +158,7 @@ def _holds(pointer: ti.template(), layout, bi, bj):
 
 
 @ti.func
-def visit_tiles(pointer: ti.template(), layout, colour, axis: ti.template(),
+def visit_tiles(pointer: ti.template(), layout: ti.template(), colour, axis: ti.template(),
                 visit: ti.template(), args: ti.template()):
     """visit(bi, bj, *args) for every active block (bi, bj) of ``pointer`` in the tiles
     of ``colour`` (0 .. colours(axis) - 1) of the packed ``layout`` of a scatter along

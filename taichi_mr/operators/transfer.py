@@ -199,7 +199,7 @@ class TransferKernels:
                                        displacement: ti.template(), box: ti.types.ndarray(),
                                        i0: ti.i32, j0: ti.i32, nx: ti.i32, ny: ti.i32,
                                        block: ti.template(),
-                                       layout: ti.types.vector(8, ti.i32),
+                                       layout: tiles.INTEGERS,
                                        axis: ti.template(), colour: ti.i32):
             tiles.visit_tiles(pointer, layout, colour, axis, deposit_block,
                               (omega, displacement, box, i0, j0, nx, ny, block, axis))
