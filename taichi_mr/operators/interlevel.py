@@ -320,13 +320,14 @@ class InterlevelKernels:
         spacings) with nodes in ``cut`` and not in ``exclude`` onto the dense ``box``
         of a lattice ``up`` times finer or ``down`` times coarser: by tile colours
         without atomics and in a fixed summation order (``coloured``, on the CPU), or in
-        parallel with atomic additions."""
+        parallel with atomic additions. Nothing is launched when no particle can be
+        taken (the active blocks miss ``cut`` or lie in ``exclude``)."""
         if up > self.max_ratio:
             raise ValueError(f"a deposit {up} times finer needs interlevel_kernels(..., "
                              f"max_ratio >= {up}), not {self.max_ratio}")
         s = level.storage
         bounds = support.active_node_bounds(level)
-        if bounds is None or not overlaps(bounds, cut):
+        if bounds is None or not overlaps(bounds, cut) or contains(exclude, bounds):
             return
         cut, exclude = (np.asarray(r, dtype=np.int32) for r in (cut, exclude))
         if not coloured:
@@ -346,6 +347,12 @@ class InterlevelKernels:
         one target spacing of rounding beyond the tile, so two tiles of one colour, a
         tile apart, never write to the same node when a tile is as wide as twice that."""
         return tiles.tile_width(block, largest, (self.kernel.support + 1) * down)
+
+
+def contains(outer, bounds) -> bool:
+    """Whether the node rectangle ``outer`` holds the whole rectangle ``bounds``."""
+    return (outer[0] <= bounds[0] and outer[1] <= bounds[1] and bounds[2] <= outer[2]
+            and bounds[3] <= outer[3])
 
 
 def overlaps(bounds, cut) -> bool:
