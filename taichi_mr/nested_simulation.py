@@ -39,6 +39,7 @@ from . import backend
 from .diagnostics import dense_moments
 from .errors import SceneError
 from .lattice import support
+from .lattice.boxes import KeptBox
 from .multiresolution.hierarchy import Hierarchy
 from .multiresolution.patches import clusters, disjoint_boxes
 from .operators.advection import velocity_bounds
@@ -133,7 +134,7 @@ class NestedSimulation(Simulation):
         self.schwarz_solves = self.schwarz_iteration_total = 0
         self.margins = [self._margin_for(0.0, 0.0, granularity=2)] * len(levels)
         self.largest = [0.0] * len(levels)
-        self._remesh_buffers = {}
+        self._remesh_boxes = [KeptBox(backend.real_dtype()) for _ in levels]
         self._start_clock()
         self.adaptations = 0
         self._adapt_args = (s.get("multiresolution.refine_tolerance"),
@@ -476,22 +477,17 @@ class NestedSimulation(Simulation):
 
     def _remesh_level_through_box(self, l: int) -> None:
         """Remesh level l through a dense box over its support and margin (which holds
-        every particle's stencil), in a flat buffer kept between steps (the box's
-        shape changes with the support; its memory is not allocated anew)."""
+        every particle's stencil), its sides rounded up on the box-size ladder so that
+        the box keeps its shape, and its array, over many steps."""
         level = self.hierarchy.levels[l]
         bounds = support.active_node_bounds(level)
         if bounds is None:
             return
         m = self.margins[l]
-        box = (bounds[0] - m, bounds[1] - m, bounds[2] - bounds[0] + 2 * m,
-               bounds[3] - bounds[1] + 2 * m)
-        size = box[2] * box[3]
-        buffer = self._remesh_buffers.get(l)
-        if buffer is None or buffer.size < size:
-            buffer = self._remesh_buffers[l] = np.empty(size + size // 4)
-        work = buffer[:size].reshape(box[2:])
-        work.fill(0.0)
-        self._remesh_through_box(level, self.largest[l], box, work)
+        box = (bounds[0] - m, bounds[1] - m, box_size(bounds[2] - bounds[0] + 2 * m),
+               box_size(bounds[3] - bounds[1] + 2 * m))
+        self._remesh_through_box(level, self.largest[l], box,
+                                 self._remesh_boxes[l].zeroed(box[2:]))
 
     def step(self, dt: float | None = None, until: float | None = None) -> float:
         """Advance every level one step and return the dt taken."""

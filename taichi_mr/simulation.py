@@ -29,6 +29,7 @@ from .diagnostics import aspect_ratio, effective_viscosity, level_moments
 from .errors import CapacityError, NumericalError, SceneError
 from .kernels.remeshing import get_remesh_kernel
 from .lattice import support
+from .lattice.boxes import KeptBox
 from .lattice.level import Level
 from .operators.advection import displace, velocity_bounds
 from .operators.diffusion import IsotropicPSE
@@ -123,6 +124,7 @@ class Simulation:
         """Everything after the lattice: operators, counters, the initial field."""
         s = self.scene
         self.transfer = transfer_kernels(self.kernel.name, self.periodic)
+        self._remesh_box = KeptBox(backend.real_dtype())
         self.solver = self._build_solver()
         self.diffusion = None
         if self.viscosity > 0:
@@ -472,18 +474,18 @@ class Simulation:
         self._displace(scale * b)
         with self.timers("remesh"):
             self._remesh_through_box(level, self._largest_displacement, box,
-                                     self.solver.workspace(*box[2:]), axis)
+                                     self._remesh_box.zeroed(box[2:]), axis)
 
     def _remesh(self, box) -> None:
-        """Remesh the particles through the step's dense box (the velocity solve's
-        workspace, free once the last stage is solved)."""
+        """Remesh the particles through a dense box of the step's box shape."""
         self._remesh_through_box(self.level, self._largest_displacement, box,
-                                 self.solver.workspace(*box[2:]))
+                                 self._remesh_box.zeroed(box[2:]))
 
     def _remesh_through_box(self, level, largest: float, box, work,
                             axis: int | None = None) -> None:
         """Remesh a level's particles, moved up to ``largest`` nodes, through a zeroed
-        dense box ``work`` on nodes ``box`` = (i0, j0, nx, ny) that holds every
+        dense box ``work`` (a device array, :mod:`.lattice.boxes`) on nodes ``box`` =
+        (i0, j0, nx, ny) that holds every
         particle's stencil (tensor product; with ``axis``, the 1D kernel along that
         axis for particles displaced along it only): P2M onto the box, by tiles without
         atomics on the CPU (bit-reproducible), with atomics on the GPU or where a

@@ -19,6 +19,7 @@ import taichi as ti
 from ..backend import real_dtype
 from ..kernels.pse import get_pse_kernel, lattice_stencil
 from ..lattice import support
+from ..lattice.boxes import KeptBox
 from ..stepping.runge_kutta import RungeKutta
 from ..stepping.timestep import diffusion_substeps
 from .advection import COEFFICIENTS
@@ -120,7 +121,7 @@ class IsotropicPSE:
         self.bound = stepper.stability_bound()
         self.safety = safety
         self.last_substeps = 0
-        self._boxes = None
+        self._boxes = (KeptBox(real_dtype()), KeptBox(ti.u8), KeptBox(ti.f64))
 
     def substeps(self, dt: float) -> int:
         """Sub-steps needed for a diffusion step of length dt."""
@@ -153,12 +154,7 @@ class IsotropicPSE:
     def _dense_boxes(self, nx: int, ny: int) -> tuple:
         """Zeroed device arrays (source, mask, connectivity) of nx x ny nodes, kept
         between steps while the box keeps its shape."""
-        if self._boxes is None or self._boxes[0].shape != (nx, ny):
-            self._boxes = (ti.ndarray(real_dtype(), (nx, ny)), ti.ndarray(ti.u8, (nx, ny)),
-                           ti.ndarray(ti.f64, (nx, ny)))
-        for box in self._boxes:
-            box.fill(0)
-        return self._boxes
+        return tuple(box.zeroed((nx, ny)) for box in self._boxes)
 
     def _box(self):
         """(i0, j0, nx, ny): the nodes the stencils of the active nodes reach, within

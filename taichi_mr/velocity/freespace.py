@@ -25,7 +25,8 @@ kernels of that L are computed once, at offsets 0 .. L/h per axis (one quadrant:
 is even in x and y, so psi is even-even, u odd in y and v odd in x) by type-1 cosine
 and sine transforms of G_L^ on the quadrant of a grid of period P >= 2 L / h + 2,
 half the work of the full inverse transform. A new box shape under the same L then
-costs the three forward transforms of its padded kernels only.
+costs the forward transforms of its padded kernels only, each when first asked for
+(two for the velocity; the streamfunction's for diagnostics).
 """
 
 from __future__ import annotations
@@ -93,6 +94,8 @@ def quadrant_kernels(h: float, span: int, workers: int = 1) -> dict:
     }
 
 
+VELOCITY = ("u", "v")
+PARITY = {"psi": (1, 1), "u": (1, -1), "v": (-1, 1)}    # per axis: even 1, odd -1
 _KERNEL_CACHE: OrderedDict = OrderedDict()
 _QUADRANT_CACHE: OrderedDict = OrderedDict()
 QUADRANT_CACHE_BYTES = 256 * 2**20      # kept quadrants; the newest is always kept
@@ -132,29 +135,30 @@ class FreeSpaceSolver:
         return self._work
 
     def prepare(self, nx: int, ny: int) -> None:
-        """Precompute the kernels of a box shape (or find them in the cache)."""
-        self._kernels(nx, ny)
+        """Precompute the velocity kernels of a box shape (or find them in the cache)."""
+        self._kernels(nx, ny, VELOCITY)
 
-    def _kernels(self, nx: int, ny: int) -> dict:
+    def _kernels(self, nx: int, ny: int, names) -> dict:
+        """The padded kernel spectra of a box shape: a cached dict holding at least
+        ``names`` (each spectrum is transformed when first asked for: a run without
+        streamfunction diagnostics never transforms "psi")."""
         key = (self.h, nx, ny)
-        if key in self._cache:
-            self._cache.move_to_end(key)
-            return self._cache[key]
-        quadrants = self._quadrants(box_size(np.ceil(1.0001 * np.hypot(nx, ny))))
-        mx, my = self.padded_shape(nx, ny)
-        parity = {"psi": (1, 1), "u": (1, -1), "v": (-1, 1)}     # even 1, odd -1
-        kernels = {}
-        for name, quadrant in quadrants.items():
-            # offsets 0 .. n-1 at indices 0 .. n-1, offsets -(n-1) .. -1 at the end
-            px, py = parity[name]
-            q = quadrant[:nx, :ny]
-            small = np.zeros((mx, my))
-            small[:nx, :ny] = q
-            small[:nx, my - ny + 1:] = py * q[:, :0:-1]
-            small[mx - nx + 1:, :ny] = px * q[:0:-1]
-            small[mx - nx + 1:, my - ny + 1:] = px * py * q[:0:-1, :0:-1]
-            kernels[name] = sfft.rfft2(small, workers=self.workers)
-        self._cache[key] = kernels
+        kernels = self._cache.setdefault(key, {})
+        self._cache.move_to_end(key)
+        missing = [name for name in names if name not in kernels]
+        if missing:
+            quadrants = self._quadrants(box_size(np.ceil(1.0001 * np.hypot(nx, ny))))
+            mx, my = self.padded_shape(nx, ny)
+            for name in missing:
+                # offsets 0 .. n-1 at indices 0 .. n-1, offsets -(n-1) .. -1 at the end
+                px, py = PARITY[name]
+                q = quadrants[name][:nx, :ny]
+                small = np.zeros((mx, my))
+                small[:nx, :ny] = q
+                small[:nx, my - ny + 1:] = py * q[:, :0:-1]
+                small[mx - nx + 1:, :ny] = px * q[:0:-1]
+                small[mx - nx + 1:, my - ny + 1:] = px * py * q[:0:-1, :0:-1]
+                kernels[name] = sfft.rfft2(small, workers=self.workers)
         if len(self._cache) > self._cache_size:
             self._cache.popitem(last=False)
         return kernels
@@ -202,12 +206,12 @@ class FreeSpaceSolver:
 
     def velocity(self, work: np.ndarray, nx: int, ny: int):
         """(u, v) for the box vorticity ``work`` (nx, ny): arrays whose [:nx, :ny] is the box."""
-        kernels = self._kernels(nx, ny)
+        kernels = self._kernels(nx, ny, VELOCITY)
         what = self._forward(work, nx, ny)
         return (self._inverse(what, kernels["u"], nx, ny),
                 self._inverse(what, kernels["v"], nx, ny))
 
     def streamfunction(self, work: np.ndarray, nx: int, ny: int) -> np.ndarray:
         """psi for the box vorticity ``work`` (nx, ny): an array whose [:nx, :ny] is the box."""
-        kernels = self._kernels(nx, ny)
+        kernels = self._kernels(nx, ny, ("psi",))
         return self._inverse(self._forward(work, nx, ny), kernels["psi"], nx, ny)
