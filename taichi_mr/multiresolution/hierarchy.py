@@ -123,6 +123,7 @@ class Hierarchy:
             raise
         self.refined = [np.zeros(level.blocks, dtype=bool) for level in self.levels[:-1]]
         self._kept = [None] + [np.zeros(level.blocks, dtype=bool) for level in self.levels[1:]]
+        self._tapers = {}       # level -> (box, its refinement flags, the taper)
 
     def __len__(self) -> int:
         return len(self.levels)
@@ -152,10 +153,24 @@ class Hierarchy:
     def taper(self, l: int, box) -> np.ndarray:
         """The share chi of level l on its nodes in ``box`` (level-l units): 1 on the
         area it owns, falling smoothly (a cosine over ``ramp`` nodes) to 0 inside its
-        refined blocks."""
+        refined blocks. Read-only; kept while the box and its blocks' flags hold (in
+        the elliptical vortex's AMR run 7 of 20 steps compute it)."""
         i0, j0, nx, ny = box
         b = self.block
         flags = self.refined[l][i0 // b:-(-(i0 + nx) // b), j0 // b:-(-(j0 + ny) // b)]
+        kept = self._tapers.get(l)
+        if kept is not None and kept[0] == tuple(box) and np.array_equal(kept[1], flags):
+            return kept[2]
+        taper = self._taper(flags, box)
+        taper.flags.writeable = False
+        self._tapers[l] = (tuple(box), flags.copy(), taper)
+        return taper
+
+    def _taper(self, flags, box) -> np.ndarray:
+        """The taper of :meth:`taper` from the refinement flags of the blocks under
+        ``box``."""
+        i0, j0, nx, ny = box
+        b = self.block
         refined = np.kron(flags, np.ones((b, b), dtype=bool))
         refined = refined[i0 % b:i0 % b + nx, j0 % b:j0 % b + ny]
         if not refined.any():
