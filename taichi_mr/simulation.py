@@ -463,8 +463,7 @@ class Simulation:
         """Push the particles along ``axis`` with the scene's Runge-Kutta scheme in the
         box velocity ``component`` (interpolated along the line) over scale = dt / h,
         then remesh them along that axis."""
-        level = self.level
-        s = level.storage
+        s = self.level.storage
         a, b = self.stepper.a, self.stepper.b
         for stage in range(self.stepper.stages):
             self._displace(scale * a[stage, :stage])
@@ -473,25 +472,25 @@ class Simulation:
                     s.omega, s.displacement, s.stage_velocity[stage], component, *box, axis)
         self._displace(scale * b)
         with self.timers("remesh"):
-            self._remesh_through_box(level, self._largest_displacement, box,
-                                     self._remesh_box.zeroed(box[2:]), axis)
+            self._remesh(box, axis)
 
-    def _remesh(self, box) -> None:
-        """Remesh the particles through a dense box of the step's box shape."""
+    def _remesh(self, box, axis: int | None = None) -> None:
+        """Remesh the particles through a dense box on the step's ``box`` (along
+        ``axis`` only for a sweep of the split scheme)."""
         self._remesh_through_box(self.level, self._largest_displacement, box,
-                                 self._remesh_box.zeroed(box[2:]))
+                                 self._remesh_box.zeroed(box[2:]), axis)
 
     def _remesh_through_box(self, level, largest: float, box, work,
                             axis: int | None = None) -> None:
         """Remesh a level's particles, moved up to ``largest`` nodes, through a zeroed
-        dense box ``work`` (a device array, :mod:`.lattice.boxes`) on nodes ``box`` =
-        (i0, j0, nx, ny) that holds every
-        particle's stencil (tensor product; with ``axis``, the 1D kernel along that
-        axis for particles displaced along it only): P2M onto the box, by tiles without
-        atomics on the CPU (bit-reproducible), with atomics on the GPU or where a
-        periodic lattice cannot be tiled; the box's blocks that hold vorticity then
-        become the level's support and values. Half the time of a scatter into the
-        sparse field, whose every write looks up (and activates) its block."""
+        dense box ``work`` (kept between steps, :mod:`.lattice.boxes`) on the nodes
+        ``box`` = (i0, j0, nx, ny), which hold every particle's stencil (tensor product;
+        with ``axis``, the 1D kernel along that axis for particles displaced along it
+        only): P2M onto the box, by tiles without atomics on the CPU
+        (bit-reproducible), with atomics on the GPU or where a periodic lattice cannot
+        be tiled; the box's blocks that hold vorticity then become the level's support
+        and values. Half the time of a scatter into the sparse field, whose every
+        write looks up (and activates) its block."""
         self.transfer.deposit_level_to_box(level, work, *box, largest, self._tiled(), axis)
         support.replace_from_box(level, work, *box[:2])
 

@@ -1,7 +1,7 @@
 """The sparse support of a level: which blocks are active, and what leaving cost.
 
-Blocks become active where values are written (remeshing activates the blocks its
-particles land in). :func:`release_quiet_blocks` frees blocks whose largest |omega|
+Blocks become active where values are written (a remesh, :func:`replace_from_box`,
+activates the blocks its particles' values land in). :func:`release_quiet_blocks` frees blocks whose largest |omega|
 falls below a threshold relative to the level's max |omega|, and returns what they
 carried (circulation and first and second moments), so that the simulation can keep a
 ledger of released vorticity. Everything here works block by block: one parallel
@@ -275,11 +275,11 @@ def _box_value(values: ti.template(), a, b):
     return x
 
 
-def replace_from_box(level, values: np.ndarray, i0: int, j0: int) -> None:
-    """Make a dense box of values on nodes [i0, i0+nx) x [j0, j0+ny) the level's
-    vorticity, support included: the blocks the box touches that hold a nonzero (or
-    non-finite) value become active and take the box's values (0 outside it), the
-    others are freed. The box must cover the level's active blocks. Blocks active
+def replace_from_box(level, values, i0: int, j0: int) -> None:
+    """Make a dense box of values (a NumPy array or a Taichi ndarray) on nodes
+    [i0, i0+nx) x [j0, j0+ny) the level's vorticity, support included: the blocks the
+    box touches that hold a nonzero (or non-finite) value become active and take the
+    box's values (0 outside it), the others are freed. The box must cover the level's active blocks. Blocks active
     before and after keep their storage (their other node fields are rewritten at
     every step before they are read)."""
     block = level.block
