@@ -152,8 +152,8 @@ class IsotropicPSE:
             _combine(s.omega, *rates, coefficients)
 
     def _dense_boxes(self, nx: int, ny: int) -> tuple:
-        """Zeroed device arrays (source, mask, connectivity) of nx x ny nodes, kept
-        between steps while the box keeps its shape."""
+        """Zeroed boxes (source, mask, connectivity) of nx x ny nodes, kept between
+        steps while the box keeps its shape (:mod:`..lattice.boxes`)."""
         return tuple(box.zeroed((nx, ny)) for box in self._boxes)
 
     def _box(self):

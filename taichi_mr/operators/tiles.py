@@ -28,7 +28,7 @@ import taichi as ti
 from ..lattice import support
 
 FIRST, COUNT, WIDTH, BLOCKS = 0, 2, 4, 6     # offsets of the packed layout's pairs
-INTEGERS = ti.types.ndarray(dtype=ti.i32, ndim=1)   # a packed layout, as kernels take it
+INTEGERS = ti.types.ndarray(dtype=ti.i32, ndim=1)   # layouts, rectangles: kernel arguments
 
 
 def tile_width(block: int, largest: float, reach: int) -> int:
