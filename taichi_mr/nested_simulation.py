@@ -12,7 +12,12 @@ vorticity is the sum of their fields. One step:
    velocity less that of the cut's particles deposited at the coarser spacing (the
    hole). A particle sums these pieces over the levels whose cut holds it, each read
    with the weights of its deposit onto that box, so the velocity is pairwise
-   antisymmetric and the linear impulse is kept to round-off. With
+   antisymmetric and the linear impulse is kept to round-off. A finer level's
+   particles reach a coarser lattice through their deposit on their own lattice,
+   whose node values are deposited in turn (restriction), and read a coarser piece
+   through its interpolation at their own nodes (prolongation, the adjoint): each
+   particle is scattered and gathered once a stage, as on a uniform level; for
+   particles on their nodes (the first stage) this is the direct deposit. With
    ``velocity.solver = "schwarz"`` the levels are instead the subdomains of a Schwarz
    iteration (:func:`~taichi_mr.velocity.schwarz.solve_nested`): level 0's patch
    unbounded, each finer level one patch per cluster of its blocks (disjoint), each a
@@ -32,6 +37,7 @@ from __future__ import annotations
 
 import math
 import time as wallclock
+from typing import NamedTuple
 
 import numpy as np
 
@@ -62,6 +68,16 @@ def scaled(bounds, r: int) -> np.ndarray:
     """A rectangle of level-0 nodes in the units of a level r times finer (int32)."""
     return np.array([max(v * r, -UNBOUNDED) if v < 0 else min(v * r, UNBOUNDED)
                      for v in bounds], dtype=np.int32)
+
+
+class Geometry(NamedTuple):
+    """The boxes of a step's velocity solves: node rectangles (i0, j0, nx, ny), each in
+    its level's units unless said otherwise; None for levels it has none for."""
+    cuts: list      # per level, (i0, j0, i1, j1) in level-0 units; None without Schwarz
+    boxes: list     # per level its velocity box; with the Schwarz solver, its patches
+    holes: list     # per level l > 0 the hole, in level l - 1 units
+    own: list       # per level l > 0 the box of its particles' own deposit and reads
+    nodes: list     # per level the active nodes (i0, j0, i1, j1), or None
 
 
 def ratios(k: int, target: int):
@@ -156,24 +172,27 @@ class NestedSimulation(Simulation):
         self.released = dict.fromkeys(self.released, 0.0)
 
     # -- boxes ------------------------------------------------------------------------
-    def _geometry(self):
-        """Cuts (level-0 units), velocity boxes and hole boxes (level l-1 units); for the
-        Schwarz solver (None, patches, None)."""
-        if self.schwarz is not None:
-            return None, self._patches(), None
+    def _geometry(self) -> Geometry:
+        """The cuts (level-0 units), velocity boxes, hole boxes (level l-1 units) and own
+        boxes of the levels; with the Schwarz solver their patches."""
         levels = self.hierarchy.levels
         count = len(levels)
+        nodes = [support.active_node_bounds(level) for level in levels]
+        if self.schwarz is not None:
+            return Geometry(None, self._patches(), None, None, nodes)
         S = self.kernel.support
         cuts = [None] * count
         cuts[0] = (-UNBOUNDED, -UNBOUNDED, UNBOUNDED, UNBOUNDED)
         for l in range(1, count):
-            b = self.hierarchy.bounds(0, first=l)     # levels l and finer, level-0 units
+            b = self.hierarchy.bounds(0, first=l, nodes=nodes)   # levels l and finer
             if b is None:
                 break
             cut = (b[0] - CUT_MARGIN, b[1] - CUT_MARGIN, b[2] + CUT_MARGIN, b[3] + CUT_MARGIN)
             prev = cuts[l - 1]
             cuts[l] = (max(cut[0], prev[0]), max(cut[1], prev[1]),
                        min(cut[2], prev[2]), min(cut[3], prev[3]))
+        own = [None] + [self._particle_box(l, nodes[l], rounded=False)
+                        for l in range(1, count)]
         boxes = [None] * count
         holes = [None] * count
         need = None         # region (level-l units) the box of level l must also hold
@@ -182,7 +201,7 @@ class NestedSimulation(Simulation):
                 continue
             reach = max(self.margins[k] * 2 ** (l - k) for k in range(l + 1))
             if l == 0:
-                region = self.hierarchy.bounds(0)
+                region = self.hierarchy.bounds(0, nodes=nodes)
             else:
                 r = 2**l
                 region = tuple(c * r for c in cuts[l])
@@ -193,26 +212,36 @@ class NestedSimulation(Simulation):
                 i1, j1 = max(i1, need[2]), max(j1, need[3])
             boxes[l] = self._rounded(i0, j0, i1, j1)
             if l > 0:
-                # the stencils at level l-1's spacing of every particle in the cut
+                # the stencils at level l-1's spacing of every particle in the cut, and
+                # the coarse nodes the own boxes of levels l and finer reach
                 moved = max(math.ceil((self.margins[k] - S - 1) * 2.0 ** (l - 1 - k))
                             for k in range(count))
                 c = [v * 2 ** (l - 1) for v in cuts[l]]
                 edge = moved + S + 1
-                holes[l] = self._rounded(c[0] - edge, c[1] - edge, c[2] + edge, c[3] + edge)
+                hole = [c[0] - edge, c[1] - edge, c[2] + edge, c[3] + edge]
+                for k in range(l, count):
+                    if own[k] is not None:
+                        gi0, gj0, gnx, gny = own[k]
+                        d = 2 ** (k - l + 1)
+                        hole = [min(hole[0], gi0 // d - S), min(hole[1], gj0 // d - S),
+                                max(hole[2], (gi0 + gnx - 1) // d + S + 1),
+                                max(hole[3], (gj0 + gny - 1) // d + S + 1)]
+                holes[l] = self._rounded(*hole)
                 hi0, hj0, hnx, hny = holes[l]
                 need = (hi0, hj0, hi0 + hnx, hj0 + hny)
-        return cuts, boxes, holes
+        return Geometry(cuts, boxes, holes, own, nodes)
 
-    def _complete_window(self, l: int, geometry):
-        """(a0, b0, a1, b1): the nodes of level l's box (l > 0, box indices) whose
-        interpolation stencil at level l-1's spacing lies in the hole: where the box's
-        velocity holds the far field of the coarser levels."""
-        S = self.kernel.support
-        _, boxes, holes = geometry
-        i0, j0, nx, ny = boxes[l]
-        hi0, hj0, hnx, hny = holes[l]
-        return (max(0, 2 * (hi0 + S - 1) - i0), max(0, 2 * (hj0 + S - 1) - j0),
-                min(nx, 2 * (hi0 + hnx - S) - i0), min(ny, 2 * (hj0 + hny - S) - j0))
+    def _particle_box(self, l: int, nodes, rounded: bool = True):
+        """The box of level l's active nodes and margin, which holds every particle's
+        stencil; its sides rounded up on the box-size ladder (``rounded``) so that it
+        keeps its shape over many steps; None without particles."""
+        if nodes is None:
+            return None
+        m = self.margins[l]
+        nx, ny = nodes[2] - nodes[0] + 2 * m, nodes[3] - nodes[1] + 2 * m
+        if rounded:
+            nx, ny = box_size(nx), box_size(ny)
+        return nodes[0] - m, nodes[1] - m, nx, ny
 
     def _patches(self):
         """Schwarz patches per level, lists of boxes (i0, j0, nx, ny) in level-l units:
@@ -256,12 +285,23 @@ class NestedSimulation(Simulation):
                 level, work, *box, scaled(cut, 2**k), scaled(exclude or NOTHING, 2**k),
                 *ratios(k, target), self.largest[k], self._tiled())
 
-    def _deposits(self, geometry):
-        """Box and hole vorticity of every level, finest first: the hole of level l
-        (the cut's particles at level l-1's spacing) is also the part of level l-1's box
-        those particles make, so each particle is deposited once per coarser level."""
-        cuts, boxes, holes = geometry
+    def _deposits(self, geometry: Geometry):
+        """Box and hole vorticity of every level. The hole of level l (every particle in
+        its cut, at level l-1's spacing) is also the part of level l-1's box those
+        particles make. The particles of a level l > 0 reach the coarser holes as their
+        deposit on their own lattice (their own box) deposited in turn, node by node,
+        onto the coarser lattice (:meth:`InterlevelKernels.restrict`): one scatter of
+        each particle, not one per coarser level. The finest level's own box is part of
+        its velocity box; the particles of the coarser levels are deposited directly."""
+        cuts, boxes, holes, own = geometry[:4]
         count = len(self.hierarchy)
+        levels = self.hierarchy.levels
+        own_works = [None] * count
+        for k in range(1, count):
+            if own[k] is not None:
+                own_works[k] = np.zeros(own[k][2:])
+                self.transfer.deposit_level_to_box(levels[k], own_works[k], *own[k],
+                                                   self.largest[k], self._tiled())
         works, hole_works = [None] * count, [None] * count
         for l in range(count - 1, -1, -1):
             if boxes[l] is None:
@@ -269,26 +309,29 @@ class NestedSimulation(Simulation):
             i0, j0, nx, ny = boxes[l]
             if l > 0:
                 hole = self.hole_solvers[l].workspace(*holes[l][2:])
-                self._deposit(hole, l - 1, holes[l], cuts[l])
+                for k in range(l, count):
+                    if own_works[k] is not None:
+                        self.interlevel.restrict(own_works[k], own[k], hole, holes[l],
+                                                 2 ** (k - l + 1))
+                self._deposit(hole, l - 1, holes[l], cuts[l], below=l)
                 hole_works[l] = hole
             work = self.solvers[l].workspace(nx, ny)
             finer = l + 1 < count and boxes[l + 1] is not None
-            level = self.hierarchy.levels[l]
-            if l == count - 1 and self._tiled():
-                # the finest level's own particles, all in its cut: by tiles, without
-                # atomics, as on a uniform level; then the coarser ones
-                self.transfer.deposit_level_to_box(level, work, *boxes[l], self.largest[l],
-                                                   True)
-                self._deposit(work, l, boxes[l], cuts[l], None, below=l)
-            else:
-                self._deposit(work, l, boxes[l], cuts[l], cuts[l + 1] if finer else None)
             if finer:
+                self._deposit(work, l, boxes[l], cuts[l], cuts[l + 1], below=l + 1)
                 hi0, hj0, hnx, hny = holes[l + 1]
                 work[hi0 - i0:hi0 - i0 + hnx, hj0 - j0:hj0 - j0 + hny] += hole_works[l + 1]
+            else:
+                # the finest level with particles: all of them are in its cut
+                mine = own_works[l] is not None
+                self._deposit(work, l, boxes[l], cuts[l], below=l if mine else l + 1)
+                if mine:
+                    gi0, gj0, gnx, gny = own[l]
+                    work[gi0 - i0:gi0 - i0 + gnx, gj0 - j0:gj0 - j0 + gny] += own_works[l]
             works[l] = work
         return works, hole_works
 
-    def _solve(self, geometry, stage: int):
+    def _solve(self, geometry: Geometry, stage: int):
         """The stage velocity of each level's particles for their current displacements:
         with the free-space solves the sum of the pieces of every level whose cut holds
         the particle (see :meth:`_add_pieces`), with the Schwarz solver the finest patch
@@ -303,30 +346,40 @@ class NestedSimulation(Simulation):
                     self._add_pieces(k, level.storage.stage_velocity[stage], geometry,
                                      pieces)
             return fields
-        patches = geometry[1]
+        patches = geometry.boxes
         fields = self._schwarz_fields(patches)
         with self.timers("m2p"):
             for k, level in enumerate(levels):
                 self._take_patches(k, level.storage.stage_velocity[stage], patches, fields)
         return fields
 
-    def _add_pieces(self, k: int, velocity, geometry, pieces) -> None:
+    def _add_pieces(self, k: int, velocity, geometry: Geometry, pieces) -> None:
         """Set the velocity of level k's particles to the sum over the levels j whose
         cut holds them of level j's piece: its own solve (j the finest such level) or
         its far field on the hole of level j + 1 (coarser ones), each interpolated with
-        the weights the particle's deposit onto that box has. Every pair of particles
-        then acts on each other through the same boxes with adjoint deposit and
-        interpolation, so the velocity is pairwise antisymmetric and the linear impulse is kept."""
-        cuts, boxes, holes = geometry
-        near, far = pieces
-        s = self.hierarchy.levels[k].storage
+        the weights the particle's deposit onto that box has. The pieces of coarser
+        levels are summed on the particles' own box first (``own``, see
+        :meth:`_nested_fields`), which they read with the weights of their own deposit.
+        Every pair of particles then acts on each other through the same boxes with
+        adjoint deposit and interpolation, so the velocity is pairwise antisymmetric and
+        the linear impulse is kept."""
+        cuts, boxes, holes = geometry[:3]
+        near, far, own = pieces
+        level = self.hierarchy.levels[k]
+        if own[k] is None:
+            velocity.fill(0)
+        else:
+            self.transfer.interpolate_box_to_level(level, velocity, *own[k],
+                                                   *geometry.own[k], self.largest[k])
+        s = level.storage
         add = self.interlevel.add_box_to_level
-        velocity.fill(0)
         r = 2**k
-        for j in range(len(near)):
+        for j in range(k, len(near)):
             if near[j] is None:
                 break
             finer = j + 1 < len(near) and near[j + 1] is not None
+            if j == k and not finer and own[k] is not None:
+                break       # the finest level's own solve is in its own box
             add(s.omega, s.displacement, velocity, *near[j], *boxes[j], scaled(cuts[j], r),
                 scaled(cuts[j + 1] if finer else NOTHING, r), *ratios(k, j))
             if finer:
@@ -382,44 +435,49 @@ class NestedSimulation(Simulation):
                   for tier in velocities]
         return fields + [[] for _ in range(len(patches) - len(fields))]
 
-    def _nested_fields(self, geometry, complete: bool):
+    def _nested_fields(self, geometry: Geometry, complete: bool):
         """The pieces the particles take (free-space solves level by level): each
-        level's own solve, and on the hole of every level l > 0 the far field of level
-        l - 1's own solve (that solve less the hole's); with ``complete`` also the
-        velocity boxes of every level (its own solve plus the far field of the coarser
-        levels interpolated onto it), else None for levels l > 0."""
-        cuts, boxes, holes = geometry
+        level's own solve (near), on the hole of every level l > 0 the far field of
+        level l - 1's own solve (that solve less the hole's), and on the own box of
+        every level l > 0 with particles the far fields of the holes of levels 1 .. l
+        interpolated at its nodes, with its own solve if it is the finest (own). With
+        ``complete`` also every level's velocity box: level 0's solve, and on the own
+        box of a level l > 0 its solve plus those far fields; else None for l > 0."""
+        cuts, boxes, holes, own_boxes = geometry[:4]
         levels = self.hierarchy.levels
-        fields, near, far = [None] * len(levels), [None] * len(levels), [None] * len(levels)
-        timers = self.timers
-        with timers("p2m"):
+        count = len(levels)
+        fields, near, far, own = ([None] * count for _ in range(4))
+        with self.timers("p2m"):
             works, hole_works = self._deposits(geometry)
-        for l in range(len(levels)):
+        for l in range(count):
             if boxes[l] is None:
                 break
-            i0, j0, nx, ny = boxes[l]
-            near[l] = self._free_space(self.solvers[l], works[l], nx, ny)
-            if l == 0:
-                fields[l] = near[l]
-                continue
-            hi0, hj0, hnx, hny = holes[l]
-            hu, hv = self._free_space(self.hole_solvers[l], hole_works[l], hnx, hny)
-            a, b = hi0 - boxes[l - 1][0], hj0 - boxes[l - 1][1]
-            window = (slice(a, a + hnx), slice(b, b + hny))
-            far[l] = tuple(np.ascontiguousarray(c[window] - h[:hnx, :hny])
-                           for c, h in zip(near[l - 1], (hu, hv)))
-            if not complete:
-                continue
-            u, v = (c.copy() for c in near[l])
-            far_u, far_v = (np.ascontiguousarray(c[window] - h[:hnx, :hny])
-                            for c, h in zip(fields[l - 1], (hu, hv)))
-            a0, b0, a1, b1 = self._complete_window(l, geometry)
-            rows = (np.empty((a1 - a0, hny)), np.empty((a1 - a0, hny)))
-            with timers("m2p"):
-                self.interlevel.add_coarse_box_to_fine_box(far_u, far_v, hi0, hj0, *rows, u,
-                                                           v, i0, j0, a0, b0, a1, b1)
-            fields[l] = (u, v)
-        return fields, (near, far)
+            near[l] = self._free_space(self.solvers[l], works[l], *boxes[l][2:])
+            if l > 0:
+                hi0, hj0, hnx, hny = holes[l]
+                hu, hv = self._free_space(self.hole_solvers[l], hole_works[l], hnx, hny)
+                a, b = hi0 - boxes[l - 1][0], hj0 - boxes[l - 1][1]
+                far[l] = tuple(np.ascontiguousarray(c[a:a + hnx, b:b + hny] - h[:hnx, :hny])
+                               for c, h in zip(near[l - 1], (hu, hv)))
+        fields[0] = near[0]
+        with self.timers("m2p"):
+            for l in range(1, count):
+                if own_boxes[l] is None:
+                    continue
+                i0, j0, nx, ny = own_boxes[l]
+                finest = l + 1 == count or near[l + 1] is None
+                if finest or complete:
+                    a, b = i0 - boxes[l][0], j0 - boxes[l][1]
+                    solve = tuple(np.ascontiguousarray(c[a:a + nx, b:b + ny])
+                                  for c in near[l])
+                sums = solve if finest else (np.zeros((nx, ny)), np.zeros((nx, ny)))
+                for m in range(1, l + 1):
+                    self.interlevel.prolong(far[m], holes[m], sums, own_boxes[l],
+                                            (0, 0, nx, ny), 2 ** (l - m + 1))
+                own[l] = sums
+                if complete:
+                    fields[l] = sums if finest else tuple(f + g for f, g in zip(sums, solve))
+        return fields, (near, far, own)
 
     def _free_space(self, solver, work, nx: int, ny: int):
         """(u, v) of a box from its free-space solver, the kernels of a new box shape
@@ -429,14 +487,15 @@ class NestedSimulation(Simulation):
         with self.timers("fft"):
             return solver.velocity(work, nx, ny)
 
-    def _boxes(self, geometry, fields):
-        """(level, box, (u, v)) of every velocity box, coarsest level first: one box per
-        level, or with the Schwarz solver every patch of every level."""
-        for l, (boxes, field) in enumerate(zip(geometry[1], fields)):
+    def _boxes(self, geometry: Geometry, fields):
+        """(level, box, (u, v)) of every velocity box, coarsest level first: level 0's
+        box and the own boxes of the finer levels, or with the Schwarz solver every
+        patch of every level."""
+        for l, (boxes, field) in enumerate(zip(geometry.boxes, fields)):
             if self.schwarz is not None:
                 yield from ((l, box, uv) for box, uv in zip(boxes, field))
             elif field is not None:
-                yield l, boxes, field
+                yield l, geometry.own[l] if l else boxes, field
 
     def _valid_region(self, m: int, cuts, box):
         """Where level m's velocity ``box`` is accurate (level-m units): inside its cut,
@@ -451,15 +510,10 @@ class NestedSimulation(Simulation):
         return (max(c[0] + edge, i0 + S), max(c[1] + edge, j0 + S),
                 min(c[2] - edge, i0 + nx - S - 1), min(c[3] - edge, j0 + ny - S - 1))
 
-    def _bounds(self, geometry, fields):
-        """Largest velocity gradient and speed over every level's box (with the
-        free-space solves, over the part of a finer box that holds the far field)."""
+    def _bounds(self, geometry: Geometry, fields):
+        """Largest velocity gradient and speed over every level's velocity box."""
         gradient = speed = 0.0
         for l, box, (u, v) in self._boxes(geometry, fields):
-            if self.schwarz is None and l > 0:
-                a0, b0, a1, b1 = self._complete_window(l, geometry)
-                u, v = (np.ascontiguousarray(c[a0:a1, b0:b1]) for c in (u, v))
-                box = (0, 0, a1 - a0, b1 - b0)
             g, v = velocity_bounds(u, v, box[2], box[3], self.hierarchy.levels[l].h, False)
             gradient, speed = max(gradient, g), max(speed, v)
         return gradient, speed
@@ -480,12 +534,9 @@ class NestedSimulation(Simulation):
         every particle's stencil), its sides rounded up on the box-size ladder so that
         the box keeps its shape, and its array, over many steps."""
         level = self.hierarchy.levels[l]
-        bounds = support.active_node_bounds(level)
-        if bounds is None:
+        box = self._particle_box(l, support.active_node_bounds(level))
+        if box is None:
             return
-        m = self.margins[l]
-        box = (bounds[0] - m, bounds[1] - m, box_size(bounds[2] - bounds[0] + 2 * m),
-               box_size(bounds[3] - bounds[1] + 2 * m))
         self._remesh_through_box(level, self.largest[l], box,
                                  self._remesh_boxes[l].zeroed(box[2:]))
 
@@ -668,7 +719,7 @@ class NestedSimulation(Simulation):
         done = np.zeros(len(points), dtype=bool)
         for l, box, (u, v) in reversed(list(self._boxes(geometry, fields))):
             p = self.hierarchy.levels[l].to_index_units(points)
-            r = self._valid_region(l, geometry[0], box)
+            r = self._valid_region(l, geometry.cuts, box)
             inside = ((p[:, 0] >= r[0]) & (p[:, 0] < r[2]) & (p[:, 1] >= r[1]) & (p[:, 1] < r[3]))
             pick = inside & ~done
             if pick.any():

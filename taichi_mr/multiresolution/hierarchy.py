@@ -225,12 +225,16 @@ class Hierarchy:
         return upsample(upsample(values, self.kernel, 0), self.kernel, 1)
 
     # -- geometry -------------------------------------------------------------------
-    def bounds(self, l: int, first: int = 0):
+    def bounds(self, l: int, first: int = 0, nodes=None):
         """Node bounds (i0, j0, i1, j1) in level-l units of the union of the active
-        blocks of levels ``first`` and finer, or None when none holds vorticity."""
+        blocks of levels ``first`` and finer, or None when none holds vorticity;
+        ``nodes``: every level's :func:`~taichi_mr.lattice.support.active_node_bounds`,
+        if known."""
         out = None
         for k, level in enumerate(self.levels):
-            b = support.active_node_bounds(level) if k >= first else None
+            if k < first:
+                continue
+            b = support.active_node_bounds(level) if nodes is None else nodes[k]
             if b is None:
                 continue
             b = np.asarray(b, dtype=np.int64)

@@ -25,6 +25,13 @@ box with equal and opposite effect; ``take_box_to_level`` reads a Schwarz patch 
 the particles whose whole deposit lies in it. (The split of the field between levels works on dense
 arrays with lifting; see :mod:`taichi_mr.multiresolution.hierarchy`.) All kernels are
 built once per remeshing kernel; the ratios are run-time arguments.
+
+On dense boxes, ``restrict`` deposits every node value of a fine box as a particle on
+its node onto a coarser box, and ``prolong`` interpolates a coarser box's fields at
+the fine nodes (its adjoint, times r^2), both one axis at a time (2 S r weights per
+node and axis, not (2 S)^2 per particle). The nested solver passes a finer level's
+particles to the coarser lattices as their own deposit restricted, and reads the
+coarser velocity pieces prolonged onto their own lattice.
 """
 
 
@@ -245,19 +252,20 @@ class InterlevelKernels:
                             u, v, node, displacement[i, j], down, i0, j0, nx, ny)
 
         @ti.kernel
-        def add_coarse_box_to_fine_box(cu: ti.types.ndarray(), cv: ti.types.ndarray(),
-                                       ci0: ti.i32, cj0: ti.i32, tu: ti.types.ndarray(),
-                                       tv: ti.types.ndarray(), u: ti.types.ndarray(),
-                                       v: ti.types.ndarray(), fi0: ti.i32, fj0: ti.i32,
-                                       a0: ti.i32, b0: ti.i32, a1: ti.i32, b1: ti.i32):
-            """u, v (a fine box from fine node (fi0, fj0)) += the coarse box fields cu,
-            cv (from coarse node (ci0, cj0)) interpolated at the fine box's nodes
-            [a0, a1) x [b0, b1) (box indices), one axis at a time: along x into tu, tv
-            (a1 - a0 x the coarse box's columns), then along y."""
+        def prolong_box(cu: ti.types.ndarray(), cv: ti.types.ndarray(), ci0: ti.i32,
+                        cj0: ti.i32, tu: ti.types.ndarray(), tv: ti.types.ndarray(),
+                        u: ti.types.ndarray(), v: ti.types.ndarray(), fi0: ti.i32,
+                        fj0: ti.i32, a0: ti.i32, b0: ti.i32, a1: ti.i32, b1: ti.i32,
+                        down: ti.i32):
+            """u, v (a box of a lattice ``down`` times finer, from its node (fi0, fj0))
+            += the coarse box fields cu, cv (from coarse node (ci0, cj0)) interpolated
+            at the fine box's nodes [a0, a1) x [b0, b1) (box indices), one axis at a
+            time: along x into tu, tv (a1 - a0 x the coarse box's columns), then along
+            y."""
             for a, c in ti.ndrange((a0, a1), tu.shape[1]):
                 i = fi0 + a
-                base = i // 2 - (support - 1) - ci0
-                w = axis_weights((i % 2) * 0.5 + (support - 1))
+                base = i // down - (support - 1) - ci0
+                w = axis_weights((i % down) / down + (support - 1))
                 su = 0.0 * w[0]
                 sv = 0.0 * w[0]
                 for k in ti.static(range(2 * support)):
@@ -267,8 +275,8 @@ class InterlevelKernels:
                 tv[a - a0, c] = sv
             for a, b in ti.ndrange((a0, a1), (b0, b1)):
                 j = fj0 + b
-                base = j // 2 - (support - 1) - cj0
-                w = axis_weights((j % 2) * 0.5 + (support - 1))
+                base = j // down - (support - 1) - cj0
+                w = axis_weights((j % down) / down + (support - 1))
                 su = 0.0 * w[0]
                 sv = 0.0 * w[0]
                 for k in ti.static(range(2 * support)):
@@ -276,6 +284,36 @@ class InterlevelKernels:
                     sv += w[k] * tv[a - a0, base + k]
                 u[a, b] = u[a, b] + su     # one iteration per node: no atomics
                 v[a, b] = v[a, b] + sv
+
+        @ti.kernel
+        def restrict_box(fine: ti.types.ndarray(), fi0: ti.i32, fj0: ti.i32, nx: ti.i32,
+                         ny: ti.i32, t: ti.types.ndarray(), coarse: ti.types.ndarray(), ci0: ti.i32,
+                         cj0: ti.i32, a0: ti.i32, b0: ti.i32, a1: ti.i32, b1: ti.i32,
+                         down: ti.i32):
+            """coarse (a box of a lattice ``down`` times coarser, from its node
+            (ci0, cj0)) += at its nodes [a0, a1) x [b0, b1) (box indices) every node
+            value w of the fine box (from fine node (fi0, fj0)) deposited as a particle
+            on its node, w / down^2 W(i / down - I) per axis (the adjoint of
+            :func:`prolong_box` over down^2), the fine box's nodes [0, nx) x [0, ny),
+            one axis at a time: along x into t (a1 - a0 x ny), then along y."""
+            # fine node i reaches coarse node I where |i / down - I| < support
+            w = finer_weights(support * down - 1.0, down)
+            for a, j in ti.ndrange((a0, a1), ny):
+                first = down * (ci0 + a - support) + 1 - fi0
+                s = 0.0 * w[0]
+                for k in range(2 * support * down - 1):
+                    i = first + k
+                    if 0 <= i < nx:
+                        s += w[k] * fine[i, j]
+                t[a - a0, j] = s
+            for a, b in ti.ndrange((a0, a1), (b0, b1)):
+                first = down * (cj0 + b - support) + 1 - fj0
+                s = 0.0 * w[0]
+                for k in range(2 * support * down - 1):
+                    j = first + k
+                    if 0 <= j < ny:
+                        s += w[k] * t[a - a0, j]
+                coarse[a, b] = coarse[a, b] + s / (down * down)
 
         @ti.func
         def within(base, width, nx, ny):
@@ -311,7 +349,8 @@ class InterlevelKernels:
         self._deposit_atomic = deposit_level_to_box
         self._deposit_tiles = deposit_tiles_to_box
         self.add_box_to_level = add_box_to_level
-        self.add_coarse_box_to_fine_box = add_coarse_box_to_fine_box
+        self._prolong_box = prolong_box
+        self._restrict_box = restrict_box
 
     def deposit_level_to_box(self, level, box, i0: int, j0: int, nx: int, ny: int, cut,
                              exclude, up: int, down: int, largest: float,
@@ -339,6 +378,47 @@ class InterlevelKernels:
         tiles.launch_colours(self._deposit_tiles, -1, s.pointer, s.omega, s.displacement,
                              box, i0, j0, nx, ny, cut, exclude, up, down, level.block,
                              layout.packed())
+
+    def prolong(self, coarse, coarse_box, fine, fine_box, window, down: int) -> None:
+        """fine (u, v) += coarse (u, v) interpolated at the fine nodes ``window`` =
+        (a0, b0, a1, b1) (indices of ``fine_box``) by the kernel at the coarse
+        spacing (separably): the velocity a particle on its node reads from a box
+        ``down`` times coarser. The boxes are (i0, j0, nx, ny), each in its own
+        lattice's units; every such node's stencil must lie in ``coarse_box``."""
+        (ci0, cj0, cnx, cny), (fi0, fj0) = coarse_box, fine_box[:2]
+        a0, b0, a1, b1 = window
+        if a1 <= a0 or b1 <= b0:
+            return
+        S = self.kernel.support      # fine node i reads coarse i // down - S + 1 ... + S
+        if not (ci0 <= (fi0 + a0) // down - S + 1 and (fi0 + a1 - 1) // down + S < ci0 + cnx
+                and cj0 <= (fj0 + b0) // down - S + 1
+                and (fj0 + b1 - 1) // down + S < cj0 + cny):
+            raise ValueError(f"fine nodes {window} of box {fine_box} read beyond the "
+                             f"coarse box {coarse_box}")
+        rows = tuple(np.empty((a1 - a0, coarse[0].shape[1])) for _ in range(2))
+        self._prolong_box(*coarse, ci0, cj0, *rows, *fine, fi0, fj0, a0, b0, a1, b1, down)
+
+    def restrict(self, fine, fine_box, coarse, coarse_box, down: int) -> None:
+        """coarse += the node values of ``fine`` (its nodes ``fine_box`` = (i0, j0,
+        nx, ny)) deposited as particles on their nodes onto the lattice ``down``
+        times coarser (separably): the adjoint of :meth:`prolong`, over down^2. Every
+        coarse node they reach must lie in ``coarse_box``."""
+        fi0, fj0, nx, ny = fine_box
+        ci0, cj0, cnx, cny = coarse_box
+        (a0, a1), (b0, b1) = (self.coarse_reach(fi0, fi0 + nx, down),
+                              self.coarse_reach(fj0, fj0 + ny, down))
+        if not (ci0 <= a0 and a1 <= ci0 + cnx and cj0 <= b0 and b1 <= cj0 + cny):
+            raise ValueError(f"the fine box {fine_box} reaches beyond the coarse box "
+                             f"{coarse_box}")
+        rows = np.empty((a1 - a0, ny))
+        self._restrict_box(fine, fi0, fj0, nx, ny, rows, coarse, ci0, cj0, a0 - ci0,
+                           b0 - cj0, a1 - ci0, b1 - cj0, down)
+
+    def coarse_reach(self, i0: int, i1: int, down: int):
+        """[I0, I1): the nodes of a lattice ``down`` times coarser that the kernel at
+        its spacing joins to the fine nodes [i0, i1) (|i / down - I| < support)."""
+        support = self.kernel.support
+        return i0 // down - support + 1, -(-(i1 - 1) // down) + support
 
     def tile_width(self, block: int, largest: float, down: int) -> int:
         """Blocks per side of the tiles of :meth:`deposit_level_to_box`: a tile's

@@ -115,3 +115,66 @@ def test_tiles_of_one_colour_never_write_to_the_same_node(down, largest):
     _, high = reached(0 - largest, width - 1 + largest)
     low, _ = reached(2 * width - largest, 3 * width - 1 + largest)
     assert high < low
+
+
+@pytest.mark.parametrize("down", [2, 4])
+def test_restriction_is_the_deposit_of_particles_on_their_nodes(down):
+    """Node values restricted onto a coarser box equal the particles on those nodes
+    deposited onto it one by one (to round-off), and the restriction conserves their
+    circulation."""
+    level = _displaced_level(0.0)
+    try:
+        ops = interlevel_kernels("mp6", 4)
+        c0, n = -20 // down, (N + 40) // down
+        direct = np.zeros((n, n))
+        ops.deposit_level_to_box(level, direct, c0, c0, n, n, EVERYTHING, NOTHING, 1, down,
+                                 0.0, True)
+        restricted = np.zeros((n, n))
+        ops.restrict(support.read_dense(level, 0, 0, N, N), (0, 0, N, N), restricted,
+                     (c0, c0, n, n), down)
+        assert np.abs(direct).max() > 0.01
+        assert np.abs(restricted - direct).max() <= 1e-14 * np.abs(direct).max()
+        omega = support.read_dense(level, 0, 0, N, N)
+        assert restricted.sum() * down**2 == pytest.approx(omega.sum(), rel=1e-12)
+    finally:
+        level.close()
+
+
+@pytest.mark.parametrize("down", [2, 4])
+def test_prolongation_is_the_read_of_particles_on_their_nodes(down):
+    """A coarser box's fields prolonged onto the nodes equal what particles sitting on
+    them read from the box with their deposit's weights, and prolongation is the
+    restriction's adjoint (times down^2)."""
+    level = _displaced_level(0.0)
+    rng = np.random.default_rng(7)
+    try:
+        ops = interlevel_kernels("mp6", 4)
+        c0, n = -20 // down, (N + 40) // down
+        coarse = tuple(np.ascontiguousarray(rng.normal(size=(n, n))) for _ in range(2))
+        s = level.storage
+        velocity = s.stage_velocity[1]
+        velocity.fill(0)
+        ops.add_box_to_level(s.omega, s.displacement, velocity, *coarse, c0, c0, n, n,
+                             EVERYTHING, NOTHING, 1, down)
+        read = velocity.to_numpy()
+        fine = (np.zeros((N, N)), np.zeros((N, N)))
+        ops.prolong(coarse, (c0, c0, n, n), fine, (0, 0, N, N), (0, 0, N, N), down)
+        held = support.read_dense(level, 0, 0, N, N) != 0
+        for axis in range(2):
+            assert np.abs(fine[axis][held] - read[:N, :N, axis][held]).max() <= 1e-13
+        values = rng.normal(size=(N, N))
+        restricted = np.zeros((n, n))
+        ops.restrict(values, (0, 0, N, N), restricted, (c0, c0, n, n), down)
+        assert (values * fine[0]).sum() == pytest.approx(
+            down**2 * (restricted * coarse[0]).sum(), rel=1e-12)
+    finally:
+        level.close()
+
+
+def test_transfers_beyond_the_coarse_box_are_refused():
+    ops = interlevel_kernels("mp6", 4)
+    with pytest.raises(ValueError, match="beyond the coarse box"):
+        ops.restrict(np.ones((16, 16)), (0, 0, 16, 16), np.zeros((8, 8)), (0, 0, 8, 8), 2)
+    with pytest.raises(ValueError, match="beyond the coarse box"):
+        ops.prolong((np.zeros((8, 8)),) * 2, (0, 0, 8, 8), (np.zeros((16, 16)),) * 2,
+                    (0, 0, 16, 16), (0, 0, 16, 16), 2)
