@@ -174,10 +174,12 @@ class NestedSimulation(Simulation):
     # -- boxes ------------------------------------------------------------------------
     def _geometry(self) -> Geometry:
         """The cuts (level-0 units), velocity boxes, hole boxes (level l-1 units) and own
-        boxes of the levels; with the Schwarz solver their patches."""
+        boxes of the levels; with the Schwarz solver their patches. Raises
+        CapacityError when a level's margin leaves its index range."""
         levels = self.hierarchy.levels
         count = len(levels)
         nodes = [support.active_node_bounds(level) for level in levels]
+        self.hierarchy.check_room(self.margins, nodes)
         if self.schwarz is not None:
             return Geometry(None, self._patches(), None, None, nodes)
         S = self.kernel.support
@@ -276,14 +278,16 @@ class NestedSimulation(Simulation):
         nx, ny = box_size(i1 - i0 - extra) + extra, box_size(j1 - j0 - extra) + extra
         return i0 - (nx - (i1 - i0)) // 2, j0 - (ny - (j1 - j0)) // 2, nx, ny
 
-    def _deposit(self, work, target: int, box, cut, exclude=None, below=None) -> None:
+    def _deposit(self, work, target: int, box, cut, exclude=None, below=None,
+                 nodes=None) -> None:
         """Deposit every level's (or every level below ``below``'s) particles with nodes
         in ``cut`` but not in ``exclude`` (level-0 units) onto the dense ``box`` of level
-        ``target``."""
+        ``target`` (``nodes``: the levels' active nodes, if known)."""
         for k, level in enumerate(self.hierarchy.levels[:below]):
             self.interlevel.deposit_level_to_box(
                 level, work, *box, scaled(cut, 2**k), scaled(exclude or NOTHING, 2**k),
-                *ratios(k, target), self.largest[k], self._tiled())
+                *ratios(k, target), self.largest[k], self._tiled(),
+                None if nodes is None else nodes[k])
 
     def _deposits(self, geometry: Geometry):
         """Box and hole vorticity of every level. The hole of level l (every particle in
@@ -293,7 +297,7 @@ class NestedSimulation(Simulation):
         onto the coarser lattice (:meth:`InterlevelKernels.restrict`): one scatter of
         each particle, not one per coarser level. The finest level's own box is part of
         its velocity box; the particles of the coarser levels are deposited directly."""
-        cuts, boxes, holes, own = geometry[:4]
+        cuts, boxes, holes, own, nodes = geometry
         count = len(self.hierarchy)
         levels = self.hierarchy.levels
         own_works = [None] * count
@@ -301,7 +305,8 @@ class NestedSimulation(Simulation):
             if own[k] is not None:
                 own_works[k] = np.zeros(own[k][2:])
                 self.transfer.deposit_level_to_box(levels[k], own_works[k], *own[k],
-                                                   self.largest[k], self._tiled())
+                                                   self.largest[k], self._tiled(),
+                                                   bounds=nodes[k])
         works, hole_works = [None] * count, [None] * count
         for l in range(count - 1, -1, -1):
             if boxes[l] is None:
@@ -313,18 +318,20 @@ class NestedSimulation(Simulation):
                     if own_works[k] is not None:
                         self.interlevel.restrict(own_works[k], own[k], hole, holes[l],
                                                  2 ** (k - l + 1))
-                self._deposit(hole, l - 1, holes[l], cuts[l], below=l)
+                self._deposit(hole, l - 1, holes[l], cuts[l], below=l, nodes=nodes)
                 hole_works[l] = hole
             work = self.solvers[l].workspace(nx, ny)
             finer = l + 1 < count and boxes[l + 1] is not None
             if finer:
-                self._deposit(work, l, boxes[l], cuts[l], cuts[l + 1], below=l + 1)
+                self._deposit(work, l, boxes[l], cuts[l], cuts[l + 1], below=l + 1,
+                              nodes=nodes)
                 hi0, hj0, hnx, hny = holes[l + 1]
                 work[hi0 - i0:hi0 - i0 + hnx, hj0 - j0:hj0 - j0 + hny] += hole_works[l + 1]
             else:
                 # the finest level with particles: all of them are in its cut
                 mine = own_works[l] is not None
-                self._deposit(work, l, boxes[l], cuts[l], below=l if mine else l + 1)
+                self._deposit(work, l, boxes[l], cuts[l], below=l if mine else l + 1,
+                              nodes=nodes)
                 if mine:
                     gi0, gj0, gnx, gny = own[l]
                     work[gi0 - i0:gi0 - i0 + gnx, gj0 - j0:gj0 - j0 + gny] += own_works[l]
@@ -347,7 +354,7 @@ class NestedSimulation(Simulation):
                                      pieces)
             return fields
         patches = geometry.boxes
-        fields = self._schwarz_fields(patches)
+        fields = self._schwarz_fields(patches, geometry.nodes)
         with self.timers("m2p"):
             for k, level in enumerate(levels):
                 self._take_patches(k, level.storage.stage_velocity[stage], patches, fields)
@@ -397,7 +404,7 @@ class NestedSimulation(Simulation):
                 self.interlevel.take_box_to_level(s.omega, s.displacement, velocity, *uv,
                                                   *box, *ratios(k, m))
 
-    def _schwarz_fields(self, patches):
+    def _schwarz_fields(self, patches, nodes):
         """(u, v) on every patch of every level (lists like ``patches``) from the Schwarz
         iteration, warm-started from the previous solve where the patches have the same
         shapes."""
@@ -414,7 +421,7 @@ class NestedSimulation(Simulation):
                 for i0, j0, nx, ny in boxes:
                     grown = (i0 - grow, j0 - grow, nx + 2 * grow, ny + 2 * grow)
                     work = np.zeros(grown[2:])
-                    self._deposit(work, l, grown, everything)
+                    self._deposit(work, l, grown, everything, nodes=nodes)
                     x0, y0 = level.node_positions(i0, j0)
                     tier.append(PatchLevel(level.h, (float(x0), float(y0)), work, grow))
                 tiers.append(tier)
@@ -529,16 +536,16 @@ class NestedSimulation(Simulation):
         self._displace_all([])
         return self._bounds(geometry, self._solve(geometry, 0))[0]
 
-    def _remesh_level_through_box(self, l: int) -> None:
-        """Remesh level l through a dense box over its support and margin (which holds
-        every particle's stencil), its sides rounded up on the box-size ladder so that
-        the box keeps its shape, and its array, over many steps."""
-        level = self.hierarchy.levels[l]
-        box = self._particle_box(l, support.active_node_bounds(level))
+    def _remesh_level_through_box(self, l: int, nodes) -> None:
+        """Remesh level l (active ``nodes``) through a dense box over its support and
+        margin (which holds every particle's stencil), its sides rounded up on the
+        box-size ladder so that the box keeps its shape, and its array, over many
+        steps."""
+        box = self._particle_box(l, nodes)
         if box is None:
             return
-        self._remesh_through_box(level, self.largest[l], box,
-                                 self._remesh_boxes[l].zeroed(box[2:]))
+        self._remesh_through_box(self.hierarchy.levels[l], self.largest[l], box,
+                                 self._remesh_boxes[l].zeroed(box[2:]), bounds=nodes)
 
     def step(self, dt: float | None = None, until: float | None = None) -> float:
         """Advance every level one step and return the dt taken."""
@@ -548,7 +555,6 @@ class NestedSimulation(Simulation):
         a, b = self.stepper.a, self.stepper.b
         self._solves = []
         with timers("support"):
-            self.hierarchy.check_room(self.margins)
             geometry = self._geometry()
         self._displace_all([])
         fields = self._solve(geometry, 0)
@@ -561,7 +567,6 @@ class NestedSimulation(Simulation):
         if margins != self.margins and any(m > n for m, n in zip(margins, self.margins)):
             self.margins = [max(m, n) for m, n in zip(margins, self.margins)]
             with timers("support"):
-                self.hierarchy.check_room(self.margins)
                 geometry = self._geometry()
             self._solve(geometry, 0)
         for stage in range(1, self.stepper.stages):
@@ -574,7 +579,7 @@ class NestedSimulation(Simulation):
             for l, level in enumerate(levels):
                 self.largest[l] = self._displace_level(
                     level, dt / level.h * b, self.margins[l] - self.kernel.support - 1)
-                self._remesh_level_through_box(l)
+                self._remesh_level_through_box(l, geometry.nodes[l])
         if self.diffusions and dt > 0:
             with timers("diffusion"):
                 for diffusion in self.diffusions:

@@ -481,7 +481,7 @@ class Simulation:
                                  self._remesh_box.zeroed(box[2:]), axis)
 
     def _remesh_through_box(self, level, largest: float, box, work,
-                            axis: int | None = None) -> None:
+                            axis: int | None = None, bounds=None) -> None:
         """Remesh a level's particles, moved up to ``largest`` nodes, through a zeroed
         dense box ``work`` (kept between steps, :mod:`.lattice.boxes`) on the nodes
         ``box`` = (i0, j0, nx, ny), which hold every particle's stencil (tensor product;
@@ -490,8 +490,10 @@ class Simulation:
         (bit-reproducible), with atomics on the GPU or where a periodic lattice cannot
         be tiled; the box's blocks that hold vorticity then become the level's support
         and values. Half the time of a scatter into the sparse field, whose every
-        write looks up (and activates) its block."""
-        self.transfer.deposit_level_to_box(level, work, *box, largest, self._tiled(), axis)
+        write looks up (and activates) its block. ``bounds``: the level's active
+        nodes, if known."""
+        self.transfer.deposit_level_to_box(level, work, *box, largest, self._tiled(), axis,
+                                           bounds)
         support.replace_from_box(level, work, *box[:2])
 
     def _release(self) -> None:

@@ -360,11 +360,11 @@ class Hierarchy:
             own = support.read_dense(level, *box)
             support.write_dense(level, own + residual, i0, j0, threshold=0.0)
 
-    def check_room(self, margins) -> None:
+    def check_room(self, margins, nodes=None) -> None:
         """Raise CapacityError when a level's vorticity comes within its margin of the
-        edge of its index range."""
-        for level, margin in zip(self.levels, margins):
-            b = support.active_node_bounds(level)
+        edge of its index range (``nodes``: every level's active nodes, if known)."""
+        for l, (level, margin) in enumerate(zip(self.levels, margins)):
+            b = support.active_node_bounds(level) if nodes is None else nodes[l]
             if b is None:
                 continue
             n = level.shape[0]

@@ -251,69 +251,91 @@ class InterlevelKernels:
                         velocity[i, j] = velocity[i, j] + coarser_gather(
                             u, v, node, displacement[i, j], down, i0, j0, nx, ny)
 
+        def prolongation_weights(down):
+            """W(p / down + S - 1 - k): the weight of the k-th coarse node of the stencil
+            of a fine node of phase p (its index mod ``down``), as Python floats."""
+            return [[float(kernel.weight_numpy(np.array(p / down + support - 1 - k)))
+                     for k in range(2 * support)] for p in range(down)]
+
+        def restriction_weights(down):
+            """W((k + 1) / down - S): the weight of the k-th fine node from
+            down (I - S) + 1 for coarse node I, as Python floats."""
+            return [float(kernel.weight_numpy(np.array((k + 1) / down - support)))
+                    for k in range(2 * support * down - 1)]
+
+        @ti.func
+        def prolonged(source: ti.template(), n, base, row, axis: ti.template(),
+                      down: ti.template()):
+            """The interpolation at a fine node of index n (of ``down`` phases) of the
+            coarse values source[base + k, row] (``axis`` 0) or source[row, base + k]
+            (``axis`` 1)."""
+            out = 0.0 * source[0, 0]
+            for q in ti.static(range(down)):
+                if n % down == q:
+                    weights = ti.static(prolongation_weights(down)[q])
+                    for k in ti.static(range(2 * support)):
+                        if ti.static(axis == 0):
+                            out += weights[k] * source[base + k, row]
+                        else:
+                            out += weights[k] * source[row, base + k]
+            return out
+
         @ti.kernel
         def prolong_box(cu: ti.types.ndarray(), cv: ti.types.ndarray(), ci0: ti.i32,
-                        cj0: ti.i32, tu: ti.types.ndarray(), tv: ti.types.ndarray(),
-                        u: ti.types.ndarray(), v: ti.types.ndarray(), fi0: ti.i32,
-                        fj0: ti.i32, a0: ti.i32, b0: ti.i32, a1: ti.i32, b1: ti.i32,
-                        down: ti.i32):
+                        cj0: ti.i32, c0: ti.i32, tu: ti.types.ndarray(),
+                        tv: ti.types.ndarray(), u: ti.types.ndarray(),
+                        v: ti.types.ndarray(), fi0: ti.i32, fj0: ti.i32, a0: ti.i32,
+                        b0: ti.i32, a1: ti.i32, b1: ti.i32, down: ti.template()):
             """u, v (a box of a lattice ``down`` times finer, from its node (fi0, fj0))
             += the coarse box fields cu, cv (from coarse node (ci0, cj0)) interpolated
             at the fine box's nodes [a0, a1) x [b0, b1) (box indices), one axis at a
-            time: along x into tu, tv (a1 - a0 x the coarse box's columns), then along
-            y."""
+            time: along x into tu, tv (a1 - a0 x the coarse columns from c0 that the
+            y pass reads), then along y."""
             for a, c in ti.ndrange((a0, a1), tu.shape[1]):
                 i = fi0 + a
                 base = i // down - (support - 1) - ci0
-                w = axis_weights((i % down) / down + (support - 1))
-                su = 0.0 * w[0]
-                sv = 0.0 * w[0]
-                for k in ti.static(range(2 * support)):
-                    su += w[k] * cu[base + k, c]
-                    sv += w[k] * cv[base + k, c]
-                tu[a - a0, c] = su
-                tv[a - a0, c] = sv
+                tu[a - a0, c] = prolonged(cu, i, base, c0 + c, 0, down)
+                tv[a - a0, c] = prolonged(cv, i, base, c0 + c, 0, down)
             for a, b in ti.ndrange((a0, a1), (b0, b1)):
                 j = fj0 + b
-                base = j // down - (support - 1) - cj0
-                w = axis_weights((j % down) / down + (support - 1))
-                su = 0.0 * w[0]
-                sv = 0.0 * w[0]
-                for k in ti.static(range(2 * support)):
-                    su += w[k] * tu[a - a0, base + k]
-                    sv += w[k] * tv[a - a0, base + k]
-                u[a, b] = u[a, b] + su     # one iteration per node: no atomics
-                v[a, b] = v[a, b] + sv
+                base = j // down - (support - 1) - cj0 - c0
+                # one iteration per node: no atomics
+                u[a, b] = u[a, b] + prolonged(tu, j, base, a - a0, 1, down)
+                v[a, b] = v[a, b] + prolonged(tv, j, base, a - a0, 1, down)
+
+        @ti.func
+        def restricted(source: ti.template(), first, n, row, axis: ti.template(),
+                       down: ti.template()):
+            """The sum over the fine nodes first + k in [0, n) of the restriction weights
+            times source[first + k, row] (``axis`` 0) or source[row, first + k] (1)."""
+            out = 0.0 * source[0, 0]
+            weights = ti.static(restriction_weights(down))
+            for k in ti.static(range(len(weights))):
+                if 0 <= first + k < n:
+                    if ti.static(axis == 0):
+                        out += weights[k] * source[first + k, row]
+                    else:
+                        out += weights[k] * source[row, first + k]
+            return out
 
         @ti.kernel
         def restrict_box(fine: ti.types.ndarray(), fi0: ti.i32, fj0: ti.i32, nx: ti.i32,
-                         ny: ti.i32, t: ti.types.ndarray(), coarse: ti.types.ndarray(), ci0: ti.i32,
-                         cj0: ti.i32, a0: ti.i32, b0: ti.i32, a1: ti.i32, b1: ti.i32,
-                         down: ti.i32):
+                         ny: ti.i32, t: ti.types.ndarray(), coarse: ti.types.ndarray(),
+                         ci0: ti.i32, cj0: ti.i32, a0: ti.i32, b0: ti.i32, a1: ti.i32,
+                         b1: ti.i32, down: ti.template()):
             """coarse (a box of a lattice ``down`` times coarser, from its node
             (ci0, cj0)) += at its nodes [a0, a1) x [b0, b1) (box indices) every node
             value w of the fine box (from fine node (fi0, fj0)) deposited as a particle
             on its node, w / down^2 W(i / down - I) per axis (the adjoint of
             :func:`prolong_box` over down^2), the fine box's nodes [0, nx) x [0, ny),
             one axis at a time: along x into t (a1 - a0 x ny), then along y."""
-            # fine node i reaches coarse node I where |i / down - I| < support
-            w = finer_weights(support * down - 1.0, down)
             for a, j in ti.ndrange((a0, a1), ny):
                 first = down * (ci0 + a - support) + 1 - fi0
-                s = 0.0 * w[0]
-                for k in range(2 * support * down - 1):
-                    i = first + k
-                    if 0 <= i < nx:
-                        s += w[k] * fine[i, j]
-                t[a - a0, j] = s
+                t[a - a0, j] = restricted(fine, first, nx, j, 0, down)
             for a, b in ti.ndrange((a0, a1), (b0, b1)):
                 first = down * (cj0 + b - support) + 1 - fj0
-                s = 0.0 * w[0]
-                for k in range(2 * support * down - 1):
-                    j = first + k
-                    if 0 <= j < ny:
-                        s += w[k] * t[a - a0, j]
-                coarse[a, b] = coarse[a, b] + s / (down * down)
+                coarse[a, b] = coarse[a, b] + restricted(t, first, ny, a - a0, 1,
+                                                         down) / (down * down)
 
         @ti.func
         def within(base, width, nx, ny):
@@ -354,18 +376,20 @@ class InterlevelKernels:
 
     def deposit_level_to_box(self, level, box, i0: int, j0: int, nx: int, ny: int, cut,
                              exclude, up: int, down: int, largest: float,
-                             coloured: bool) -> None:
+                             coloured: bool, bounds=None) -> None:
         """Deposit the particles of ``level`` (displaced by at most ``largest`` of its
         spacings) with nodes in ``cut`` and not in ``exclude`` onto the dense ``box``
         of a lattice ``up`` times finer or ``down`` times coarser: by tile colours
         without atomics and in a fixed summation order (``coloured``, on the CPU), or in
         parallel with atomic additions. Nothing is launched when no particle can be
-        taken (the active blocks miss ``cut`` or lie in ``exclude``)."""
+        taken (the active blocks miss ``cut`` or lie in ``exclude``). ``bounds``: the
+        level's active nodes, if known."""
         if up > self.max_ratio:
             raise ValueError(f"a deposit {up} times finer needs interlevel_kernels(..., "
                              f"max_ratio >= {up}), not {self.max_ratio}")
         s = level.storage
-        bounds = support.active_node_bounds(level)
+        if bounds is None:
+            bounds = support.active_node_bounds(level)
         if bounds is None or not overlaps(bounds, cut) or contains(exclude, bounds):
             return
         cut, exclude = (np.asarray(r, dtype=np.int32) for r in (cut, exclude))
@@ -390,13 +414,14 @@ class InterlevelKernels:
         if a1 <= a0 or b1 <= b0:
             return
         S = self.kernel.support      # fine node i reads coarse i // down - S + 1 ... + S
+        c0, c1 = (fj0 + b0) // down - S + 1 - cj0, (fj0 + b1 - 1) // down + S + 1 - cj0
         if not (ci0 <= (fi0 + a0) // down - S + 1 and (fi0 + a1 - 1) // down + S < ci0 + cnx
-                and cj0 <= (fj0 + b0) // down - S + 1
-                and (fj0 + b1 - 1) // down + S < cj0 + cny):
+                and 0 <= c0 and c1 <= cny):
             raise ValueError(f"fine nodes {window} of box {fine_box} read beyond the "
                              f"coarse box {coarse_box}")
-        rows = tuple(np.empty((a1 - a0, coarse[0].shape[1])) for _ in range(2))
-        self._prolong_box(*coarse, ci0, cj0, *rows, *fine, fi0, fj0, a0, b0, a1, b1, down)
+        rows = tuple(np.empty((a1 - a0, c1 - c0)) for _ in range(2))
+        self._prolong_box(*coarse, ci0, cj0, c0, *rows, *fine, fi0, fj0, a0, b0, a1, b1,
+                          down)
 
     def restrict(self, fine, fine_box, coarse, coarse_box, down: int) -> None:
         """coarse += the node values of ``fine`` (its nodes ``fine_box`` = (i0, j0,

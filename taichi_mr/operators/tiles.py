@@ -93,13 +93,15 @@ def periodic_tiles(blocks: tuple, width: int, axis: int = -1) -> Tiles | None:
     return Tiles((0, 0), count, tuple(widths), tuple(blocks))
 
 
-def level_tiles(level, width: int, axis: int = -1) -> Tiles | None:
-    """The tiles of a scatter of ``level``'s particles: over its active blocks, or over
-    the whole lattice when it is periodic; None when a periodic lattice cannot be
-    tiled or no block is active (scatter with atomics then)."""
+def level_tiles(level, width: int, axis: int = -1, bounds=None) -> Tiles | None:
+    """The tiles of a scatter of ``level``'s particles: over its active blocks
+    (``bounds``: their :func:`~taichi_mr.lattice.support.active_node_bounds`, if
+    known), or over the whole lattice when it is periodic; None when a periodic
+    lattice cannot be tiled or no block is active (scatter with atomics then)."""
     if level.periodic:
         return periodic_tiles(level.blocks, width, axis)
-    bounds = support.active_node_bounds(level)
+    if bounds is None:
+        bounds = support.active_node_bounds(level)
     if bounds is None:
         return None
     return tiles_over_bounds(bounds, level.block, level.blocks, width, axis)

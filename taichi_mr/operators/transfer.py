@@ -279,12 +279,14 @@ class TransferKernels:
         self.interpolate_field_to_points = interpolate_field_to_points
         self.deposit_points_to_field = deposit_points_to_field
 
-    def scatter_tiles(self, level, largest: float,
-                      axis: int | None = None) -> "tiles.Tiles | None":
+    def scatter_tiles(self, level, largest: float, axis: int | None = None,
+                      bounds=None) -> "tiles.Tiles | None":
         """The tiles of a scatter without atomics of ``level``'s particles, moved up to
         ``largest`` nodes (along ``axis`` only for a line remesh); None where the
-        scatter must use atomics (see :func:`.tiles.level_tiles`)."""
-        return tiles.level_tiles(level, self.tile_width(level.block, largest), _axis(axis))
+        scatter must use atomics (see :func:`.tiles.level_tiles`, which takes
+        ``bounds``)."""
+        return tiles.level_tiles(level, self.tile_width(level.block, largest), _axis(axis),
+                                 bounds)
 
     def tile_width(self, block: int, largest: float) -> int:
         """Blocks per side of the tiles of a scatter of particles moved up to
@@ -292,20 +294,20 @@ class TransferKernels:
         return tiles.tile_width(block, largest, self.kernel.support)
 
     def deposit_level_to_box(self, level, box, i0, j0, nx, ny, largest: float,
-                             tiled: bool, axis: int | None = None) -> None:
+                             tiled: bool, axis: int | None = None, bounds=None) -> None:
         """P2M of a level's particles, displaced by at most ``largest`` nodes, onto a
         dense box (a periodic level's: the whole lattice, indices wrapping): the tensor
         product, or with ``axis`` = 0 or 1 the 1D kernel along that axis (for particles
         displaced along it only). A copy when they sit on their nodes (``largest`` =
         0); else with ``tiled`` (on the CPU) by tiles without atomics, in a fixed
         summation order (bit-reproducibly), where the lattice allows; else with atomic
-        additions."""
+        additions. ``bounds``: the level's active nodes, if known."""
         line = _axis(axis)
         s = level.storage
         if largest == 0:
             self._copy_level_to_box(s.omega, box, i0, j0)
             return
-        layout = self.scatter_tiles(level, largest, axis) if tiled else None
+        layout = self.scatter_tiles(level, largest, axis, bounds) if tiled else None
         if layout is None:
             self._deposit_level_to_box(s.omega, s.displacement, box, i0, j0, nx, ny, line)
         else:
