@@ -264,6 +264,21 @@ class InterlevelKernels:
                     for k in range(2 * support * down - 1)]
 
         @ti.func
+        def axis_sum(source: ti.template(), weights: ti.template(), first, row,
+                     axis: ti.template(), n):
+            """sum_k weights[k] source[first + k, row] (``axis`` 0) or
+            source[row, first + k] (``axis`` 1), over first + k in [0, n) (all k when
+            n < 0), the weights compile-time constants."""
+            out = 0.0 * source[0, 0]
+            for k in ti.static(range(len(weights))):
+                if n < 0 or 0 <= first + k < n:
+                    if ti.static(axis == 0):
+                        out += weights[k] * source[first + k, row]
+                    else:
+                        out += weights[k] * source[row, first + k]
+            return out
+
+        @ti.func
         def prolonged(source: ti.template(), n, base, row, axis: ti.template(),
                       down: ti.template()):
             """The interpolation at a fine node of index n (of ``down`` phases) of the
@@ -272,12 +287,8 @@ class InterlevelKernels:
             out = 0.0 * source[0, 0]
             for q in ti.static(range(down)):
                 if n % down == q:
-                    weights = ti.static(prolongation_weights(down)[q])
-                    for k in ti.static(range(2 * support)):
-                        if ti.static(axis == 0):
-                            out += weights[k] * source[base + k, row]
-                        else:
-                            out += weights[k] * source[row, base + k]
+                    out = axis_sum(source, ti.static(prolongation_weights(down)[q]), base,
+                                   row, axis, -1)
             return out
 
         @ti.kernel
@@ -303,21 +314,6 @@ class InterlevelKernels:
                 u[a, b] = u[a, b] + prolonged(tu, j, base, a - a0, 1, down)
                 v[a, b] = v[a, b] + prolonged(tv, j, base, a - a0, 1, down)
 
-        @ti.func
-        def restricted(source: ti.template(), first, n, row, axis: ti.template(),
-                       down: ti.template()):
-            """The sum over the fine nodes first + k in [0, n) of the restriction weights
-            times source[first + k, row] (``axis`` 0) or source[row, first + k] (1)."""
-            out = 0.0 * source[0, 0]
-            weights = ti.static(restriction_weights(down))
-            for k in ti.static(range(len(weights))):
-                if 0 <= first + k < n:
-                    if ti.static(axis == 0):
-                        out += weights[k] * source[first + k, row]
-                    else:
-                        out += weights[k] * source[row, first + k]
-            return out
-
         @ti.kernel
         def restrict_box(fine: ti.types.ndarray(), fi0: ti.i32, fj0: ti.i32, nx: ti.i32,
                          ny: ti.i32, t: ti.types.ndarray(), coarse: ti.types.ndarray(),
@@ -331,11 +327,13 @@ class InterlevelKernels:
             one axis at a time: along x into t (a1 - a0 x ny), then along y."""
             for a, j in ti.ndrange((a0, a1), ny):
                 first = down * (ci0 + a - support) + 1 - fi0
-                t[a - a0, j] = restricted(fine, first, nx, j, 0, down)
+                t[a - a0, j] = axis_sum(fine, ti.static(restriction_weights(down)), first,
+                                        j, 0, nx)
             for a, b in ti.ndrange((a0, a1), (b0, b1)):
                 first = down * (cj0 + b - support) + 1 - fj0
-                coarse[a, b] = coarse[a, b] + restricted(t, first, ny, a - a0, 1,
-                                                         down) / (down * down)
+                coarse[a, b] = coarse[a, b] + axis_sum(
+                    t, ti.static(restriction_weights(down)), first, a - a0, 1, ny) / (
+                        down * down)
 
         @ti.func
         def within(base, width, nx, ny):
