@@ -50,7 +50,7 @@ from .multiresolution.hierarchy import Hierarchy
 from .multiresolution.patches import clusters, disjoint_boxes
 from .operators.advection import velocity_bounds
 from .operators.diffusion import IsotropicPSE
-from .operators.interlevel import interlevel_kernels
+from .operators.interlevel import contains, interlevel_kernels
 from .operators.transfer import transfer_kernels
 from .scenes.initial import total_vorticity
 from .simulation import Simulation, register_mode
@@ -78,6 +78,7 @@ class Geometry(NamedTuple):
     holes: list     # per level l > 0 the hole, in level l - 1 units
     own: list       # per level l > 0 the box of its particles' own deposit and reads
     nodes: list     # per level the active nodes (i0, j0, i1, j1), or None
+    root: int = 0   # the coarsest level solved: its cut holds every particle
 
 
 def ratios(k: int, target: int):
@@ -193,17 +194,23 @@ class NestedSimulation(Simulation):
             prev = cuts[l - 1]
             cuts[l] = (max(cut[0], prev[0]), max(cut[1], prev[1]),
                        min(cut[2], prev[2]), min(cut[3], prev[3]))
+        # where the cut of a finer level holds every coarser particle, no particle lies
+        # outside it: the coarser solves would only give a zero far field
+        root = max(l for l in range(count) if cuts[l] is not None and all(
+            nodes[k] is None or contains(scaled(cuts[l], 2**k), nodes[k]) for k in range(l)))
+        cuts[root] = cuts[0]
         own = [None] + [self._particle_box(l, nodes[l], rounded=False)
+                        if l > root or l == root == self._finest(cuts) else None
                         for l in range(1, count)]
         boxes = [None] * count
         holes = [None] * count
         need = None         # region (level-l units) the box of level l must also hold
-        for l in range(count - 1, -1, -1):
+        for l in range(count - 1, root - 1, -1):
             if cuts[l] is None:
                 continue
             reach = max(self.margins[k] * 2 ** (l - k) for k in range(l + 1))
-            if l == 0:
-                region = self.hierarchy.bounds(0, nodes=nodes)
+            if l == root:
+                region = self.hierarchy.bounds(l, nodes=nodes)
             else:
                 r = 2**l
                 region = tuple(c * r for c in cuts[l])
@@ -213,7 +220,7 @@ class NestedSimulation(Simulation):
                 i0, j0 = min(i0, need[0]), min(j0, need[1])
                 i1, j1 = max(i1, need[2]), max(j1, need[3])
             boxes[l] = self._rounded(i0, j0, i1, j1)
-            if l > 0:
+            if l > root:
                 # the stencils at level l-1's spacing of every particle in the cut, and
                 # the coarse nodes the own boxes of levels l and finer reach
                 moved = max(math.ceil((self.margins[k] - S - 1) * 2.0 ** (l - 1 - k))
@@ -231,7 +238,12 @@ class NestedSimulation(Simulation):
                 holes[l] = self._rounded(*hole)
                 hi0, hj0, hnx, hny = holes[l]
                 need = (hi0, hj0, hi0 + hnx, hj0 + hny)
-        return Geometry(cuts, boxes, holes, own, nodes)
+        return Geometry(cuts, boxes, holes, own, nodes, root)
+
+    @staticmethod
+    def _finest(cuts) -> int:
+        """The finest level with particles (the last with a cut)."""
+        return max(l for l, cut in enumerate(cuts) if cut is not None)
 
     def _particle_box(self, l: int, nodes, rounded: bool = True):
         """The box of level l's active nodes and margin, which holds every particle's
@@ -297,7 +309,7 @@ class NestedSimulation(Simulation):
         onto the coarser lattice (:meth:`InterlevelKernels.restrict`): one scatter of
         each particle, not one per coarser level. The finest level's own box is part of
         its velocity box; the particles of the coarser levels are deposited directly."""
-        cuts, boxes, holes, own, nodes = geometry
+        cuts, boxes, holes, own, nodes, _ = geometry
         count = len(self.hierarchy)
         levels = self.hierarchy.levels
         own_works = [None] * count
@@ -312,7 +324,7 @@ class NestedSimulation(Simulation):
             if boxes[l] is None:
                 continue
             i0, j0, nx, ny = boxes[l]
-            if l > 0:
+            if holes[l] is not None:
                 hole = self.hole_solvers[l].workspace(*holes[l][2:])
                 for k in range(l, count):
                     if own_works[k] is not None:
@@ -381,7 +393,7 @@ class NestedSimulation(Simulation):
         s = level.storage
         add = self.interlevel.add_box_to_level
         r = 2**k
-        for j in range(k, len(near)):
+        for j in range(max(k, geometry.root), len(near)):
             if near[j] is None:
                 break
             finer = j + 1 < len(near) and near[j + 1] is not None
@@ -458,15 +470,15 @@ class NestedSimulation(Simulation):
             works, hole_works = self._deposits(geometry)
         for l in range(count):
             if boxes[l] is None:
-                break
+                continue
             near[l] = self._free_space(self.solvers[l], works[l], *boxes[l][2:])
-            if l > 0:
+            if holes[l] is not None:
                 hi0, hj0, hnx, hny = holes[l]
                 hu, hv = self._free_space(self.hole_solvers[l], hole_works[l], hnx, hny)
                 a, b = hi0 - boxes[l - 1][0], hj0 - boxes[l - 1][1]
                 far[l] = tuple(np.ascontiguousarray(c[a:a + hnx, b:b + hny] - h[:hnx, :hny])
                                for c, h in zip(near[l - 1], (hu, hv)))
-        fields[0] = near[0]
+        fields[geometry.root] = near[geometry.root]
         with self.timers("m2p"):
             for l in range(1, count):
                 if own_boxes[l] is None:
@@ -478,11 +490,11 @@ class NestedSimulation(Simulation):
                     solve = tuple(np.ascontiguousarray(c[a:a + nx, b:b + ny])
                                   for c in near[l])
                 sums = solve if finest else (np.zeros((nx, ny)), np.zeros((nx, ny)))
-                for m in range(1, l + 1):
+                for m in range(geometry.root + 1, l + 1):
                     self.interlevel.prolong(far[m], holes[m], sums, own_boxes[l],
                                             (0, 0, nx, ny), 2 ** (l - m + 1))
                 own[l] = sums
-                if complete:
+                if complete and l > geometry.root:
                     fields[l] = sums if finest else tuple(f + g for f, g in zip(sums, solve))
         return fields, (near, far, own)
 
@@ -502,7 +514,7 @@ class NestedSimulation(Simulation):
             if self.schwarz is not None:
                 yield from ((l, box, uv) for box, uv in zip(boxes, field))
             elif field is not None:
-                yield l, geometry.own[l] if l else boxes, field
+                yield l, boxes if l == geometry.root else geometry.own[l], field
 
     def _valid_region(self, m: int, cuts, box):
         """Where level m's velocity ``box`` is accurate (level-m units): inside its cut,

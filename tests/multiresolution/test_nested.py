@@ -279,3 +279,35 @@ def test_viscous_lamb_oseen_on_three_levels_matches_the_exact_solution():
                     <= 1e-12 * gamma
     assert counts[-1] > 0 and sum(counts) < 0.9 * 1024 ** 2, counts
     assert errors["amr"] <= 1.5 * errors["uniform"], errors
+
+
+def test_a_finer_cut_holding_every_particle_makes_that_level_the_root(monkeypatch):
+    """The elliptical vortex on two levels where the fine level's cut holds every coarse
+    particle (step 21 here): the coarse box and the hole are not solved, since no
+    particle lies outside the cut, and every particle's velocity is the one with those
+    solves, whose far field is zero up to the quadrature's dependence on the box
+    (about 1e-6 of max |u|; none here, where the coarse box is the hole's)."""
+    import taichi_mr.nested_simulation as nested_module
+    overrides = {"discretization.h": 0.04, "multiresolution.levels": 2,
+                 "discretization.block": 8, "multiresolution.refine_tolerance": 5e-3,
+                 "time.lagrangian_cfl": 0.25, "domain.capacity": 256}
+    with tm.Simulation(tm.load_scene("elliptical-vortex-amr", overrides)) as sim:
+        while sim._geometry().root == 0 and sim.step_count < 40:
+            sim.step()
+        assert sim._geometry().root == 1 and min(sim._level_particles()) > 0
+
+        def velocities():
+            geometry = sim._geometry()
+            sim._displace_all([])
+            sim._solve(geometry, 0)
+            return geometry, [level.storage.stage_velocity[0].to_numpy()
+                              for level in sim.hierarchy.levels]
+
+        rooted, fast = velocities()
+        monkeypatch.setattr(nested_module, "contains", lambda outer, bounds: False)
+        full, slow = velocities()
+    assert rooted.boxes[0] is None and rooted.holes[1] is None
+    assert full.root == 0 and full.boxes[0] is not None
+    scale = max(np.abs(v).max() for v in slow)
+    difference = max(np.abs(a - b).max() for a, b in zip(fast, slow)) / scale
+    assert difference <= 1e-6, difference
