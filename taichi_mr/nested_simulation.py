@@ -50,7 +50,7 @@ from .multiresolution.hierarchy import Hierarchy
 from .multiresolution.patches import clusters, disjoint_boxes
 from .operators.advection import velocity_bounds
 from .operators.diffusion import IsotropicPSE
-from .operators.interlevel import contains, interlevel_kernels
+from .operators.interlevel import interlevel_kernels
 from .operators.transfer import transfer_kernels
 from .scenes.initial import total_vorticity
 from .simulation import Simulation, register_mode
@@ -78,7 +78,7 @@ class Geometry(NamedTuple):
     holes: list     # per level l > 0 the hole, in level l - 1 units
     own: list       # per level l > 0 the box of its particles' own deposit and reads
     nodes: list     # per level the active nodes (i0, j0, i1, j1), or None
-    root: int = 0   # the coarsest level solved: its cut holds every particle
+    root: int = 0   # the coarsest level solved: its box holds every particle
 
 
 def ratios(k: int, target: int):
@@ -173,17 +173,18 @@ class NestedSimulation(Simulation):
         self.released = dict.fromkeys(self.released, 0.0)
 
     # -- boxes ------------------------------------------------------------------------
-    def _geometry(self) -> Geometry:
+    def _geometry(self, root: int | None = None) -> Geometry:
         """The cuts (level-0 units), velocity boxes, hole boxes (level l-1 units) and own
-        boxes of the levels; with the Schwarz solver their patches. Raises
-        CapacityError when a level's margin leaves its index range."""
+        boxes of the levels; with the Schwarz solver their patches. The coarsest level
+        solved (``root``; by default the one whose boxes hold the fewest nodes, see
+        :meth:`_plan`). Raises CapacityError when a level's margin leaves its index
+        range."""
         levels = self.hierarchy.levels
         count = len(levels)
         nodes = [support.active_node_bounds(level) for level in levels]
         self.hierarchy.check_room(self.margins, nodes)
         if self.schwarz is not None:
             return Geometry(None, self._patches(), None, None, nodes)
-        S = self.kernel.support
         cuts = [None] * count
         cuts[0] = (-UNBOUNDED, -UNBOUNDED, UNBOUNDED, UNBOUNDED)
         for l in range(1, count):
@@ -194,10 +195,24 @@ class NestedSimulation(Simulation):
             prev = cuts[l - 1]
             cuts[l] = (max(cut[0], prev[0]), max(cut[1], prev[1]),
                        min(cut[2], prev[2]), min(cut[3], prev[3]))
-        # where the cut of a finer level holds every coarser particle, no particle lies
-        # outside it: the coarser solves would only give a zero far field
-        root = max(l for l in range(count) if cuts[l] is not None and all(
-            nodes[k] is None or contains(scaled(cuts[l], 2**k), nodes[k]) for k in range(l)))
+        if root is not None:
+            return self._plan(root, cuts, nodes)
+        plans = [self._plan(r, cuts, nodes) for r in range(self._finest(cuts) + 1)]
+        return min(reversed(plans), key=lambda g: sum(
+            box[2] * box[3] for box in g.boxes + g.holes if box is not None))
+
+    def _plan(self, root: int, cuts, nodes) -> Geometry:
+        """The boxes of a solve from level ``root``: its box holds every particle (those
+        of coarser levels deposited with their own, wider kernel), each finer level's
+        box its cut, each finer level's hole its cut at the coarser spacing. From level
+        0 the coarse far field reaches the finer levels through the holes; from a finer
+        root, where the coarser particles are few and near the finer levels (late in the
+        elliptical vortex: filaments of level 0 around the fine level), one box at the
+        root's spacing replaces the coarser boxes and holes, often with fewer nodes, and
+        solves the coarser particles more finely."""
+        count = len(self.hierarchy)
+        S = self.kernel.support
+        cuts = list(cuts)
         cuts[root] = cuts[0]
         own = [None] + [self._particle_box(l, nodes[l], rounded=False)
                         if l > root or l == root == self._finest(cuts) else None

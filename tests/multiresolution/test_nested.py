@@ -281,33 +281,55 @@ def test_viscous_lamb_oseen_on_three_levels_matches_the_exact_solution():
     assert errors["amr"] <= 1.5 * errors["uniform"], errors
 
 
-def test_a_finer_cut_holding_every_particle_makes_that_level_the_root(monkeypatch):
-    """The elliptical vortex on two levels where the fine level's cut holds every coarse
-    particle (step 21 here): the coarse box and the hole are not solved, since no
-    particle lies outside the cut, and every particle's velocity is the one with those
-    solves, whose far field is zero up to the quadrature's dependence on the box
-    (about 1e-6 of max |u|; none here, where the coarse box is the hole's)."""
-    import taichi_mr.nested_simulation as nested_module
+def test_a_finer_root_solves_the_velocity_as_well_on_fewer_nodes():
+    """The elliptical vortex on two levels once the fine level holds most particles
+    (t = 0.75): one box at the fine spacing holding every particle has fewer nodes than
+    the fine box, the coarse box and the hole together, so the solve starts there
+    (the coarse particles deposited with their own kernel); the particles' velocity
+    matches a uniform solve of the composite vorticity at the fine spacing as well as
+    the solve from level 0 does."""
     overrides = {"discretization.h": 0.04, "multiresolution.levels": 2,
                  "discretization.block": 8, "multiresolution.refine_tolerance": 5e-3,
-                 "time.lagrangian_cfl": 0.25, "domain.capacity": 256}
+                 "time.lagrangian_cfl": 0.25, "domain.capacity": 256, "time.end": 0.75}
     with tm.Simulation(tm.load_scene("elliptical-vortex-amr", overrides)) as sim:
-        while sim._geometry().root == 0 and sim.step_count < 40:
-            sim.step()
-        assert sim._geometry().root == 1 and min(sim._level_particles()) > 0
-
-        def velocities():
-            geometry = sim._geometry()
+        sim.run()
+        chosen, full = sim._geometry(), sim._geometry(root=0)
+        assert chosen.root == 1 and min(sim._level_particles()) > 0
+        assert chosen.boxes[0] is None and chosen.holes[1] is None
+        nodes = {name: sum(b[2] * b[3] for b in g.boxes + g.holes if b is not None)
+                 for name, g in (("chosen", chosen), ("full", full))}
+        assert nodes["chosen"] < nodes["full"], nodes
+        x, y, w = sim.composite()
+        positions, _ = sim.particles()
+        got = {}
+        for name, geometry in (("chosen", chosen), ("full", full)):
             sim._displace_all([])
             sim._solve(geometry, 0)
-            return geometry, [level.storage.stage_velocity[0].to_numpy()
-                              for level in sim.hierarchy.levels]
+            got[name] = particle_velocities(sim)
+    hf = 0.02
+    reference = tm.Simulation(tm.load_scene("elliptical-vortex", {
+        "discretization.h": hf, "domain.capacity": 512}))
+    with reference:
+        reference.level.storage.clear()
+        i0 = int(round((x[0, 0] - reference.level.origin[0]) / hf))
+        j0 = int(round((y[0, 0] - reference.level.origin[1]) / hf))
+        support.write_dense(reference.level, w, i0, j0)
+        want = reference.velocity_at(positions)
+    errors = {name: np.abs(v - want).max() / np.abs(want).max() for name, v in got.items()}
+    assert errors["chosen"] <= errors["full"] < 1e-4, errors
 
-        rooted, fast = velocities()
-        monkeypatch.setattr(nested_module, "contains", lambda outer, bounds: False)
-        full, slow = velocities()
-    assert rooted.boxes[0] is None and rooted.holes[1] is None
-    assert full.root == 0 and full.boxes[0] is not None
-    scale = max(np.abs(v).max() for v in slow)
-    difference = max(np.abs(a - b).max() for a, b in zip(fast, slow)) / scale
-    assert difference <= 1e-6, difference
+
+def particle_velocities(sim) -> np.ndarray:
+    """The first-stage velocity of every nonzero particle, in the order of
+    ``sim.particles()``."""
+    out = []
+    for level in sim.hierarchy.levels:
+        box = support.active_node_bounds(level)
+        if box is None:
+            continue
+        i0, j0, i1, j1 = box
+        values = support.read_dense(level, i0, j0, i1 - i0, j1 - j0)
+        ii, jj = np.nonzero(values)
+        velocity = level.storage.stage_velocity[0].to_numpy()
+        out.append(velocity[ii + i0, jj + j0])
+    return np.concatenate(out)
