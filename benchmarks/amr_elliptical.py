@@ -28,16 +28,18 @@ import taichi_mr as tm
 
 
 def run(overrides: dict, end: float):
-    """(simulation, wall seconds) of the elliptical vortex run to ``end``, after a short
-    run of the same scene that compiles the kernels (a hierarchy's with every level
-    populated from the start, so that no level compiles its kernels in the timed run)."""
-    warm = {**overrides, "time.end": 0.02}
+    """(simulation, wall seconds) of the elliptical vortex run to ``end``, after short
+    runs of the same scene that compile the kernels (for a hierarchy, one as given and
+    one refined everywhere, so that the levels the run starts on and the finest one
+    have their kernels compiled before the timed run)."""
+    warms = [{**overrides, "time.end": 0.02}]
     if overrides.get("multiresolution.mode") == "amr":
-        warm |= {"multiresolution.refine_tolerance": 1e-12,
-                 "multiresolution.coarsen_tolerance": 1e-13}
-    warm = tm.Simulation(tm.load_scene("elliptical-vortex", warm))
-    warm.run()
-    warm.close()
+        warms.append({**warms[0], "multiresolution.refine_tolerance": 1e-12,
+                      "multiresolution.coarsen_tolerance": 1e-13})
+    for warm in warms:
+        warm = tm.Simulation(tm.load_scene("elliptical-vortex", warm))
+        warm.run()
+        warm.close()
     sim = tm.Simulation(tm.load_scene("elliptical-vortex", {**overrides, "time.end": end}))
     started = time.perf_counter()
     sim.run()

@@ -471,12 +471,13 @@ class NestedSimulation(Simulation):
 
     def _nested_fields(self, geometry: Geometry, complete: bool):
         """The pieces the particles take (free-space solves level by level): each
-        level's own solve (near), on the hole of every level l > 0 the far field of
-        level l - 1's own solve (that solve less the hole's), and on the own box of
-        every level l > 0 with particles the far fields of the holes of levels 1 .. l
-        interpolated at its nodes, with its own solve if it is the finest (own). With
-        ``complete`` also every level's velocity box: level 0's solve, and on the own
-        box of a level l > 0 its solve plus those far fields; else None for l > 0."""
+        level's own solve (near), on the hole of every level l finer than the root the
+        far field of level l - 1's own solve (that solve less the hole's), and on the
+        own box of every such level with particles the far fields of the holes of the
+        levels up to it interpolated at its nodes, with its own solve if it is the
+        finest (own). With ``complete`` also every level's velocity box: the root's
+        solve, and on the own box of a finer level its solve plus those far fields;
+        else None for the finer levels."""
         cuts, boxes, holes, own_boxes = geometry[:4]
         levels = self.hierarchy.levels
         count = len(levels)
@@ -723,9 +724,9 @@ class NestedSimulation(Simulation):
             out.append((*np.broadcast_arrays(x, y), area))
         return out
 
-    def particles(self):
-        """(positions (n, 2), circulations (n,)) of every level's nonzero particles."""
-        positions, strengths = [], []
+    def particle_nodes(self):
+        """(level, i, j, omega) per level with particles: the node indices and values of
+        its nonzero particles, in the order of :meth:`particles`."""
         for level in self.hierarchy.levels:
             box = support.active_node_bounds(level)
             if box is None:
@@ -733,9 +734,15 @@ class NestedSimulation(Simulation):
             i0, j0, i1, j1 = box
             values = support.read_dense(level, i0, j0, i1 - i0, j1 - j0)
             ii, jj = np.nonzero(values)
-            x, y = level.node_positions(ii + i0, jj + j0)
+            yield level, ii + i0, jj + j0, values[ii, jj]
+
+    def particles(self):
+        """(positions (n, 2), circulations (n,)) of every level's nonzero particles."""
+        positions, strengths = [], []
+        for level, i, j, omega in self.particle_nodes():
+            x, y = level.node_positions(i, j)
             positions.append(np.stack([x, y], axis=1))
-            strengths.append(values[ii, jj] * level.h**2)
+            strengths.append(omega * level.h**2)
         if not positions:
             return np.zeros((0, 2)), np.zeros(0)
         return np.concatenate(positions), np.concatenate(strengths)

@@ -163,22 +163,26 @@ def test_a_level_appears_with_circulation_and_impulses_kept(monkeypatch):
 def test_composite_velocity_matches_a_uniform_solve_at_the_finest_spacing(nested):
     """The velocity inside each level against one free-space solve, at the finest
     spacing, of the same composite vorticity."""
-    x, y, w = nested.composite()
-    hf = nested.hierarchy.levels[-1].h
-    reference = tm.Simulation(scene(**{"multiresolution.mode": "uniform",
-                                         "discretization.h": hf, "domain.capacity": 1024}))
-    with reference:
+    positions, _ = nested.particles()
+    points = positions[np.random.default_rng(1).choice(len(positions), 3000, replace=False)]
+    got = nested.velocity_at(points)
+    want = uniform_velocity(nested, scene(**{"multiresolution.mode": "uniform",
+                                             "domain.capacity": 1024}), points)
+    error = np.abs(got - want).max() / np.abs(want).max()
+    assert error < 5e-4, error
+
+
+def uniform_velocity(sim, reference_scene, points) -> np.ndarray:
+    """The velocity at ``points`` of one free-space solve at the finest spacing of
+    ``sim``'s composite vorticity (on ``reference_scene``'s uniform level)."""
+    x, y, w = sim.composite()
+    hf = sim.hierarchy.levels[-1].h
+    with tm.Simulation(reference_scene.with_overrides({"discretization.h": hf})) as reference:
         reference.level.storage.clear()
         i0 = int(round((x[0, 0] - reference.level.origin[0]) / hf))
         j0 = int(round((y[0, 0] - reference.level.origin[1]) / hf))
         support.write_dense(reference.level, w, i0, j0)
-        positions, _ = nested.particles()
-        pick = np.random.default_rng(1).choice(len(positions), 3000, replace=False)
-        points = positions[pick]
-        got = nested.velocity_at(points)
-        want = reference.velocity_at(points)
-    error = np.abs(got - want).max() / np.abs(want).max()
-    assert error < 5e-4, error
+        return reference.velocity_at(points)
 
 
 def test_zero_step_changes_only_sub_tolerance_detail():
@@ -299,37 +303,16 @@ def test_a_finer_root_solves_the_velocity_as_well_on_fewer_nodes():
         nodes = {name: sum(b[2] * b[3] for b in g.boxes + g.holes if b is not None)
                  for name, g in (("chosen", chosen), ("full", full))}
         assert nodes["chosen"] < nodes["full"], nodes
-        x, y, w = sim.composite()
-        positions, _ = sim.particles()
         got = {}
         for name, geometry in (("chosen", chosen), ("full", full)):
             sim._displace_all([])
             sim._solve(geometry, 0)
-            got[name] = particle_velocities(sim)
-    hf = 0.02
-    reference = tm.Simulation(tm.load_scene("elliptical-vortex", {
-        "discretization.h": hf, "domain.capacity": 512}))
-    with reference:
-        reference.level.storage.clear()
-        i0 = int(round((x[0, 0] - reference.level.origin[0]) / hf))
-        j0 = int(round((y[0, 0] - reference.level.origin[1]) / hf))
-        support.write_dense(reference.level, w, i0, j0)
-        want = reference.velocity_at(positions)
+            got[name] = np.concatenate([
+                level.storage.stage_velocity[0].to_numpy()[i, j]
+                for level, i, j, _ in sim.particle_nodes()])
+        positions, _ = sim.particles()
+        want = uniform_velocity(sim, tm.load_scene("elliptical-vortex",
+                                                   {"domain.capacity": 512}), positions)
     errors = {name: np.abs(v - want).max() / np.abs(want).max() for name, v in got.items()}
     assert errors["chosen"] <= errors["full"] < 1e-4, errors
 
-
-def particle_velocities(sim) -> np.ndarray:
-    """The first-stage velocity of every nonzero particle, in the order of
-    ``sim.particles()``."""
-    out = []
-    for level in sim.hierarchy.levels:
-        box = support.active_node_bounds(level)
-        if box is None:
-            continue
-        i0, j0, i1, j1 = box
-        values = support.read_dense(level, i0, j0, i1 - i0, j1 - j0)
-        ii, jj = np.nonzero(values)
-        velocity = level.storage.stage_velocity[0].to_numpy()
-        out.append(velocity[ii + i0, jj + j0])
-    return np.concatenate(out)
