@@ -28,8 +28,8 @@ built once per remeshing kernel; the ratios are run-time arguments.
 
 On dense boxes, ``restrict`` deposits every node value of a fine box as a particle on
 its node onto a coarser box, and ``prolong`` interpolates a coarser box's fields at
-the fine nodes (its adjoint, times r^2), both one axis at a time (2 S r weights per
-node and axis, not (2 S)^2 per particle). The nested solver passes a finer level's
+the fine nodes (its adjoint, times r^2), both one axis at a time (2 S r - 1 and 2 S
+weights per node and axis, not (2 S)^2 per particle). The nested solver passes a finer level's
 particles to the coarser lattices as their own deposit restricted, and reads the
 coarser velocity pieces prolonged onto their own lattice.
 """
