@@ -112,6 +112,27 @@ def test_run_with_adaptation_conserves_circulation_and_linear_impulse():
     assert change[1:3].max() <= 1e-12 * abs(gamma0) * radius, change
 
 
+def test_the_solve_from_level_0_keeps_the_linear_impulse(monkeypatch):
+    """The same with every solve from level 0 (the scene's plans start at level 1):
+    each level's particles reach both coarser holes by restriction (ratios 2 and 4) and
+    read their far fields by prolongation, and the velocity stays pairwise
+    antisymmetric."""
+    from taichi_mr.nested_simulation import NestedSimulation
+    planned = NestedSimulation._geometry
+    monkeypatch.setattr(NestedSimulation, "_geometry",
+                        lambda self, root=0: planned(self, root))
+    with tm.Simulation(scene(**{"time.end": 0.04})) as sim:
+        d0 = sim.diagnostics()
+        start = booked(sim, d0)
+        sim.run()
+        assert sim._geometry().root == 0 and min(sim._level_particles()) > 0
+        change = np.abs(booked(sim, sim.diagnostics()) - start)
+    gamma0 = d0["circulation"]
+    radius = np.sqrt(d0["angular_impulse"] / gamma0)
+    assert change[0] <= 1e-12 * abs(gamma0), change
+    assert change[1:3].max() <= 1e-12 * abs(gamma0) * radius, change
+
+
 def test_a_level_appears_with_circulation_and_impulses_kept(monkeypatch):
     """The elliptical vortex on two levels from h = 0.04: the fine level appears at step
     12, where the edge steepens. Every transfer (the split, the adaptation that creates
