@@ -73,7 +73,7 @@ def scaled(bounds, r: int) -> np.ndarray:
 class Geometry(NamedTuple):
     """The boxes of a step's velocity solves: node rectangles (i0, j0, nx, ny), each in
     its level's units unless said otherwise; None for levels it has none for."""
-    cuts: list      # per level, (i0, j0, i1, j1) in level-0 units; None without Schwarz
+    cuts: list      # per level, (i0, j0, i1, j1) in level-0 units; None with Schwarz
     boxes: list     # per level its velocity box; with the Schwarz solver, its patches
     holes: list     # per level l > 0 the hole, in level l - 1 units
     own: list       # per level l > 0 the box of its particles' own deposit and reads
