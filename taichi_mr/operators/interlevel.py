@@ -62,13 +62,7 @@ class InterlevelKernels:
         support = kernel.support
         weight = kernel.weight
 
-        @ti.func
-        def axis_weights(frac):
-            """W(frac - a), a = 0 .. 2 support - 1: the fixed stencil's weights on one axis."""
-            w = ti.Vector([0.0 * frac] * (2 * support))
-            for a in ti.static(range(2 * support)):
-                w[a] = weight(frac - a)
-            return w
+        axis_weights = kernel.stencil_weights    # the fixed stencil's, on one axis
 
         @ti.func
         def finer_weights(frac, up):
@@ -99,7 +93,7 @@ class InterlevelKernels:
             p = ((node - n * down) + offset) / down
             shift = ti.floor(p)
             base = n + ti.cast(shift, ti.i32) - (support - 1) - ti.Vector([i0, j0])
-            return base, p - shift + (support - 1)
+            return base, p - shift
 
         @ti.func
         def finer_deposit(target: ti.template(), w, node, offset, up, i0, j0, nx, ny,

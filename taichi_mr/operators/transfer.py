@@ -63,15 +63,7 @@ class TransferKernels:
         real = real_dtype()
         support = kernel.support
         width = kernel.width
-        weight = kernel.weight
-
-        @ti.func
-        def weights(frac):
-            """The kernel weights W(frac - a), a = 0 .. width - 1, of one axis."""
-            w = ti.Vector.zero(real, width)
-            for a in ti.static(range(width)):
-                w[a] = weight(frac - a)
-            return w
+        weights = kernel.stencil_weights
 
         @ti.func
         def stencil(origin, offset):
@@ -80,7 +72,7 @@ class TransferKernels:
             exact: no digits are lost to the node index."""
             whole = ti.floor(offset)
             base = origin + ti.cast(whole, ti.i32) - (support - 1)
-            frac = (offset - whole) + (support - 1)
+            frac = offset - whole
             return base, weights(frac[0]), weights(frac[1])
 
         @ti.func
@@ -90,7 +82,7 @@ class TransferKernels:
             whole = ti.floor(offset[axis])
             base = ti.Vector([origin[0], origin[1]])
             base[axis] += ti.cast(whole, ti.i32) - (support - 1)
-            return base, weights((offset[axis] - whole) + (support - 1))
+            return base, weights(offset[axis] - whole)
 
         @ti.func
         def node(base, a: ti.template(), b: ti.template(), i0, j0, nx, ny):
@@ -105,9 +97,21 @@ class TransferKernels:
         def deposit(target: ti.template(), strength, origin, offset, i0, j0, nx, ny,
                     atomic: ti.template() = True):
             base, wx, wy = stencil(origin, offset)
-            for a, b in ti.static(ti.ndrange(width, width)):
-                ii, jj = node(base, a, b, i0, j0, nx, ny)
-                tiles.add(target, ii, jj, strength * wx[a] * wy[b], atomic)
+            for a in ti.static(range(width)):
+                row = strength * wx[a] * wy
+                if ti.static(atomic):
+                    for b in ti.static(range(width)):
+                        ii, jj = node(base, a, b, i0, j0, nx, ny)
+                        target[ii, jj] += row[b]
+                else:
+                    # a row's values are all read before any is written: the compiler
+                    # cannot tell that the box aliases nothing, and would otherwise
+                    # read each value only after the previous write
+                    old = ti.Vector([target[node(base, a, b, i0, j0, nx, ny)]
+                                     for b in ti.static(range(width))])
+                    for b in ti.static(range(width)):
+                        ii, jj = node(base, a, b, i0, j0, nx, ny)
+                        target[ii, jj] = old[b] + row[b]
 
         @ti.func
         def deposit_line(target: ti.template(), strength, origin, offset, i0, j0, nx, ny,
@@ -138,12 +142,16 @@ class TransferKernels:
         @ti.func
         def interpolate_pair(u: ti.template(), v: ti.template(), origin, offset, i0, j0,
                              nx, ny):
-            """The vector (u, v) at a position: one stencil for both components."""
+            """The vector (u, v) at a position: one stencil for both components, summed
+            along y first, row by row (separable: width^2 + width products a component)."""
             base, wx, wy = stencil(origin, offset)
             value = ti.Vector([0.0, 0.0]) * offset[0]
-            for a, b in ti.static(ti.ndrange(width, width)):
-                ii, jj = node(base, a, b, i0, j0, nx, ny)
-                value += ti.Vector([u[ii, jj], v[ii, jj]]) * wx[a] * wy[b]
+            for a in ti.static(range(width)):
+                row = ti.Vector([0.0, 0.0]) * offset[0]
+                for b in ti.static(range(width)):
+                    ii, jj = node(base, a, b, i0, j0, nx, ny)
+                    row += ti.Vector([u[ii, jj], v[ii, jj]]) * wy[b]
+                value += row * wx[a]
             return value
 
         @ti.func

@@ -178,3 +178,42 @@ def test_taichi_function_matches_numpy_twin(name):
     # and to 1e-15 wherever the formula does not cancel
     calm = _condition(kernel, x) <= 4.0
     assert difference[calm].max() <= 1e-15
+
+
+def _taichi_stencil_weights(kernel, f):
+    """kernel.stencil_weights at each fraction of f, through a one-line kernel."""
+    key = ("stencil", kernel.name)
+    if key not in _evaluators:
+        weights = kernel.stencil_weights
+
+        @ti.kernel
+        def evaluate(f: ti.types.ndarray(), out: ti.types.ndarray()):
+            for i in range(f.shape[0]):
+                w = weights(f[i])
+                for c in ti.static(range(kernel.width)):
+                    out[i, c] = w[c]
+
+        _evaluators[key] = evaluate
+    out = np.zeros((len(f), kernel.width))
+    _evaluators[key](f, out)
+    return out
+
+
+@pytest.mark.parametrize("name", KERNELS)
+def test_stencil_weights_are_the_kernel_at_the_stencil_nodes(name):
+    """The branch-free weights of a particle at fraction f past a node are W at its
+    2 support nodes, f + support - 1 - c, to the round-off of the formula, and exact
+    where a particle sits on its node."""
+    kernel = REMESH_KERNELS[name]
+    rng = np.random.default_rng(11)
+    f = np.ascontiguousarray(np.concatenate([[0.0, 1e-12, 0.5, 1 - 1e-12],
+                                             rng.uniform(0, 1, 3000)]))
+    x = f[:, None] + (kernel.support - 1 - np.arange(kernel.width))[None, :]
+    taichi = _taichi_stencil_weights(kernel, f)
+    numpy = kernel.weight_numpy(x)
+    assert np.array_equal(taichi[0], numpy[0])            # f = 0: (0, .., 1, .., 0)
+    bound = 2 * np.finfo(float).eps * _condition(kernel, x)
+    difference = np.abs(taichi - numpy)
+    assert np.all(difference <= bound), (
+        f"{name}: stencil weights off by {difference.max():.2e}, above round-off")
+    assert np.abs(taichi.sum(axis=1) - 1).max() < 1e-14   # partition of unity
