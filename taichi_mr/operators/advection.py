@@ -35,7 +35,8 @@ def displace(omega: ti.template(), displacement: ti.template(), k0: ti.template(
 @ti.kernel
 def _gradient_norm(u: ti.types.ndarray(), v: ti.types.ndarray(), nx: ti.i32, ny: ti.i32,
                    h: ti.f64, periodic: ti.template()) -> ti.types.vector(2, ti.f64):
-    """Parallel over rows, each row reduced serially: one atomic per row, not per node."""
+    """Parallel over rows, each row reduced serially: one atomic per row, not per node;
+    the differences are divided by their spacing once a row."""
     largest = 0.0
     fastest = 0.0
     for i in range(nx):
@@ -55,15 +56,13 @@ def _gradient_norm(u: ti.types.ndarray(), v: ti.types.ndarray(), nx: ti.i32, ny:
             if ti.static(periodic):
                 jp = ti.select(j == ny - 1, 0, j + 1)
                 jm = ti.select(j == 0, ny - 1, j - 1)
-            ux = (u[ip, j] - u[im, j]) / (2 * h)
-            uy = (u[i, jp] - u[i, jm]) / (2 * h)
-            vx = (v[ip, j] - v[im, j]) / (2 * h)
-            vy = (v[i, jp] - v[i, jm]) / (2 * h)
-            row = ti.max(ti.abs(ux) + ti.abs(uy), ti.abs(vx) + ti.abs(vy))
+            du = ti.abs(u[ip, j] - u[im, j]) + ti.abs(u[i, jp] - u[i, jm])
+            dv = ti.abs(v[ip, j] - v[im, j]) + ti.abs(v[i, jp] - v[i, jm])
+            row = ti.max(du, dv)
             if not is_finite(row):
                 row = ti.math.inf
             row_largest = ti.max(row_largest, row)
-        ti.atomic_max(largest, row_largest)
+        ti.atomic_max(largest, row_largest / (2 * h))  # the differences' spacing 2h
         ti.atomic_max(fastest, row_fastest)
     return ti.Vector([largest, fastest])
 
