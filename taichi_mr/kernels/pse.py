@@ -9,11 +9,20 @@ provided int z_i^2 eta = 2 and, for order r, the other moments of order < r + 2
 vanish. On a lattice the quadrature of those moments is itself exponentially
 accurate in eps/h; :func:`lattice_stencil` removes even that error by fitting the
 polynomial coefficients so that the *discrete* moments hold exactly.
+
+The lattice stencil covers the square of offsets within ``radius`` = ceil(cutoff eps
+/ h) along each axis (the weights beyond cutoff eps, in its corners, are below
+exp(-cutoff^2) of the largest). On that square every kernel is a short sum of
+products of 1D factors: |z|^(2k) exp(-|z|^2) = sum_i C(k, i) z_1^(2i) z_2^(2(k-i))
+exp(-z_1^2) exp(-z_2^2), so the stencil is applied as 1D filters along each axis
+(:attr:`LatticeStencil.filters` and :attr:`LatticeStencil.coupling`), 2 (2 radius +
+1) terms a node for the second-order Gaussian instead of (2 radius + 1)^2.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from math import comb
 
 import numpy as np
 
@@ -53,12 +62,17 @@ class LatticeStencil:
     """Offsets (in nodes) and weights of a PSE operator on a uniform lattice.
 
     ``apply`` semantics: (L w)_p = sum_q weights_q (w_{p+q} - w_p), with weights
-    already scaled by nu / eps^2, so L approximates nu * Laplacian.
+    already scaled by nu / eps^2, so L approximates nu * Laplacian. The weights
+    factor as weights(d) = sum_ij coupling[i, j] filters[i, d_1 + radius]
+    filters[j, d_2 + radius] (the node itself, d = 0, included in the sum: its
+    exchange with itself is zero).
     """
 
     offsets: np.ndarray   # (m, 2) int
     weights: np.ndarray   # (m,) float
     radius: int
+    filters: np.ndarray   # (n, 2 radius + 1) float: 1D factors along an axis
+    coupling: np.ndarray  # (n, n) float
 
     def max_rate(self) -> float:
         """The largest decay rate -min_k sum_q W_q (cos(k.d_q) - 1) of the operator."""
@@ -78,9 +92,19 @@ def disc_offsets(radius: float) -> np.ndarray:
     return np.stack([di[keep], dj[keep]], axis=1)
 
 
+def square_offsets(radius: int) -> np.ndarray:
+    """Lattice offsets (n, 2) of the nodes within ``radius`` of a node along each axis,
+    itself excluded."""
+    r = np.arange(-radius, radius + 1)
+    di, dj = np.meshgrid(r, r, indexing="ij")
+    keep = (di != 0) | (dj != 0)
+    return np.stack([di[keep], dj[keep]], axis=1)
+
+
 def lattice_stencil(kernel: PSEKernel, viscosity: float, h: float, core_ratio: float,
                     cutoff: float = 5.0) -> LatticeStencil:
-    """The PSE stencil of ``kernel`` with eps = core_ratio * h, truncated at cutoff * eps.
+    """The PSE stencil of ``kernel`` with eps = core_ratio * h on the square of
+    half-width ceil(cutoff * eps / h) nodes.
 
     The polynomial coefficients are refitted so that the discrete second moment is
     exactly 2 eps^2 (and, for order 4, the discrete fourth moments sum W d1^4 and
@@ -88,7 +112,7 @@ def lattice_stencil(kernel: PSEKernel, viscosity: float, h: float, core_ratio: f
     since on a lattice the two fourth moments are independent).
     """
     radius = int(np.ceil(cutoff * core_ratio))
-    offsets = disc_offsets(cutoff * core_ratio)
+    offsets = square_offsets(radius)
     z2 = (offsets**2).sum(axis=1) / core_ratio**2
     x1 = offsets[:, 0] / core_ratio
     x2 = offsets[:, 1] / core_ratio
@@ -102,5 +126,12 @@ def lattice_stencil(kernel: PSEKernel, viscosity: float, h: float, core_ratio: f
     matrix = np.array([[quad * (c * b).sum() for b in basis] for c in conditions])
     coefficients = np.linalg.solve(matrix, np.array(targets))
     eta = coefficients @ basis
-    weights = viscosity / (core_ratio * h) ** 2 * quad * eta
-    return LatticeStencil(offsets.astype(np.int32), weights, radius)
+    scale = viscosity / (core_ratio * h) ** 2 * quad
+    # |z|^(2k) exp(-|z|^2) = sum_i C(k, i) [z1^(2i) exp(-z1^2)] [z2^(2(k - i)) exp(-z2^2)]
+    z = np.arange(-radius, radius + 1) / core_ratio
+    filters = np.stack([z ** (2 * i) * np.exp(-z**2) for i in range(len(coefficients))])
+    coupling = np.zeros((len(coefficients),) * 2)
+    for k, c in enumerate(coefficients):
+        for i in range(k + 1):
+            coupling[i, k - i] = scale * c * comb(k, i)
+    return LatticeStencil(offsets.astype(np.int32), scale * eta, radius, filters, coupling)

@@ -6,10 +6,12 @@ activity mask: only pairs of active nodes exchange, so every exchange is symmetr
 and a diffusion step conserves circulation to round-off. The rates gather from a dense
 box over the nodes the stencils reach (the source copied onto it once per stage, the
 connectivity sum_q W_q m_{p+q} computed once per step), not through the level's
-pointer lookups. Before diffusing, the support is dilated by one block so that
-vorticity can spread. Each step is split into
-as many sub-steps of the chosen Runge-Kutta scheme as its real stability interval
-requires.
+pointer lookups, and apply the stencil as its separable factors
+(:class:`taichi_mr.kernels.pse.LatticeStencil`): 1D filters along y at every box node,
+then along x at the active nodes (the node's exchange with itself, in both sums,
+cancels). Before diffusing, the support is dilated by one block so that vorticity can
+spread. Each step is split into as many sub-steps of the chosen Runge-Kutta scheme as
+its real stability interval requires.
 """
 
 
@@ -34,49 +36,93 @@ def _copy_to_box(omega: ti.template(), source: ti.template(), box: ti.types.ndar
 
 
 @ti.func
-def _stencil_sum(values: ti.template(), a, b, offsets: ti.template(),
-                 weights: ti.template(), periodic: ti.template()):
-    """sum_q W_q values[(a, b) + offset_q] over a dense box (on a periodic level the
-    whole lattice, indices wrapping)."""
+def _wrapped(k, n, periodic: ti.template()):
+    """(index, inside) of node k on an axis of n box nodes: wrapped on a periodic
+    lattice (always inside); else k itself and whether it lies in [0, n) (beyond the
+    box lie nodes no active node reaches, or nodes beyond the index range, which hold
+    nothing and must not be read)."""
+    inside = True
+    if ti.static(periodic):
+        k = k % n
+    else:
+        inside = 0 <= k < n
+    return k, inside
+
+
+@ti.func
+def _taps(filters: ti.template(), d: ti.template(), radius: ti.template(),
+          terms: ti.template()):
+    """The filters' values at offset d, as a vector over the terms."""
+    return ti.Vector([filters[j, d + radius] for j in ti.static(range(terms))])
+
+
+@ti.kernel
+def _filter_rows(values: ti.types.ndarray(), out: ti.types.ndarray(),
+                 filters: ti.types.ndarray(), coupling: ti.types.ndarray(),
+                 radius: ti.template(), terms: ti.template(), periodic: ti.template()):
+    """out[i, a, b] = sum_j coupling[i, j] sum_d filters[j, d + radius] values[a, b + d]
+    at every node of a dense box: the y half of the separable stencil (bounds checked
+    only within ``radius`` of the box's edges)."""
     nx, ny = values.shape[0], values.shape[1]
-    total = 0.0
-    for q in range(weights.shape[0]):
-        ii = a + offsets[q, 0]
-        jj = b + offsets[q, 1]
-        inside = True
-        if ti.static(periodic):
-            ii = ii % nx
-            jj = jj % ny
+    for a, b in ti.ndrange(nx, ny):
+        sums = ti.Vector.zero(ti.f64, terms)
+        if radius <= b < ny - radius:
+            for d in ti.static(range(-radius, radius + 1)):
+                sums += _taps(filters, d, radius, terms) * ti.cast(values[a, b + d], ti.f64)
         else:
-            # beyond the box lie nodes no active node reaches, or beyond the index range
-            # (which hold nothing and must not be read)
-            inside = 0 <= ii < nx and 0 <= jj < ny
-        if inside:
-            total += weights[q] * ti.cast(values[ii, jj], ti.f64)
-    return total
+            for d in ti.static(range(-radius, radius + 1)):
+                jj, inside = _wrapped(b + d, ny, periodic)
+                if inside:
+                    sums += _taps(filters, d, radius, terms) * ti.cast(values[a, jj], ti.f64)
+        for i in ti.static(range(terms)):
+            coupled = 0.0
+            for j in ti.static(range(terms)):
+                coupled += coupling[i, j] * sums[j]
+            out[i, a, b] = coupled
+
+
+@ti.func
+def _filter_column(rows: ti.template(), a, b, filters: ti.template(),
+                   radius: ti.template(), terms: ti.template(), periodic: ti.template()):
+    """sum_i sum_d filters[i, d + radius] rows[i, a + d, b]: the x half of the separable
+    stencil at node (a, b) of the box, after :func:`_filter_rows`."""
+    nx = rows.shape[1]
+    total = ti.Vector.zero(ti.f64, terms)
+    if radius <= a < nx - radius:
+        for d in ti.static(range(-radius, radius + 1)):
+            total += _taps(filters, d, radius, terms) * ti.Vector(
+                [rows[i, a + d, b] for i in ti.static(range(terms))])
+    else:
+        for d in ti.static(range(-radius, radius + 1)):
+            ii, inside = _wrapped(a + d, nx, periodic)
+            if inside:
+                total += _taps(filters, d, radius, terms) * ti.Vector(
+                    [rows[i, ii, b] for i in ti.static(range(terms))])
+    return total.sum()
 
 
 @ti.kernel
-def _pse_connectivity(omega: ti.template(), mask: ti.types.ndarray(),
-                      connected: ti.types.ndarray(), offsets: ti.types.ndarray(),
-                      weights: ti.types.ndarray(), i0: ti.i32, j0: ti.i32,
+def _pse_connectivity(omega: ti.template(), rows: ti.types.ndarray(),
+                      connected: ti.types.ndarray(), filters: ti.types.ndarray(),
+                      i0: ti.i32, j0: ti.i32, radius: ti.template(), terms: ti.template(),
                       periodic: ti.template()):
-    """connected = sum_q W_q m_{p+q} at the active nodes, on a dense box from (i0, j0)."""
+    """connected = sum_q W_q m_{p+q} at the active nodes, on a dense box from (i0, j0),
+    from the mask's filtered rows."""
     for i, j in omega:
-        connected[i - i0, j - j0] = _stencil_sum(mask, i - i0, j - j0, offsets, weights,
-                                                 periodic)
+        connected[i - i0, j - j0] = _filter_column(rows, i - i0, j - j0, filters, radius,
+                                                   terms, periodic)
 
 
 @ti.kernel
-def _pse_rate(omega: ti.template(), source: ti.types.ndarray(),
+def _pse_rate(omega: ti.template(), source: ti.types.ndarray(), rows: ti.types.ndarray(),
               connected: ti.types.ndarray(), rate: ti.template(),
-              offsets: ti.types.ndarray(), weights: ti.types.ndarray(), i0: ti.i32,
-              j0: ti.i32, periodic: ti.template()):
+              filters: ti.types.ndarray(), i0: ti.i32, j0: ti.i32, radius: ti.template(),
+              terms: ti.template(), periodic: ti.template()):
     """The PSE rate at the active nodes from a dense box of the source (from node
-    (i0, j0)) and the nodes' connectivity."""
+    (i0, j0)), its filtered rows and the nodes' connectivity."""
     for i, j in omega:
         a, b = i - i0, j - j0
-        total = _stencil_sum(source, a, b, offsets, weights, periodic)
+        total = _filter_column(rows, a, b, filters, radius, terms, periodic)
         rate[i, j] = total - connected[a, b] * source[a, b]
 
 
@@ -115,13 +161,14 @@ class IsotropicPSE:
         self.kernel = get_pse_kernel(kernel)
         self.stepper = stepper
         self.stencil = lattice_stencil(self.kernel, viscosity, level.h, core_ratio)
-        self.offsets = np.ascontiguousarray(self.stencil.offsets)
-        self.weights = np.ascontiguousarray(self.stencil.weights)
+        self.filters = np.ascontiguousarray(self.stencil.filters)
+        self.coupling = np.ascontiguousarray(self.stencil.coupling)
         self.max_rate = self.stencil.max_rate()
         self.bound = stepper.stability_bound()
         self.safety = safety
         self.last_substeps = 0
-        self._boxes = (KeptBox(real_dtype()), KeptBox(ti.u8), KeptBox(ti.f64))
+        self._boxes = (KeptBox(real_dtype()), KeptBox(ti.u8), KeptBox(ti.f64),
+                       KeptBox(ti.f64))
 
     def substeps(self, dt: float) -> int:
         """Sub-steps needed for a diffusion step of length dt."""
@@ -133,10 +180,11 @@ class IsotropicPSE:
         rates = s.stage_rate
         a, b = self.stepper.a, self.stepper.b
         i0, j0, nx, ny = box
-        values, mask, connected = self._dense_boxes(nx, ny)
+        values, mask, connected, rows = self._dense_boxes(nx, ny)
+        shape = (self.stencil.radius, len(self.filters), self.level.periodic)
         _copy_to_box(s.omega, s.mask, mask, i0, j0)
-        _pse_connectivity(s.omega, mask, connected, self.offsets, self.weights, i0, j0,
-                          self.level.periodic)
+        _filter_rows(mask, rows, self.filters, self.coupling, *shape)
+        _pse_connectivity(s.omega, rows, connected, self.filters, i0, j0, *shape)
         for _ in range(n):
             for k in range(self.stepper.stages):
                 coefficients = np.zeros(4)
@@ -145,16 +193,19 @@ class IsotropicPSE:
                     _copy_to_box(s.omega, s.omega, values, i0, j0)
                 else:
                     _combine_to_box(s.omega, *rates, coefficients, values, i0, j0)
-                _pse_rate(s.omega, values, connected, rates[k], self.offsets,
-                          self.weights, i0, j0, self.level.periodic)
+                _filter_rows(values, rows, self.filters, self.coupling, *shape)
+                _pse_rate(s.omega, values, rows, connected, rates[k], self.filters, i0,
+                          j0, *shape)
             coefficients = np.zeros(4)
             coefficients[:self.stepper.stages] = h * b
             _combine(s.omega, *rates, coefficients)
 
     def _dense_boxes(self, nx: int, ny: int) -> tuple:
-        """Zeroed boxes (source, mask, connectivity) of nx x ny nodes, kept between
-        steps while the box keeps its shape (:mod:`..lattice.boxes`)."""
-        return tuple(box.zeroed((nx, ny)) for box in self._boxes)
+        """Zeroed boxes (source, mask, connectivity, and the filtered rows of one of
+        the first two for each term of the separable stencil) of nx x ny nodes, kept
+        between steps while the box keeps its shape (:mod:`..lattice.boxes`)."""
+        shapes = [(nx, ny)] * 3 + [(len(self.filters), nx, ny)]
+        return tuple(box.zeroed(shape) for box, shape in zip(self._boxes, shapes))
 
     def _box(self):
         """(i0, j0, nx, ny): the nodes the stencils of the active nodes reach, within

@@ -210,3 +210,22 @@ def test_max_rate_bounds_the_symbol(name, core_ratio):
     small = np.array([1e-4, 0.7e-4])
     assert _symbol(stencil, small[:1], small[1:])[0] == pytest.approx(
         -NU * (small**2).sum() / H**2, rel=1e-5)
+
+
+@pytest.mark.parametrize("name", KERNELS)
+@pytest.mark.parametrize("core_ratio", [0.5, 1.0, 2.0])
+def test_separable_factors_give_the_weights(name, core_ratio):
+    """sum_ij coupling_ij filters_i(d1) filters_j(d2) is the weight of every offset,
+    to round-off, and the square it spans is the stencil's (its centre aside)."""
+    stencil = lattice_stencil(PSE_KERNELS[name], NU, H, core_ratio)
+    r = stencil.radius
+    square = np.einsum("ij,ia,jb->ab", stencil.coupling, stencil.filters, stencil.filters)
+    assert square.shape == (2 * r + 1,) * 2
+    assert len(stencil.offsets) == (2 * r + 1) ** 2 - 1
+    at = (stencil.offsets[:, 0] + r, stencil.offsets[:, 1] + r)
+    # the round-off of the sums, whose coupling is large where the fit is ill conditioned
+    # (gaussian4 at core_ratio 0.5: entries near 1e5 that cancel)
+    magnitude = np.einsum("ij,ia,jb->ab", np.abs(stencil.coupling), np.abs(stencil.filters),
+                          np.abs(stencil.filters))[at]
+    bound = 16 * EPS * (magnitude + np.abs(stencil.weights))
+    assert np.all(np.abs(square[at] - stencil.weights) <= bound)
