@@ -85,41 +85,49 @@ class TransferKernels:
             return base, weights(offset[axis] - whole)
 
         @ti.func
-        def node(base, a: ti.template(), b: ti.template(), i0, j0, nx, ny):
-            ii = base[0] + a - i0
-            jj = base[1] + b - j0
+        def axis_nodes(first, n):
+            """Box indices first + c, c = 0 .. width - 1, of a stencil along an axis of
+            n nodes; on a periodic lattice wrapped where the stencil crosses its edge
+            only (an integer modulo costs more than the node's weight and sum)."""
+            index = ti.Vector([first + c for c in ti.static(range(width))])
             if ti.static(periodic):
-                ii = ii % nx
-                jj = jj % ny
-            return ii, jj
+                if first < 0 or first + width > n:
+                    for c in ti.static(range(width)):
+                        index[c] = index[c] % n
+            return index
+
+        @ti.func
+        def nodes(base, i0, j0, nx, ny):
+            """The box rows and columns of the stencil from node ``base``."""
+            return axis_nodes(base[0] - i0, nx), axis_nodes(base[1] - j0, ny)
 
         @ti.func
         def deposit(target: ti.template(), strength, origin, offset, i0, j0, nx, ny,
                     atomic: ti.template() = True):
             base, wx, wy = stencil(origin, offset)
+            rows, cols = nodes(base, i0, j0, nx, ny)
             for a in ti.static(range(width)):
                 row = strength * wx[a] * wy
                 if ti.static(atomic):
                     for b in ti.static(range(width)):
-                        ii, jj = node(base, a, b, i0, j0, nx, ny)
-                        target[ii, jj] += row[b]
+                        target[rows[a], cols[b]] += row[b]
                 else:
                     # a row's values are all read before any is written: the compiler
                     # cannot tell that the box aliases nothing, and would otherwise
                     # read each value only after the previous write
-                    old = ti.Vector([target[node(base, a, b, i0, j0, nx, ny)]
+                    old = ti.Vector([target[rows[a], cols[b]]
                                      for b in ti.static(range(width))])
                     for b in ti.static(range(width)):
-                        ii, jj = node(base, a, b, i0, j0, nx, ny)
-                        target[ii, jj] = old[b] + row[b]
+                        target[rows[a], cols[b]] = old[b] + row[b]
 
         @ti.func
         def deposit_line(target: ti.template(), strength, origin, offset, i0, j0, nx, ny,
                          atomic: ti.template(), axis: ti.template()):
             base, w = line_stencil(origin, offset, axis)
+            rows, cols = nodes(base, i0, j0, nx, ny)
             for a in ti.static(range(width)):
-                ii, jj = node(base, a * (1 - axis), a * axis, i0, j0, nx, ny)
-                tiles.add(target, ii, jj, strength * w[a], atomic)
+                tiles.add(target, rows[a * (1 - axis)], cols[a * axis], strength * w[a],
+                          atomic)
 
         @ti.func
         def scatter(target: ti.template(), strength, origin, offset, i0, j0, nx, ny,
@@ -133,10 +141,10 @@ class TransferKernels:
         @ti.func
         def interpolate(source: ti.template(), origin, offset, i0, j0, nx, ny):
             base, wx, wy = stencil(origin, offset)
+            rows, cols = nodes(base, i0, j0, nx, ny)
             value = 0.0 * offset[0]
             for a, b in ti.static(ti.ndrange(width, width)):
-                ii, jj = node(base, a, b, i0, j0, nx, ny)
-                value += source[ii, jj] * wx[a] * wy[b]
+                value += source[rows[a], cols[b]] * wx[a] * wy[b]
             return value
 
         @ti.func
@@ -145,11 +153,12 @@ class TransferKernels:
             """The vector (u, v) at a position: one stencil for both components, summed
             along y first, row by row (separable: width^2 + width products a component)."""
             base, wx, wy = stencil(origin, offset)
+            rows, cols = nodes(base, i0, j0, nx, ny)
             value = ti.Vector([0.0, 0.0]) * offset[0]
             for a in ti.static(range(width)):
                 row = ti.Vector([0.0, 0.0]) * offset[0]
                 for b in ti.static(range(width)):
-                    ii, jj = node(base, a, b, i0, j0, nx, ny)
+                    ii, jj = rows[a], cols[b]
                     row += ti.Vector([u[ii, jj], v[ii, jj]]) * wy[b]
                 value += row * wx[a]
             return value
@@ -158,10 +167,10 @@ class TransferKernels:
         def interpolate_line(source: ti.template(), origin, offset, i0, j0, nx, ny,
                              axis: ti.template()):
             base, w = line_stencil(origin, offset, axis)
+            rows, cols = nodes(base, i0, j0, nx, ny)
             value = 0.0 * offset[0]
             for a in ti.static(range(width)):
-                ii, jj = node(base, a * (1 - axis), a * axis, i0, j0, nx, ny)
-                value += source[ii, jj] * w[a]
+                value += source[rows[a * (1 - axis)], cols[a * axis]] * w[a]
             return value
 
         @ti.func
