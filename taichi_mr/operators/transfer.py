@@ -85,15 +85,19 @@ class TransferKernels:
             return base, weights(offset[axis] - whole)
 
         @ti.func
+        def wrap(k, n):
+            """Node k of a periodic axis of n nodes, for -n <= k < 2 n (a stencil never
+            reaches further: a step moves particles by n / 4 at most): two selects
+            instead of an integer modulo, which costs more than the node's sum."""
+            return ti.select(k < 0, k + n, ti.select(k >= n, k - n, k))
+
+        @ti.func
         def axis_nodes(first, n):
             """Box indices first + c, c = 0 .. width - 1, of a stencil along an axis of
-            n nodes; on a periodic lattice wrapped where the stencil crosses its edge
-            only (an integer modulo costs more than the node's weight and sum)."""
+            n nodes (wrapped on a periodic lattice)."""
             index = ti.Vector([first + c for c in ti.static(range(width))])
             if ti.static(periodic):
-                if first < 0 or first + width > n:
-                    for c in ti.static(range(width)):
-                        index[c] = index[c] % n
+                index = ti.Vector([wrap(first + c, n) for c in ti.static(range(width))])
             return index
 
         @ti.func
