@@ -362,15 +362,24 @@ def _real(array) -> np.ndarray:
     return np.ascontiguousarray(array, dtype=np.float64)
 
 
+def _index_positions(level, points: np.ndarray) -> np.ndarray:
+    """Physical points (n, 2) in the level's index units, wrapped into the lattice
+    when it is periodic (the kernels wrap stencils, not positions)."""
+    p = level.to_index_units(np.asarray(points).reshape(-1, 2))
+    if level.periodic:
+        p = np.mod(p, level.shape)
+    return _real(p)
+
+
 def deposit_particles(level, positions: np.ndarray, circulations: np.ndarray,
                       kernel: str = "mp4") -> None:
     """P2M: remesh particles (physical positions, circulations) onto ``level``.
 
-    Adds circulation / h^2 to the level's vorticity; raises ValueError if a particle's
-    stencil leaves the lattice's index range.
+    Adds circulation / h^2 to the level's vorticity (positions wrap on a periodic
+    level); raises ValueError if a particle's stencil leaves the lattice's index range.
     """
     ops = transfer_kernels(kernel, level.periodic)
-    p = _real(level.to_index_units(positions))
+    p = _index_positions(level, positions)
     strengths = _real(np.asarray(circulations) / level.h**2)
     missed = ops.deposit_points_to_field(p, strengths, level.omega, *level.shape)
     if missed:
@@ -380,7 +389,7 @@ def deposit_particles(level, positions: np.ndarray, circulations: np.ndarray,
 def interpolate_vorticity(level, points: np.ndarray, kernel: str = "mp4") -> np.ndarray:
     """M2P: the level's vorticity interpolated at physical ``points`` (n, 2)."""
     ops = transfer_kernels(kernel, level.periodic)
-    p = _real(level.to_index_units(points).reshape(-1, 2))
+    p = _index_positions(level, points)
     out = np.zeros(len(p))
     ops.interpolate_field_to_points(p, out, level.omega, *level.shape)
     return out

@@ -251,3 +251,6 @@ def test_periodic_interpolation_wraps(periodic_level):
     exact = np.sin(k * points[:, 0]) * np.cos(2 * k * points[:, 1])
     # smooth periodic data: the error is the interpolation error (h k)^6, never a jump
     assert np.abs(value - exact).max() < 1e-6
+    # points whole periods away are the same points
+    far = interpolate_vorticity(level, points + np.array([3 * L, -2 * L]), kernel="mp6")
+    assert np.abs(far - value).max() < 1e-12
