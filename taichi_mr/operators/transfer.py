@@ -92,24 +92,36 @@ class TransferKernels:
             return ti.select(k < 0, k + n, ti.select(k >= n, k - n, k))
 
         @ti.func
-        def axis_nodes(first, n):
-            """Box indices first + c, c = 0 .. width - 1, of a stencil along an axis of
-            n nodes (wrapped on a periodic lattice)."""
-            index = ti.Vector([first + c for c in ti.static(range(width))])
+        def axis_nodes(first):
+            """Box indices first + c, c = 0 .. width - 1, of a stencil along an axis."""
+            return ti.Vector([first + c for c in ti.static(range(width))])
+
+        @ti.func
+        def wrapped_nodes(first, n):
+            """The same along a periodic axis of n nodes, wrapped."""
+            return ti.Vector([wrap(first + c, n) for c in ti.static(range(width))])
+
+        @ti.func
+        def on_nodes(action: ti.template(), base, i0, j0, nx, ny, args: ti.template()):
+            """action(rows, cols, *args) with the box rows and columns of the stencil
+            from node ``base``. On a periodic lattice they are wrapped only where the
+            stencil crosses the box's edge: straight indices step by constant strides,
+            so that a stencil's addresses are one address and constant offsets, where
+            wrapped ones cost an address a node (a fifth of a periodic M2P)."""
+            first_i = base[0] - i0
+            first_j = base[1] - j0
             if ti.static(periodic):
-                index = ti.Vector([wrap(first + c, n) for c in ti.static(range(width))])
-            return index
+                if (first_i < 0 or first_j < 0 or first_i + width > nx
+                        or first_j + width > ny):
+                    action(wrapped_nodes(first_i, nx), wrapped_nodes(first_j, ny), *args)
+                else:
+                    action(axis_nodes(first_i), axis_nodes(first_j), *args)
+            else:
+                action(axis_nodes(first_i), axis_nodes(first_j), *args)
 
         @ti.func
-        def nodes(base, i0, j0, nx, ny):
-            """The box rows and columns of the stencil from node ``base``."""
-            return axis_nodes(base[0] - i0, nx), axis_nodes(base[1] - j0, ny)
-
-        @ti.func
-        def deposit(target: ti.template(), strength, origin, offset, i0, j0, nx, ny,
-                    atomic: ti.template() = True):
-            base, wx, wy = stencil(origin, offset)
-            rows, cols = nodes(base, i0, j0, nx, ny)
+        def add_stencil(rows, cols, target: ti.template(), strength, wx, wy,
+                        atomic: ti.template()):
             for a in ti.static(range(width)):
                 row = strength * wx[a] * wy
                 if ti.static(atomic):
@@ -125,13 +137,23 @@ class TransferKernels:
                         target[rows[a], cols[b]] = old[b] + row[b]
 
         @ti.func
-        def deposit_line(target: ti.template(), strength, origin, offset, i0, j0, nx, ny,
-                         atomic: ti.template(), axis: ti.template()):
-            base, w = line_stencil(origin, offset, axis)
-            rows, cols = nodes(base, i0, j0, nx, ny)
+        def deposit(target: ti.template(), strength, origin, offset, i0, j0, nx, ny,
+                    atomic: ti.template() = True):
+            base, wx, wy = stencil(origin, offset)
+            on_nodes(add_stencil, base, i0, j0, nx, ny, (target, strength, wx, wy, atomic))
+
+        @ti.func
+        def add_line(rows, cols, target: ti.template(), strength, w, atomic: ti.template(),
+                     axis: ti.template()):
             for a in ti.static(range(width)):
                 tiles.add(target, rows[a * (1 - axis)], cols[a * axis], strength * w[a],
                           atomic)
+
+        @ti.func
+        def deposit_line(target: ti.template(), strength, origin, offset, i0, j0, nx, ny,
+                         atomic: ti.template(), axis: ti.template()):
+            base, w = line_stencil(origin, offset, axis)
+            on_nodes(add_line, base, i0, j0, nx, ny, (target, strength, w, atomic, axis))
 
         @ti.func
         def scatter(target: ti.template(), strength, origin, offset, i0, j0, nx, ny,
@@ -143,13 +165,26 @@ class TransferKernels:
                 deposit_line(target, strength, origin, offset, i0, j0, nx, ny, atomic, axis)
 
         @ti.func
-        def interpolate(source: ti.template(), origin, offset, i0, j0, nx, ny):
-            base, wx, wy = stencil(origin, offset)
-            rows, cols = nodes(base, i0, j0, nx, ny)
-            value = 0.0 * offset[0]
+        def sum_stencil(rows, cols, source: ti.template(), wx, wy, value: ti.template()):
             for a, b in ti.static(ti.ndrange(width, width)):
                 value += source[rows[a], cols[b]] * wx[a] * wy[b]
+
+        @ti.func
+        def interpolate(source: ti.template(), origin, offset, i0, j0, nx, ny):
+            base, wx, wy = stencil(origin, offset)
+            value = 0.0 * offset[0]
+            on_nodes(sum_stencil, base, i0, j0, nx, ny, (source, wx, wy, value))
             return value
+
+        @ti.func
+        def sum_pair(rows, cols, u: ti.template(), v: ti.template(), wx, wy,
+                     value: ti.template()):
+            for a in ti.static(range(width)):
+                row = ti.Vector([0.0, 0.0]) * wx[0]
+                for b in ti.static(range(width)):
+                    ii, jj = rows[a], cols[b]
+                    row += ti.Vector([u[ii, jj], v[ii, jj]]) * wy[b]
+                value += row * wx[a]
 
         @ti.func
         def interpolate_pair(u: ti.template(), v: ti.template(), origin, offset, i0, j0,
@@ -157,24 +192,22 @@ class TransferKernels:
             """The vector (u, v) at a position: one stencil for both components, summed
             along y first, row by row (separable: width^2 + width products a component)."""
             base, wx, wy = stencil(origin, offset)
-            rows, cols = nodes(base, i0, j0, nx, ny)
             value = ti.Vector([0.0, 0.0]) * offset[0]
-            for a in ti.static(range(width)):
-                row = ti.Vector([0.0, 0.0]) * offset[0]
-                for b in ti.static(range(width)):
-                    ii, jj = rows[a], cols[b]
-                    row += ti.Vector([u[ii, jj], v[ii, jj]]) * wy[b]
-                value += row * wx[a]
+            on_nodes(sum_pair, base, i0, j0, nx, ny, (u, v, wx, wy, value))
             return value
+
+        @ti.func
+        def sum_line(rows, cols, source: ti.template(), w, value: ti.template(),
+                     axis: ti.template()):
+            for a in ti.static(range(width)):
+                value += source[rows[a * (1 - axis)], cols[a * axis]] * w[a]
 
         @ti.func
         def interpolate_line(source: ti.template(), origin, offset, i0, j0, nx, ny,
                              axis: ti.template()):
             base, w = line_stencil(origin, offset, axis)
-            rows, cols = nodes(base, i0, j0, nx, ny)
             value = 0.0 * offset[0]
-            for a in ti.static(range(width)):
-                value += source[rows[a * (1 - axis)], cols[a * axis]] * w[a]
+            on_nodes(sum_line, base, i0, j0, nx, ny, (source, w, value, axis))
             return value
 
         @ti.func

@@ -50,23 +50,36 @@ def _node_coordinates(level):
     return level.node_positions(i[:, None], j[None, :])
 
 
-def _numpy_deposit(kernel, level, positions, circulations):
-    """The tensor-product P2M formula, written again with NumPy (independent of Taichi)."""
+def _numpy_stencils(kernel, level, positions):
+    """Node indices (n, width, 1), (n, 1, width) and weights (n, width, width) of the
+    tensor-product stencils of ``positions``, written again with NumPy (independent of
+    Taichi); indices wrapped on a periodic level."""
     p = level.to_index_units(positions)
     base = np.floor(p).astype(int) - (kernel.support - 1)
     a = np.arange(kernel.width)
     wx = kernel.weight_numpy(p[:, :1] - (base[:, :1] + a))     # (n, width)
     wy = kernel.weight_numpy(p[:, 1:] - (base[:, 1:] + a))
-    out = np.zeros(level.shape)
-    strength = circulations / level.h**2
     ii = base[:, 0, None, None] + a[None, :, None]
     jj = base[:, 1, None, None] + a[None, None, :]
-    values = strength[:, None, None] * wx[:, :, None] * wy[:, None, :]
     if level.periodic:
         ii, jj = ii % level.shape[0], jj % level.shape[1]
+    return ii, jj, wx[:, :, None] * wy[:, None, :]
+
+
+def _numpy_deposit(kernel, level, positions, circulations):
+    """The tensor-product P2M formula in NumPy."""
+    ii, jj, w = _numpy_stencils(kernel, level, positions)
+    values = (circulations / level.h**2)[:, None, None] * w
+    out = np.zeros(level.shape)
     np.add.at(out, (np.broadcast_to(ii, values.shape), np.broadcast_to(jj, values.shape)),
               values)
     return out
+
+
+def _numpy_interpolate(kernel, level, field, points):
+    """The tensor-product M2P formula in NumPy."""
+    ii, jj, w = _numpy_stencils(kernel, level, points)
+    return (field[ii, jj] * w).sum(axis=(1, 2))
 
 
 def _moment(x, y, w, a, b):
@@ -235,6 +248,31 @@ def test_periodic_deposit_wraps(periodic_level, name):
     near_x = (np.abs(unwrapped_x - 0.0) < 4 * H) & (np.abs(y - 0.5 * L) < 4 * H)
     assert (unwrapped_x * q)[near_x].sum() * H**2 == pytest.approx(
         positions[0, 0] * circulations[0], rel=1e-12)
+
+
+@pytest.mark.parametrize("name", KERNELS)
+def test_periodic_transfers_match_numpy_inside_and_across_the_edges(periodic_level, name):
+    """Stencils inside the box and stencils that cross its edges (which alone wrap
+    their indices) give the NumPy formulas of P2M and M2P."""
+    level = periodic_level
+    kernel = REMESH_KERNELS[name]
+    L = level.shape[0] * H
+    rng = np.random.default_rng(7)
+    inside = rng.uniform(0.2 * L, 0.8 * L, size=(300, 2))
+    edges = rng.uniform(0.0, L, size=(300, 2))
+    edges[:150, 0] = rng.uniform(-3 * H, 3 * H, size=150) % L     # near x = 0 and x = L
+    edges[150:, 1] = rng.uniform(-3 * H, 3 * H, size=150) % L
+    positions = np.concatenate([inside, edges])
+    circulations = rng.normal(0.2, 1.0, size=len(positions)) * H**2
+    deposit_particles(level, positions, circulations, kernel=name)
+    reference = _numpy_deposit(kernel, level, positions, circulations)
+    assert np.abs(_read_all(level) - reference).max() <= 1e-13 * np.abs(reference).max()
+    field = rng.normal(size=level.shape)
+    level.storage.clear()
+    support.write_dense(level, field, 0, 0, threshold=-1.0)
+    value = interpolate_vorticity(level, positions, kernel=name)
+    expected = _numpy_interpolate(kernel, level, field, positions)
+    assert np.abs(value - expected).max() <= 1e-13 * np.abs(field).max()
 
 
 def test_periodic_interpolation_wraps(periodic_level):
