@@ -102,20 +102,24 @@ class TransferKernels:
             return ti.Vector([wrap(first + c, n) for c in ti.static(range(width))])
 
         @ti.func
-        def on_nodes(action: ti.template(), base, i0, j0, nx, ny, args: ti.template()):
+        def on_nodes(action: ti.template(), base, i0, j0, nx, ny, args: ti.template(),
+                     dense: ti.template() = True):
             """action(rows, cols, *args) with the box rows and columns of the stencil
-            from node ``base``. On a periodic lattice they are wrapped only where the
-            stencil crosses the box's edge: straight indices step by constant strides,
-            so that a stencil's addresses are one address and constant offsets, where
-            wrapped ones cost an address a node (a fifth of a periodic M2P)."""
+            from node ``base``. On a periodic lattice a stencil into a ``dense`` box
+            wraps them only where it crosses the box's edge: straight indices step by
+            constant strides, so that a stencil's addresses are one address and
+            constant offsets, where wrapped ones cost an address a node (a fifth of a
+            periodic M2P). Into a sparse field, where every node is a lookup anyway,
+            every stencil wraps (one body to compile instead of two)."""
             first_i = base[0] - i0
             first_j = base[1] - j0
-            if ti.static(periodic):
-                if (first_i < 0 or first_j < 0 or first_i + width > nx
-                        or first_j + width > ny):
-                    action(wrapped_nodes(first_i, nx), wrapped_nodes(first_j, ny), *args)
-                else:
-                    action(axis_nodes(first_i), axis_nodes(first_j), *args)
+            if ti.static(not periodic):
+                action(axis_nodes(first_i), axis_nodes(first_j), *args)
+            elif ti.static(not dense):
+                action(wrapped_nodes(first_i, nx), wrapped_nodes(first_j, ny), *args)
+            elif (first_i < 0 or first_j < 0 or first_i + width > nx
+                    or first_j + width > ny):
+                action(wrapped_nodes(first_i, nx), wrapped_nodes(first_j, ny), *args)
             else:
                 action(axis_nodes(first_i), axis_nodes(first_j), *args)
 
@@ -138,9 +142,10 @@ class TransferKernels:
 
         @ti.func
         def deposit(target: ti.template(), strength, origin, offset, i0, j0, nx, ny,
-                    atomic: ti.template() = True):
+                    atomic: ti.template() = True, dense: ti.template() = True):
             base, wx, wy = stencil(origin, offset)
-            on_nodes(add_stencil, base, i0, j0, nx, ny, (target, strength, wx, wy, atomic))
+            on_nodes(add_stencil, base, i0, j0, nx, ny, (target, strength, wx, wy, atomic),
+                     dense)
 
         @ti.func
         def add_line(rows, cols, target: ti.template(), strength, w, atomic: ti.template(),
@@ -170,10 +175,11 @@ class TransferKernels:
                 value += source[rows[a], cols[b]] * wx[a] * wy[b]
 
         @ti.func
-        def interpolate(source: ti.template(), origin, offset, i0, j0, nx, ny):
+        def interpolate(source: ti.template(), origin, offset, i0, j0, nx, ny,
+                        dense: ti.template() = True):
             base, wx, wy = stencil(origin, offset)
             value = 0.0 * offset[0]
-            on_nodes(sum_stencil, base, i0, j0, nx, ny, (source, wx, wy, value))
+            on_nodes(sum_stencil, base, i0, j0, nx, ny, (source, wx, wy, value), dense)
             return value
 
         @ti.func
@@ -307,7 +313,7 @@ class TransferKernels:
                 zero = ti.Vector([0, 0])
                 out[k] = 0.0
                 if ti.static(periodic) or inside(p, nx, ny):
-                    out[k] = interpolate(source, zero, p, 0, 0, nx, ny)
+                    out[k] = interpolate(source, zero, p, 0, 0, nx, ny, False)
 
         @ti.kernel
         def deposit_points_to_field(points: ti.types.ndarray(), strengths: ti.types.ndarray(),
@@ -317,7 +323,7 @@ class TransferKernels:
                 p = ti.Vector([points[k, 0], points[k, 1]])
                 zero = ti.Vector([0, 0])
                 if ti.static(periodic) or inside(p, nx, ny):
-                    deposit(target, strengths[k], zero, p, 0, 0, nx, ny)
+                    deposit(target, strengths[k], zero, p, 0, 0, nx, ny, True, False)
                 else:
                     missed += 1
             return missed

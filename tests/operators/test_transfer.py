@@ -11,7 +11,9 @@ import pytest
 from taichi_mr.kernels.remeshing import REMESH_KERNELS
 from taichi_mr.lattice import support
 from taichi_mr.lattice.level import Level
-from taichi_mr.operators.transfer import deposit_particles, interpolate_vorticity
+from taichi_mr.operators.advection import displace
+from taichi_mr.operators.transfer import (deposit_particles, interpolate_vorticity,
+                                         transfer_kernels)
 
 KERNELS = sorted(REMESH_KERNELS)
 H = 0.05
@@ -251,28 +253,38 @@ def test_periodic_deposit_wraps(periodic_level, name):
 
 
 @pytest.mark.parametrize("name", KERNELS)
-def test_periodic_transfers_match_numpy_inside_and_across_the_edges(periodic_level, name):
-    """Stencils inside the box and stencils that cross its edges (which alone wrap
-    their indices) give the NumPy formulas of P2M and M2P."""
+@pytest.mark.parametrize("tiled", [True, False])
+def test_periodic_box_transfers_match_numpy_inside_and_across_the_edges(periodic_level,
+                                                                        name, tiled):
+    """The step's P2M onto the periodic box and M2P from it, for particles at every
+    node of the lattice moved by up to 0.9 spacings: stencils inside the box and
+    stencils across its edges (which alone wrap their indices) give the NumPy
+    formulas."""
     level = periodic_level
     kernel = REMESH_KERNELS[name]
-    L = level.shape[0] * H
+    ops = transfer_kernels(name, True)
+    n = level.shape[0]
     rng = np.random.default_rng(7)
-    inside = rng.uniform(0.2 * L, 0.8 * L, size=(300, 2))
-    edges = rng.uniform(0.0, L, size=(300, 2))
-    edges[:150, 0] = rng.uniform(-3 * H, 3 * H, size=150) % L     # near x = 0 and x = L
-    edges[150:, 1] = rng.uniform(-3 * H, 3 * H, size=150) % L
-    positions = np.concatenate([inside, edges])
-    circulations = rng.normal(0.2, 1.0, size=len(positions)) * H**2
-    deposit_particles(level, positions, circulations, kernel=name)
-    reference = _numpy_deposit(kernel, level, positions, circulations)
-    assert np.abs(_read_all(level) - reference).max() <= 1e-13 * np.abs(reference).max()
-    field = rng.normal(size=level.shape)
-    level.storage.clear()
-    support.write_dense(level, field, 0, 0, threshold=-1.0)
-    value = interpolate_vorticity(level, positions, kernel=name)
-    expected = _numpy_interpolate(kernel, level, field, positions)
-    assert np.abs(value - expected).max() <= 1e-13 * np.abs(field).max()
+    omega = rng.normal(0.2, 1.0, size=(n, n))
+    support.write_dense(level, omega, 0, 0, threshold=-1.0)
+    s = level.storage
+    largest = 0.9
+    shift = [rng.uniform(-largest, largest, size=(n, n)) for _ in range(2)]
+    ops.interpolate_box_to_level(level, s.stage_velocity[0], *shift, 0, 0, n, n, 0.0)
+    displace(s.omega, s.displacement, *s.stage_velocity, np.array([1.0, 0, 0, 0]))
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    nodes = np.stack([i, j], axis=-1) + np.stack(shift, axis=-1)
+    positions = (np.asarray(level.origin) + H * nodes).reshape(-1, 2)
+    box = np.zeros((n, n))
+    ops.deposit_level_to_box(level, box, 0, 0, n, n, largest, tiled)
+    reference = _numpy_deposit(kernel, level, positions, omega.ravel() * H**2)
+    assert np.abs(box - reference).max() <= 1e-13 * np.abs(reference).max()
+    u, v = rng.normal(size=(n, n)), rng.normal(size=(n, n))
+    ops.interpolate_box_to_level(level, s.stage_velocity[1], u, v, 0, 0, n, n, largest)
+    velocity = s.stage_velocity[1].to_numpy()[:n, :n].reshape(-1, 2)
+    for component, values in enumerate((u, v)):
+        expected = _numpy_interpolate(kernel, level, values, positions)
+        assert np.abs(velocity[:, component] - expected).max() <= 1e-13 * np.abs(values).max()
 
 
 def test_periodic_interpolation_wraps(periodic_level):
