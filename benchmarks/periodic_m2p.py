@@ -33,7 +33,8 @@ MARGIN = 4          # box nodes beyond the particles: the reach of an M'4 stenci
 
 
 def particles_level(n: int, periodic: bool, omega: np.ndarray, displacement: np.ndarray):
-    """A level whose n x n nodes from ``offset`` are particles with these values."""
+    """A level holding n x n particles of these strengths and displacements, from node
+    (0, 0) when periodic and (n / 2, n / 2) when unbounded; the level and that node."""
     offset = 0 if periodic else n // 2
     shape = (n, n) if periodic else (2 * n, 2 * n)
     level = Level(1.0 / n, (0.0, 0.0), shape, periodic=periodic, block=8)
