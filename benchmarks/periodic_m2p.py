@@ -26,6 +26,7 @@ import taichi as ti
 from taichi_mr import backend
 from taichi_mr.lattice import support
 from taichi_mr.lattice.level import Level
+from taichi_mr.operators.advection import displace
 from taichi_mr.operators.transfer import transfer_kernels
 from ab_step import import_other
 
@@ -34,20 +35,18 @@ MARGIN = 4          # box nodes beyond the particles: the reach of an M'4 stenci
 
 def particles_level(n: int, periodic: bool, omega: np.ndarray, displacement: np.ndarray):
     """A level holding n x n particles of these strengths and displacements, from node
-    (0, 0) when periodic and (n / 2, n / 2) when unbounded; the level and that node."""
+    (0, 0) when periodic and (n / 2, n / 2) when unbounded; the level and that node.
+    The displacements are read at the nodes as a stage velocity and applied with
+    coefficient 1, as the step's push applies its stages."""
     offset = 0 if periodic else n // 2
     shape = (n, n) if periodic else (2 * n, 2 * n)
     level = Level(1.0 / n, (0.0, 0.0), shape, periodic=periodic, block=8)
     support.write_dense(level, omega, offset, offset)
-    storage = level.storage
-
-    @ti.kernel
-    def displace(d: ti.types.ndarray(), offset: ti.i32):
-        for i, j in storage.omega:
-            storage.displacement[i, j] = ti.Vector([d[i - offset, j - offset, 0],
-                                                    d[i - offset, j - offset, 1]])
-
-    displace(displacement, offset)
+    s = level.storage
+    shift = [np.ascontiguousarray(displacement[..., axis]) for axis in range(2)]
+    transfer_kernels("mp4", periodic).interpolate_box_to_level(
+        level, s.stage_velocity[0], *shift, offset, offset, n, n, 0.0)
+    displace(s.omega, s.displacement, *s.stage_velocity, np.array([1.0, 0, 0, 0]))
     return level, offset
 
 
