@@ -58,14 +58,19 @@ def timed_step(sim) -> dict:
 def field_agreement(first, second) -> str:
     """'True' when both vorticity fields (a hierarchy's composite) agree to the bit,
     else their largest difference relative to the largest |omega| (or the differing
-    supports)."""
-    (x, y, a), (x2, y2, b) = (sim.composite() if hasattr(sim, "composite")
-                              else sim.lattice_vorticity() for sim in (first, second))
+    supports); for either version's API (the views on ``sim.model`` or on ``sim``)."""
+    (x, y, a), (x2, y2, b) = (view(sim)() for sim in (first, second))
     if a.shape != b.shape or np.ravel(x)[0] != np.ravel(x2)[0] or np.ravel(y)[0] != np.ravel(y2)[0]:
         return f"False (boxes {a.shape} and {b.shape})"
     if np.array_equal(a, b):
         return "True"
     return f"False (max difference {np.abs(a - b).max() / np.abs(a).max():.1e} of max |omega|)"
+
+
+def view(sim):
+    """The composite vorticity (nested levels) or the lattice vorticity of ``sim``."""
+    model = getattr(sim, "model", sim)
+    return model.composite if hasattr(model, "composite") else model.lattice_vorticity
 
 
 def compare(modules: dict, label: str, scene_of, steps: int, start: float = 0.0) -> dict:

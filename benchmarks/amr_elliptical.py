@@ -51,7 +51,7 @@ def reference_samples(common: dict, h: float, cfl: float, end: float):
     Lagrangian CFL ``cfl`` run to ``end``: its vorticity at every other node."""
     ref, seconds = run({**common, "discretization.h": h, "time.lagrangian_cfl": cfl,
                         "domain.capacity": 2048}, end)
-    x, y, w = ref.lattice_vorticity()
+    x, y, w = ref.model.lattice_vorticity()
     points = np.stack([x[::2, ::2].ravel(), y[::2, ::2].ravel()], axis=1)
     wanted = w[::2, ::2].ravel()
     ref.close()
@@ -76,7 +76,7 @@ def main() -> None:
     ref, _ = run({**common, "discretization.h": finest / 2, "domain.capacity": 2 * capacity,
                   "discretization.remesh_kernel": "mp6",
                   "time.lagrangian_cfl": args.cfl / 2}, args.end)
-    x, y, w = ref.lattice_vorticity()
+    x, y, w = ref.model.lattice_vorticity()
     points = np.stack([x[::2, ::2].ravel(), y[::2, ::2].ravel()], axis=1)
     wanted = w[::2, ::2].ravel()
     ref.close()

@@ -289,17 +289,17 @@ class _Timer:
 def taichi_field(sim):
     """(omega, i0, j0): Taichi's vorticity on its dense box, by global node index
     (recovered from the node coordinates)."""
-    x, y, omega = sim.lattice_vorticity()
-    h = sim.level.h
-    i0 = int(round((x[0, 0] - sim.level.origin[0]) / h))
-    j0 = int(round((y[0, 0] - sim.level.origin[1]) / h))
-    assert abs(sim.level.origin[0] + i0 * h - x[0, 0]) < 1e-9 * h
+    x, y, omega = sim.model.lattice_vorticity()
+    h = sim.model.level.h
+    i0 = int(round((x[0, 0] - sim.model.level.origin[0]) / h))
+    j0 = int(round((y[0, 0] - sim.model.level.origin[1]) / h))
+    assert abs(sim.model.level.origin[0] + i0 * h - x[0, 0]) < 1e-9 * h
     return np.array(omega), i0, j0
 
 
 def numpy_from(sim, threshold) -> NumpyVortexMethod:
     omega, i0, j0 = taichi_field(sim)
-    return NumpyVortexMethod(omega, i0, j0, sim.level.h, sim.solver.workers, threshold)
+    return NumpyVortexMethod(omega, i0, j0, sim.model.level.h, sim.model.solver.workers, threshold)
 
 
 def relative_difference(a, ai, aj, b, bi, bj) -> float:
@@ -377,7 +377,7 @@ def timings(size: int, steps: int, warmup: int = 2) -> dict:
                                             if k != "step")
                 rows[name].append(row)
             misses += bool(set(freespace._KERNEL_CACHE) - cached)
-            particles_taichi += support.active_block_count(sim.level) * sim.level.block**2
+            particles_taichi += support.active_block_count(sim.model.level) * sim.model.level.block**2
             particles_numpy += int(np.count_nonzero(ref.omega))
         boxes = sorted(ref.boxes)
     result = {"size": size, "particles_taichi": particles_taichi / steps,

@@ -40,7 +40,7 @@ from contextlib import contextmanager, nullcontext
 import numpy as np
 
 import taichi_mr as tm
-import taichi_mr.nested_simulation as nested
+import taichi_mr.multiresolution.nested_schwarz as nested
 from taichi_mr.kernels.remeshing import get_remesh_kernel
 from taichi_mr.lattice import support
 from taichi_mr.velocity.freespace import FreeSpaceSolver
@@ -150,11 +150,11 @@ def finest_velocity_error(sim) -> float:
     """Max |u - u_uniform| / max |u_uniform| at the particles of the finest level holding
     any, u_uniform from one free-space solve at that level's spacing of the composite
     vorticity."""
-    hierarchy = sim.hierarchy
+    hierarchy = sim.model.hierarchy
     l = max(k for k, level in enumerate(hierarchy.levels)
             if support.active_node_bounds(level) is not None)
     level = hierarchy.levels[l]
-    b0, c0, nx, ny = hierarchy.block_box(l, margin_blocks=2 + sim.kernel.support * 2**l
+    b0, c0, nx, ny = hierarchy.block_box(l, margin_blocks=2 + sim.model.kernel.support * 2**l
                                          // level.block)
     w = hierarchy.composite(l, (b0, c0, nx, ny))
     solver = FreeSpaceSolver(level.h)
@@ -198,7 +198,7 @@ def amr_table():
                 print(f"{name:30s} {solver:8s} {overlap or '-':>7}  "
                       f"{finest_velocity_error(sim):.2e}  "
                       f"{'-' if iterations is None else format(iterations, '.2f'):>10s}"
-                      f"        {seconds:6.1f}  {sim._level_particles()}", flush=True)
+                      f"        {seconds:6.1f}  {sim.model.level_particles()}", flush=True)
 
 
 @contextmanager
@@ -240,8 +240,8 @@ def patches_table(steps: int = 4):
                     for _ in range(steps):
                         sim.step()
                     seconds = (sim.timers.seconds["schwarz"] - before) / steps
-                    boxes = sim._geometry()[1][1]
-                    halo = sim.schwarz["halo"]
+                    boxes = sim.model.velocity.geometry()[1][1]
+                    halo = sim.model.schwarz["halo"]
             nodes = sum(nx * ny for _, _, nx, ny in boxes)
             grown = sum((nx + 2 * halo) * (ny + 2 * halo) for _, _, nx, ny in boxes)
             print(f"{distance:6.1f}    {layout:13s} {len(boxes):3d}  {nodes:7d}  {grown:9d}"
@@ -259,7 +259,7 @@ def impulse_drift(solver: str, center) -> float:
     with tm.Simulation(tm.load_scene("elliptical-vortex-amr", overrides)) as sim:
         d0 = sim.diagnostics()
         start = booked(sim, d0)
-        while sim._level_particles()[1] == 0:
+        while sim.model.level_particles()[1] == 0:
             sim.step()
         drift = 0.0
         for _ in range(8):

@@ -43,11 +43,11 @@ def stage_two_particles(size: int):
         for _ in range(3):
             sim.step()
         dt = sim.stable_dt()          # solves the first stage, particles on their nodes
-        sim._displace(dt / sim.h * sim.stepper.a[1, :1])
-        box = sim._box()
+        sim.model._displace(dt / sim.model.h * sim.model.scheme.a[1, :1])
+        box = sim.model.support_box()
         i0, j0, nx, ny = box
-        u, v = sim._stage_velocity(box, 1)
-        s = sim.level.storage
+        u, v = sim.model._stage_velocity(box, 1)
+        s = sim.model.level.storage
         nodes = s.omega.to_numpy()[i0:i0 + nx, j0:j0 + ny]
         moved = s.displacement.to_numpy()[i0:i0 + nx, j0:j0 + ny]
         largest = float(np.abs(moved).max())

@@ -38,6 +38,7 @@ import numpy as np
 import taichi as ti
 
 import taichi_mr as tm
+from taichi_mr.models.mapped import MappedModel
 from uniform_step import device_name, scene_for
 
 VELOCITY = ("p2m", "kernels", "fft", "m2p", "schwarz")
@@ -96,14 +97,14 @@ def copy_bandwidth(precision: str) -> float:
 def lattice_state(sim) -> bool:
     """Whether the particles' state lives in sparse level fields (not the mapped
     level's NumPy arrays, mirrored into a level for exports only)."""
-    return not isinstance(sim, (tm.MappedSimulation, tm.AdaptiveSimulation))
+    return not isinstance(sim.model, MappedModel)
 
 
 def compulsory_bytes(sim, real: int) -> float | None:
     """Bytes a particle-step must move at least (see the module docstring)."""
     if not lattice_state(sim):
         return None
-    stages = sim.stepper.stages
+    stages = sim.model.scheme.stages
     reals = 2 + 4 + 4 * stages + 2
     if sim.scene.get("flow.viscosity") > 0:
         reals += 2 * stages

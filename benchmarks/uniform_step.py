@@ -63,7 +63,7 @@ def measure(size: int, steps: int, scheme: str, arch: str = "cpu",
         start = time.perf_counter()
         for _ in range(steps):
             sim.step()
-            particles += support.active_block_count(sim.level) * sim.level.block**2
+            particles += support.active_block_count(sim.model.level) * sim.model.level.block**2
         wall = time.perf_counter() - start
         stages = {k: v / steps for k, v in sim.timers.as_dict().items()}
     step = wall / steps

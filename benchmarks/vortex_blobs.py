@@ -99,7 +99,7 @@ def main() -> None:
         sim.close()
         start = tm.Simulation(tm.load_scene("elliptical-vortex", {**common,
                                                                   "discretization.h": h}))
-        positions, circulations = start.particles()
+        positions, circulations = start.model.particles()
         start.close()
         blob_velocity(positions[:64], circulations[:64], args.overlap * h)   # compile
         end, blob_seconds = blob_run(positions, circulations, args.overlap * h,

@@ -4,15 +4,10 @@ import os as _os
 
 _os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "False")   # keep stdout for results
 
-__version__ = "0.1.0"
-
+from .versions import __version__  # noqa: E402
 from .errors import CapacityError, NumericalError, SceneError, TaichiMRError  # noqa: E402
 from .scenes.schema import Scene  # noqa: E402
 from .simulation import Simulation  # noqa: E402
-from .nested_simulation import NestedSimulation  # noqa: E402  (mode "amr")
-from .mapped_simulation import MappedSimulation  # noqa: E402  (mode "mapped")
-from .adaptive_simulation import AdaptiveSimulation  # noqa: E402  (mode "agm")
-from .burgers_simulation import BurgersSimulation  # noqa: E402  (flow.equation "burgers")
 
 
 def load_scene(name_or_path, overrides=None):
@@ -21,6 +16,5 @@ def load_scene(name_or_path, overrides=None):
     return _load(name_or_path, overrides)
 
 
-__all__ = ["Scene", "Simulation", "NestedSimulation", "MappedSimulation", "AdaptiveSimulation",
-           "BurgersSimulation", "load_scene",
+__all__ = ["Scene", "Simulation", "load_scene",
            "SceneError", "NumericalError", "CapacityError", "TaichiMRError", "__version__"]

@@ -107,6 +107,12 @@ def settings() -> BackendSettings | None:
     return _settings
 
 
+def scatter_by_tiles() -> bool:
+    """Whether scatters run by tiles without atomics (on the CPU, bit-reproducible);
+    GPU scatters use atomic additions."""
+    return ensure_initialized().arch == "cpu"
+
+
 def real_dtype():
     """The Taichi floating-point type of the current precision."""
     return ti.f64 if ensure_initialized().precision == "f64" else ti.f32

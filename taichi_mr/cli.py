@@ -23,7 +23,6 @@ from tqdm import tqdm
 
 from . import backend
 from .errors import NumericalError, TaichiMRError
-from .io.checkpoint import load_checkpoint
 from .io.run_folder import Interrupted, RunFolder
 from .scenes.loader import list_scenes, load_scene, parse_override
 from .simulation import Callback, Simulation
@@ -101,7 +100,7 @@ def _run(args) -> int:
 
 def _resume(args) -> int:
     with StopSignals() as stop:
-        with load_checkpoint(args.checkpoint) as sim:
+        with Simulation.from_checkpoint(args.checkpoint) as sim:
             until = sim.end_time if args.until is None else args.until
             if not until > sim.time:
                 raise UsageError(f"the checkpoint is at t = {sim.time:g}, not before the "

@@ -149,3 +149,32 @@ def local_maximum(times, values, start: float, stop: float):
         return None
     k = inner[np.argmax(v[inner])]
     return float(t[k]), float(v[k])
+
+
+def vorticity_diagnostics(particles: int, m: dict, energy: float, released: float,
+                          substeps: int) -> dict:
+    """The diagnostics every vorticity model reports (DESIGN contract names, in the order
+    of the run's CSV), from its particle count, its moments ``m`` (as
+    :func:`level_moments` gives them), its energy, the circulation released so far and
+    the PSE sub-steps of the last step."""
+    return {
+        "particles": particles,
+        "circulation": m["circulation"],
+        "linear_impulse_x": m["linear_impulse_x"],
+        "linear_impulse_y": m["linear_impulse_y"],
+        "angular_impulse": m["angular_impulse"],
+        "enstrophy": m["enstrophy"],
+        "energy": energy,
+        "max_vorticity": m["max_vorticity"],
+        "min_vorticity": m["min_vorticity"],
+        "released_circulation": released,
+        "diffusion_substeps": substeps,
+    }
+
+
+def elliptical_diagnostics(m: dict, initial: dict, t: float) -> dict:
+    """``aspect_ratio`` and ``effective_viscosity`` of the elliptical vortex benchmark
+    (Koumoutsakos 1997) from the moments at time t and at the start."""
+    return {"aspect_ratio": aspect_ratio(m["J20"], m["J11"], m["J02"]),
+            "effective_viscosity": effective_viscosity(
+                m["J20"] + m["J02"], initial["J20"] + initial["J02"], m["circulation"], t)}

@@ -3,12 +3,12 @@
 import platform
 from importlib.metadata import PackageNotFoundError, version
 
+__version__ = "0.1.0"
 LIBRARIES = ("taichi", "numpy", "scipy", "meshio", "h5py")
 
 
 def versions() -> dict:
     """{"taichi_mr": ..., "taichi": ..., ..., "python": ...} as strings."""
-    from . import __version__
     out = {"taichi_mr": __version__}
     for name in LIBRARIES:
         try:

@@ -14,16 +14,16 @@ import pytest
 
 from taichi_mr import SceneError, Simulation, load_scene
 from taichi_mr.cli import main
-from taichi_mr.io.checkpoint import active_blocks, load_checkpoint, save_checkpoint
 from taichi_mr.lattice import support
+from taichi_mr.lattice.support import active_blocks
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = {"discretization.h": 0.1}
 
 
 def vorticity(sim):
-    i0, j0, nx, ny = sim._box()
-    return (i0, j0), support.read_dense(sim.level, i0, j0, nx, ny)
+    i0, j0, nx, ny = sim.model.support_box()
+    return (i0, j0), support.read_dense(sim.model.level, i0, j0, nx, ny)
 
 
 def child_env():
@@ -38,10 +38,12 @@ def test_checkpoint_restores_the_state_exactly(tmp_path, name, half):
     path = sim.save_checkpoint(tmp_path / "checkpoint.h5")
     restored = Simulation.from_checkpoint(path)
     for attribute in ("time", "step_count", "last_dt", "wall_time", "particle_steps",
-                      "peak_particles", "margin", "released", "_initial"):
+                      "peak_particles"):
         assert getattr(restored, attribute) == getattr(sim, attribute), attribute
+    for attribute in ("margin", "released", "initial"):
+        assert getattr(restored.model, attribute) == getattr(sim.model, attribute), attribute
     assert restored.scene.data == sim.scene.data and restored.scene.name == name
-    assert np.array_equal(active_blocks(restored.level), active_blocks(sim.level))
+    assert np.array_equal(active_blocks(restored.model.level), active_blocks(sim.model.level))
     (o1, v1), (o2, v2) = vorticity(sim), vorticity(restored)
     assert o1 == o2 and np.array_equal(v1, v2)
     # the diagnostics sum with parallel atomics: equal to round-off, not bit for bit
@@ -61,7 +63,7 @@ def test_restart_continues_like_the_uninterrupted_run(tmp_path):
     first.run(until=t)
     first.save_checkpoint(tmp_path / "checkpoint.h5")
     first.close()
-    resumed = load_checkpoint(tmp_path / "checkpoint.h5")
+    resumed = Simulation.from_checkpoint(tmp_path / "checkpoint.h5")
     resumed.run(until=2 * t)
     assert resumed.step_count == whole.step_count and resumed.time == whole.time
     (o1, v1), (o2, v2) = vorticity(whole), vorticity(resumed)
@@ -78,8 +80,8 @@ from taichi_mr import Simulation, load_scene
 from taichi_mr.lattice import support
 
 def field(sim):
-    i0, j0, nx, ny = sim._box()
-    return support.read_dense(sim.level, i0, j0, nx, ny)
+    i0, j0, nx, ny = sim.model.support_box()
+    return support.read_dense(sim.model.level, i0, j0, nx, ny)
 
 out = {}
 for name, t in (("elliptical-vortex", 0.2), ("lamb-oseen", 0.3)):
@@ -116,16 +118,17 @@ from taichi_mr.io import checkpoint
 from taichi_mr.cli import main
 
 out = Path(sys.argv[1])
-write_state = checkpoint._write_state
+write_tree = checkpoint._write_tree
 
-def slow_write_state(f, sim):
-    write_state(f, sim)
+def slow_write_tree(group, tree):
+    write_tree(group, tree)
+    f = group.file
     if (out / "checkpoint.h5").exists():   # a previous checkpoint is on disk
         f.flush()
         (out / "writing").touch()
         time.sleep(120)
 
-checkpoint._write_state = slow_write_state
+checkpoint._write_tree = slow_write_tree
 main(["run", "perlman", "--set", "discretization.h=0.1", "--set", "time.end=10",
       "--set", "output.checkpoint_every=1.0", "--out", str(out), "--quiet"])
 """
@@ -144,7 +147,7 @@ def test_a_kill_during_a_checkpoint_write_leaves_the_previous_one_resumable(tmp_
     child.send_signal(signal.SIGKILL)
     child.wait()
     assert (out / "checkpoint.h5.partial").exists()
-    sim = load_checkpoint(out / "checkpoint.h5")
+    sim = Simulation.from_checkpoint(out / "checkpoint.h5")
     assert 1.0 <= sim.time < 2.0
     sim.close()
     assert main(["resume", str(out / "checkpoint.h5"), "--until", "2.5", "--quiet"]) == 0
@@ -155,7 +158,7 @@ def test_a_kill_during_a_checkpoint_write_leaves_the_previous_one_resumable(tmp_
 
 def test_missing_checkpoint_is_one_sentence(tmp_path):
     with pytest.raises(SceneError, match="does not exist"):
-        load_checkpoint(tmp_path / "none.h5")
+        Simulation.from_checkpoint(tmp_path / "none.h5")
 
 
 @pytest.mark.parametrize("content", [b"", b"not an hdf5 file at all\n", b"\x89HDF\r\n\x1a\n"])
@@ -163,7 +166,7 @@ def test_a_corrupt_checkpoint_is_one_sentence(tmp_path, content):
     path = tmp_path / "checkpoint.h5"
     path.write_bytes(content)
     with pytest.raises(SceneError) as info:
-        load_checkpoint(path)
+        Simulation.from_checkpoint(path)
     assert "not a readable taichi_mr checkpoint" in str(info.value)
     assert "\n" not in str(info.value)
 
@@ -173,23 +176,38 @@ def test_a_foreign_or_truncated_hdf5_file_is_one_sentence(tmp_path):
     with h5py.File(foreign, "w") as f:
         f["x"] = 1
     with pytest.raises(SceneError, match="not a taichi_mr checkpoint"):
-        load_checkpoint(foreign)
+        Simulation.from_checkpoint(foreign)
     sim = Simulation(load_scene("perlman", TINY))
-    path = save_checkpoint(sim, tmp_path / "checkpoint.h5")
+    path = sim.save_checkpoint(tmp_path / "checkpoint.h5")
     sim.close()
     with h5py.File(path, "a") as f:
-        del f["level/blocks"]
+        del f["state/model/level/blocks"]
     with pytest.raises(SceneError, match="not a readable taichi_mr checkpoint"):
-        load_checkpoint(path)
+        Simulation.from_checkpoint(path)
 
 
 def test_a_checkpoint_whose_blocks_do_not_match_is_refused(tmp_path):
     sim = Simulation(load_scene("perlman", TINY))
-    path = save_checkpoint(sim, tmp_path / "checkpoint.h5")
+    path = sim.save_checkpoint(tmp_path / "checkpoint.h5")
     sim.close()
     with h5py.File(path, "a") as f:
-        blocks = f["level/blocks"][()]
-        del f["level/blocks"]
-        f["level/blocks"] = blocks + 10**6
+        blocks = f["state/model/level/blocks"][()]
+        del f["state/model/level/blocks"]
+        f["state/model/level/blocks"] = blocks + 10**6
     with pytest.raises(SceneError, match="do not match"):
-        load_checkpoint(path)
+        Simulation.from_checkpoint(path)
+
+
+def test_a_checkpoint_of_the_first_format_is_refused_naming_its_version(tmp_path):
+    """Files of format version 1 (before the one driver held the state tree) carry the
+    mark but not the tree: one sentence with both versions."""
+    path = tmp_path / "old.h5"
+    with h5py.File(path, "w") as f:
+        f.attrs["format"] = "taichi_mr-checkpoint"
+        f.attrs["format_version"] = 1
+        f.attrs["scene"] = ""
+        f.attrs["scene_name"] = "perlman"
+    with pytest.raises(SceneError) as info:
+        Simulation.from_checkpoint(path)
+    assert str(info.value) == (f"checkpoint {str(path)!r} has format version 1; this "
+                               "taichi_mr reads version 2.")

@@ -14,8 +14,6 @@ import pytest
 
 from taichi_mr import NumericalError, Simulation, load_scene
 from taichi_mr.cli import main
-from taichi_mr.io import run_folder
-from taichi_mr.io.checkpoint import save_checkpoint
 from taichi_mr.scenes.loader import parse_override
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -84,12 +82,13 @@ def test_the_written_scene_reproduces_the_run(tmp_path):
 def test_checkpoints_follow_their_schedule_and_resume_continues_the_folder(tmp_path,
                                                                           monkeypatch):
     written = []
+    save_checkpoint = Simulation.save_checkpoint
 
     def save(sim, path):
         written.append((sim.time, sim.last_dt))
         return save_checkpoint(sim, path)
 
-    monkeypatch.setattr(run_folder, "save_checkpoint", save)
+    monkeypatch.setattr(Simulation, "save_checkpoint", save)
     out = tmp_path / "run"
     assert main(["run", "lamb-oseen", *TINY, "--set", "output.checkpoint_every=0.05",
                  "--out", str(out), "--quiet"]) == 0

@@ -39,11 +39,11 @@ def test_field_series_reads_back_as_the_fields_in_memory(sim, tmp_path, monkeypa
     points, cells, steps = read_series(out / "fields.xdmf")
     assert [t for t, _, _ in steps] == expected
     box = series._box
-    mesh_points, quads = box_mesh(sim.level, box)
+    mesh_points, quads = box_mesh(sim.model.level, box)
     assert np.array_equal(points, mesh_points)
     assert cells[0].type == "quad" and np.array_equal(cells[0].data, quads)
     _, data, _ = steps[-1]
-    assert np.array_equal(data["vorticity"], support.read_dense(sim.level, *box).ravel())
+    assert np.array_equal(data["vorticity"], support.read_dense(sim.model.level, *box).ravel())
     velocity = sim.velocity_at(mesh_points[:, :2])
     assert data["velocity"].shape == (len(points), 3) and not data["velocity"][:, 2].any()
     assert np.allclose(data["velocity"][:, :2], velocity, rtol=0,
@@ -55,7 +55,7 @@ def test_field_series_box_holds_the_support(sim, tmp_path):
     series.write(sim)
     series.close()
     i0, j0, nx, ny = series._box
-    b = support.active_node_bounds(sim.level)
+    b = support.active_node_bounds(sim.model.level)
     assert i0 <= b[0] and j0 <= b[1] and b[2] <= i0 + nx and b[3] <= j0 + ny
     assert nx == ny    # a square, so that a rotating vortex stays inside
 
@@ -77,10 +77,10 @@ def test_particles_read_back_as_the_particles_in_memory(sim, tmp_path):
     path = tmp_path / "particles.vtu"
     write_particles(sim, path)
     mesh = meshio.read(path)
-    positions, circulation = sim.particles()
+    positions, circulation = sim.model.particles()
     assert np.array_equal(mesh.points[:, :2], positions) and not mesh.points[:, 2].any()
     assert np.array_equal(mesh.point_data["circulation"], circulation)
-    assert np.allclose(mesh.point_data["vorticity"] * sim.h**2, circulation, rtol=1e-15)
+    assert np.allclose(mesh.point_data["vorticity"] * sim.model.h**2, circulation, rtol=1e-15)
 
 
 def test_particle_series_lists_snapshots_with_their_times(sim, tmp_path):

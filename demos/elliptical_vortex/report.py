@@ -37,6 +37,7 @@ from pathlib import Path
 import meshio
 import numpy as np
 
+import taichi_mr as tm
 from taichi_mr.diagnostics import effective_reynolds_number, local_maximum
 
 # Published behaviour (Koumoutsakos 1997, read from its figures; DESIGN.md section 3)
@@ -123,10 +124,8 @@ def split_state(folder: Path):
     """The simulation of a run folder in its state at t = 1.5: the checkpoint the
     runner kept there (``checkpoint-split.h5``), or the final one of a run that ended
     there. Close it after use."""
-    from taichi_mr.io.checkpoint import load_checkpoint
-
     path = folder / SPLIT_CHECKPOINT
-    sim = load_checkpoint(path if path.exists() else folder / "checkpoint.h5")
+    sim = tm.Simulation.from_checkpoint(path if path.exists() else folder / "checkpoint.h5")
     if abs(sim.time - SPLIT_TIME) > 1e-9 * SPLIT_TIME:
         sim.close()
         raise ValueError(f"{folder} holds no state at t = {SPLIT_TIME:g} (run it with run.py)")
@@ -141,7 +140,7 @@ def split_snapshot(run: dict):
         return snapshot_at(field_snapshots(run["folder"]), SPLIT_TIME)
     sim = split_state(run["folder"])
     try:
-        x, y, omega = sim.lattice_vorticity()
+        x, y, omega = sim.model.lattice_vorticity()
         return (sim.time, np.stack([np.ravel(x), np.ravel(y)], axis=1),
                 np.array(omega).ravel())
     finally:
@@ -411,7 +410,7 @@ def figures(runs: list, fluidsim: dict | None, out: Path) -> None:
 
 
 def _draw_levels(ax, outlines) -> None:
-    """The boundary of every refined level (``NestedSimulation.level_outlines``: the
+    """The boundary of every refined level (``AmrModel.level_outlines``: the
     blocks of level l - 1 that level l owns, drawn as the 0.5 contour of that flag at
     the block centres, as ``taichi_mr.io.figures`` does)."""
     for l, (bx, by, area) in enumerate(outlines, start=1):
@@ -433,13 +432,13 @@ def closeup(run: dict, path: Path) -> None:
 
     sim = split_state(run["folder"])
     try:
-        x, y, omega = (np.array(a) for a in sim.lattice_vorticity())
+        x, y, omega = (np.array(a) for a in sim.model.lattice_vorticity())
         mapped = hasattr(sim, "lattice_lines")
-        outlines = sim.lattice_lines() if mapped else sim.level_outlines()
-        described = (f"mapped lattice, reference h = {sim.h:g}, stretch "
+        outlines = sim.model.lattice_lines() if mapped else sim.model.level_outlines()
+        described = (f"mapped lattice, reference h = {sim.model.h:g}, stretch "
                      f"{sim.diagnostics().get('map_stretch', 1.0):.2f}" if mapped else
                      "level spacings h = " + ", ".join(f"{level.h:g}"
-                                                       for level in sim.hierarchy.levels))
+                                                       for level in sim.model.hierarchy.levels))
         t = sim.time
     finally:
         sim.close()

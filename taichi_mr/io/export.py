@@ -79,7 +79,7 @@ def box_fields(sim, box, points, grid: int = 0) -> dict:
     export grid ``grid`` (see ``Simulation.export_grids``)."""
     velocity = np.zeros((len(points), 3))
     velocity[:, :2] = sim.velocity_at(points[:, :2])
-    _, _, vorticity_on = sim.export_grids()[grid]
+    _, _, vorticity_on = sim.model.export_grids()[grid]
     return {"vorticity": vorticity_on(box).ravel(), "velocity": velocity}
 
 
@@ -123,18 +123,18 @@ class FieldSeries:
     def write(self, sim) -> None:
         """Append the current fields of ``sim`` (starting a new file when needed); a
         grid without particles (an empty level) writes nothing."""
-        _, level, _ = sim.export_grids()[self.grid]
+        _, level, _ = sim.model.export_grids()[self.grid]
         bounds = support.active_node_bounds(level)
-        if bounds is None and not sim.periodic:
+        if bounds is None and not level.periodic:
             if self.grid:
                 return
-            box = sim._box()
+            box = sim.model.support_box()
         else:
-            box = sim._box() if sim.periodic else (
+            box = sim.model.support_box() if level.periodic else (
                 bounds[0], bounds[1], bounds[2] - bounds[0], bounds[3] - bounds[1])
         if self._writer is None or not _contains(self._box, box):
             self.close()
-            self._box = box if sim.periodic else self._padded(level, box)
+            self._box = box if level.periodic else self._padded(level, box)
             path = self._next_path()
             self._ensure_space(path.with_suffix(".h5"), mesh=True)
             self._writer = _SeriesWriter(path).__enter__()
@@ -203,8 +203,8 @@ class ParticleSeries(SnapshotSeries):
 
 def write_line_fields(sim, path) -> None:
     """The nodes of a 1D simulation as a VTU polyline on the x axis, with the point
-    fields of ``sim.line_fields()``."""
-    x, fields = sim.line_fields()
+    fields of ``sim.model.line_fields()``."""
+    x, fields = sim.model.line_fields()
     points = np.zeros((len(x), 3))
     points[:, 0] = x
     segments = np.column_stack([np.arange(len(x) - 1), np.arange(1, len(x))])
@@ -219,12 +219,12 @@ def field_series(folder, sim, until: float | None = None) -> list:
     if sim.dimension == 1:
         return [SnapshotSeries(folder, "fields", write_line_fields, until)]
     return [FieldSeries(folder, f"fields{suffix}", grid=k)
-            for k, (suffix, _, _) in enumerate(sim.export_grids())]
+            for k, (suffix, _, _) in enumerate(sim.model.export_grids())]
 
 
 def write_particles(sim, path) -> None:
     """The particles of ``sim`` (positions, circulation, vorticity) as a VTU point cloud."""
-    positions, circulation = sim.particles()
+    positions, circulation = sim.model.particles()
     n = len(positions)
     points = np.column_stack([positions, np.zeros(n)])
     # the field at the particle, not circulation / h^2: particles of nested or mapped

@@ -26,15 +26,15 @@ def save_vorticity_png(sim, path, title: str | None = None, window=None) -> Path
     AMR runs get their level boundaries drawn, mapped runs every few lines of their
     particle lattice; ``window`` ((x0, x1), (y0, y1)) shows a close-up."""
     plt = _pyplot()
-    x, y, omega = sim.lattice_vorticity()
+    x, y, omega = sim.model.lattice_vorticity()
     peak = float(np.abs(omega).max()) or 1.0
     fig, ax = plt.subplots(figsize=(5, 5), dpi=110)
-    lines = getattr(sim, "lattice_lines", None)
+    lines = getattr(sim.model, "lattice_lines", None)
     # the nodes' own coordinates; a mapped (curvilinear) lattice is shaded between them
     image = ax.pcolormesh(x, y, omega, shading="gouraud" if lines else "nearest",
                           cmap="RdBu_r", vmin=-peak, vmax=peak, rasterized=True)
     fig.colorbar(image, ax=ax, shrink=0.8, label="vorticity")
-    outlines = getattr(sim, "level_outlines", None)
+    outlines = getattr(sim.model, "level_outlines", None)
     for l, (bx, by, area) in enumerate(outlines() if outlines else (), start=1):
         if area.any() and min(area.shape) > 1:
             ax.contour(bx, by, area.astype(float), levels=[0.5], colors=f"C{l % 10}",
@@ -58,7 +58,7 @@ def save_velocity_profile_png(sim, path, title: str | None = None) -> Path:
     """Write a PNG of a 1D run: u at the particles over x, and the physical particle
     spacing (log scale) that an adaptive map varies."""
     plt = _pyplot()
-    x, fields = sim.line_fields()
+    x, fields = sim.model.line_fields()
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(6, 5.5), dpi=110, sharex=True)
     top.plot(x, fields["u"], ".-", ms=3, lw=0.8)
     top.set_ylabel("u")

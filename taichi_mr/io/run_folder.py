@@ -39,7 +39,6 @@ from .. import backend
 from ..errors import SceneError, TaichiMRError
 from ..simulation import Callback
 from ..versions import versions
-from .checkpoint import save_checkpoint
 from .export import ParticleSeries, field_series
 from .figures import save_final_figure
 from .files import OutputError, atomic_write_text, write_failure
@@ -199,7 +198,7 @@ class RunFolder:
         """Replace checkpoint.h5 by the current state; a state holding NaN or Inf
         raises NumericalError instead (the previous checkpoint stays)."""
         sim.check_finite()
-        path = save_checkpoint(sim, self.path / CHECKPOINT)
+        path = sim.save_checkpoint(self.path / CHECKPOINT)
         self._last_checkpoint = sim.step_count
         return path
 

@@ -8,11 +8,13 @@ passed to a CUDA kernel is copied both ways at every launch). A box keeps its ar
 while its shape holds, and is zeroed for every use.
 """
 
+import math
 
 import numpy as np
 import taichi as ti
 
 from ..backend import ensure_initialized
+from ..errors import CapacityError
 
 _NUMPY = {ti.f64: np.float64, ti.f32: np.float32, ti.u8: np.uint8, ti.i32: np.int32}
 
@@ -34,3 +36,28 @@ class KeptBox:
             self.array = ti.ndarray(self.dtype, shape)
         self.array.fill(0)
         return self.array
+
+
+def margin_for(speed: float, dt: float, h: float, kernel_support: int, split: bool = False,
+               granularity: int = 1, least: int = 0) -> int:
+    """Box margin (nodes of spacing h) that holds every stage position of a step of dt
+    at ``speed`` and the remeshing stencils there (for the split scheme also those of
+    its second x sweep, which reads velocity past the first's remesh): a multiple of
+    ``granularity`` nodes (a level's block, or 2), at least ``least``."""
+    travel = 1.5 * speed * dt / h if math.isfinite(speed) else 0.0
+    needed = math.ceil(travel) + kernel_support + 2
+    if split:
+        needed += kernel_support
+    return max(least, -(-needed // granularity) * granularity)
+
+
+def check_capacity(level, bounds, margin: int) -> None:
+    """CapacityError unless the node rectangle ``bounds`` = (i0, j0, i1, j1) and a
+    ``margin`` around it lie inside the level's index range."""
+    i0, j0, i1, j1 = bounds
+    nx, ny = level.shape
+    if i0 - margin < 0 or j0 - margin < 0 or i1 + margin > nx or j1 + margin > ny:
+        raise CapacityError(
+            f"the vorticity reached the edge of the lattice's index range "
+            f"(domain.capacity = {nx} nodes per axis, h = {level.h:g}); raise "
+            "domain.capacity.")

@@ -8,10 +8,12 @@ ledger of released vorticity. Everything here works block by block: one parallel
 iteration per active block, no atomics on the nodes.
 """
 
+import math
 
 import numpy as np
 import taichi as ti
 
+from ..errors import NumericalError, SceneError
 from ..kernels.finite import is_finite
 
 
@@ -122,6 +124,24 @@ def release_quiet_blocks(level, relative_threshold: float,
         _release(s.pointer, s.omega, s.block_peak, level.block,
                  relative_threshold * reference, ledger)
     return physical_moments(level, ledger[:4]) | {"blocks": int(ledger[4])}
+
+
+RELEASED = ("circulation", "moment_x", "moment_y", "second_moment", "blocks")
+
+
+def empty_ledger() -> dict:
+    """A released-vorticity ledger holding nothing (the keys of RELEASED)."""
+    return dict.fromkeys(RELEASED, 0.0)
+
+
+def book_released(ledger: dict, released: dict, where: str) -> None:
+    """Add what a release took (:func:`release_quiet_blocks`) to ``ledger``; NaN in it
+    stops the run (NumericalError naming ``where``)."""
+    if not math.isfinite(released["circulation"]):
+        raise NumericalError(f"the vorticity field holds NaN or Inf at {where}; the run "
+                             "was stopped.")
+    for key, value in released.items():
+        ledger[key] += value
 
 
 def physical_moments(level, index_moments) -> dict:
@@ -288,3 +308,56 @@ def replace_from_box(level, values, i0: int, j0: int) -> None:
     c1 = min(-(-(j0 + values.shape[1]) // block), level.blocks[1])
     _replace_from_box(level.storage.pointer, level.omega, values, i0, j0, b0, b1, c0, c1,
                       block)
+
+
+@ti.kernel
+def _write_blocks(omega: ti.template(), blocks: ti.types.ndarray(), values: ti.types.ndarray(),
+                  i0: ti.i32, j0: ti.i32, block: ti.i32):
+    for k, a, b in ti.ndrange(blocks.shape[0], block, block):
+        i = blocks[k, 0] * block + a
+        j = blocks[k, 1] * block + b
+        omega[i, j] = values[i - i0, j - j0]
+
+
+def active_blocks(level) -> np.ndarray:
+    """(n, 2) indices of the level's active blocks, in lexicographic order."""
+    found = active_block_map(level)
+    if found is None:
+        return np.zeros((0, 2), dtype=np.int32)
+    b0, c0, flags = found
+    return (np.argwhere(flags) + (b0, c0)).astype(np.int32)
+
+
+def level_state(level) -> dict:
+    """A level's geometry, active blocks and vorticity (on their bounding box) as plain
+    numbers and arrays: what :func:`restore_level` needs to rebuild its support."""
+    bounds = active_node_bounds(level) or (0, 0, 0, 0)
+    return {"h": level.h, "origin": np.asarray(level.origin, dtype=float),
+            "shape": np.asarray(level.shape, dtype=np.int64), "block": level.block,
+            "box": np.asarray(bounds, dtype=np.int64), "blocks": active_blocks(level),
+            "vorticity": read_dense(level, bounds[0], bounds[1], bounds[2] - bounds[0],
+                                    bounds[3] - bounds[1])}
+
+
+def restore_level(level, state: dict) -> None:
+    """Replace a level's vorticity by the one :func:`level_state` gave (SceneError, a
+    clause completing "checkpoint ... ", when it does not fit the level)."""
+    geometry = (float(state["h"]), tuple(float(x) for x in state["origin"]),
+                tuple(int(n) for n in state["shape"]), int(state["block"]))
+    if geometry != (level.h, tuple(level.origin), tuple(level.shape), level.block):
+        raise SceneError("its lattice (h, origin, shape, block) differs from the one its "
+                         "scene builds.")
+    blocks = np.ascontiguousarray(state["blocks"], dtype=np.int32)
+    i0, j0, i1, j1 = (int(b) for b in state["box"])
+    values = np.ascontiguousarray(state["vorticity"], dtype=np.float64)
+    if blocks.ndim != 2 or blocks.shape[1] != 2 or values.shape != (i1 - i0, j1 - j0):
+        raise SceneError("its block list and vorticity box have inconsistent shapes.")
+    if len(blocks):
+        low = blocks.min(axis=0) * level.block
+        high = (blocks.max(axis=0) + 1) * level.block
+        if (low < 0).any() or (high > np.asarray(level.shape)).any() \
+                or (tuple(low), tuple(high)) != ((i0, j0), (i1, j1)):
+            raise SceneError("its active blocks do not match its vorticity box.")
+    level.storage.clear()
+    if len(blocks):
+        _write_blocks(level.omega, blocks, values, i0, j0, level.block)

@@ -221,13 +221,14 @@ class BurgersAGM:
         self.reference = lo + np.arange(self.cells + 1) * self.spacing     # nodes 0..N
         self.time, self.steps, self.reinitialisations = 0.0, 0, 0
         self.boundary_flux = 0.0
+        self._plan = None       # node velocities, dt and moved map of the next step
         identity = AdaptiveMap([(lo, hi)], [map_cells])
         if adaptation is None:
             self.map = identity
         else:
             self.map = adaptation.equidistributed(identity, self._initial_monitor(initial))
         self.u = np.asarray(initial(self.physical()[1:-1]), dtype=float)
-        self._set_map(self.map)
+        self.set_map(self.map)
         if adaptation is not None:
             self._check_start()
 
@@ -278,7 +279,8 @@ class BurgersAGM:
             out += extended[node + reach] * self.kernel.weight_numpy(s - node)
         return out
 
-    def _set_map(self, amap: AdaptiveMap):
+    def set_map(self, amap: AdaptiveMap):
+        """Place the particles under the map ``amap`` (its Jacobian, the diffusion)."""
         self.map = amap
         self.jac = amap.jacobian(self.reference[:, None])[:, 0, 0]
         self.diffusion.setup(amap)
@@ -305,20 +307,27 @@ class BurgersAGM:
             return np.zeros_like(self.map.coefficients)
         return self.adaptation.node_velocity(self.map, *self._monitor_state(self.u))
 
-    def _time_step(self, node_velocity, until: float, fixed: Optional[float] = None) -> float:
-        """C / max(|u_x|, |d_hat w|) (at most tau / 2 on an adaptive map), or the
-        ``fixed`` step (refused above the Lagrangian CFL limit), not past ``until``."""
+    def _rate(self, node_velocity) -> float:
+        """max(|u_x|, |d_hat w|): the rate of strain of the particles and of the map
+        moving with node velocities ``node_velocity``."""
         xh = self.reference[1:-1, None]
         w = self.map.reference_velocity(xh, self.u[:, None], node_velocity)[:, 0]
-        rate = max(np.abs(self.slope()).max(),
+        return max(np.abs(self.slope()).max(),
                    np.abs(central_difference(w, self.spacing)).max(), 1e-12)
+
+    @property
+    def max_step(self) -> float:
+        """The longest step: tau / 2 on an adaptive map, else unbounded."""
+        return math.inf if self.adaptation is None else 0.5 * self.adaptation.relaxation_time
+
+    def _time_step(self, rate: float, until: float, fixed: Optional[float] = None) -> float:
+        """C / rate (at most :attr:`max_step`), or the ``fixed`` step (refused above the
+        Lagrangian CFL limit), not past ``until``."""
         if fixed is not None:
             check_lagrangian_cfl(fixed, rate, self.steps, self.time)
             dt = fixed
         else:
-            dt = self.cfl / rate
-            if self.adaptation is not None:
-                dt = min(dt, 0.5 * self.adaptation.relaxation_time)
+            dt = min(self.cfl / rate, self.max_step)
         remaining = until - self.time
         return remaining if dt >= remaining * (1 - 1e-12) else dt
 
@@ -328,7 +337,7 @@ class BurgersAGM:
                 f"adaptation max_ratio {self.adaptation.max_ratio:g} must be below the guard's "
                 f"max_stretch {self.guard.max_stretch:g}, or a fresh map would break the guard.")
         velocity = self._node_velocity()
-        dt = self._time_step(velocity, math.inf)
+        dt = self._time_step(self._rate(velocity), math.inf)
         why = (self.guard.violation(self.map, self.reference)
                or self.guard.violation(self.map.moved(velocity, dt), self.reference))
         if why is not None:
@@ -345,7 +354,7 @@ class BurgersAGM:
                                  "lower adaptation.max_ratio or relax the guard.")
         strengths = self.spacing * self.jac[1:-1] * self.u
         s = (fresh.inverse(x[1:-1]) - self.reference[0]) / self.spacing
-        self._set_map(fresh)
+        self.set_map(fresh)
         self._remesh(s, strengths)
         self.reinitialisations += 1
         log.info("AGM map re-initialised at t = %.6g (step %d), #%d", self.time, self.steps,
@@ -361,24 +370,37 @@ class BurgersAGM:
         self.u, flux = self.diffusion.step(self.u, dt)
         self.boundary_flux += flux
 
-    def step(self, until: float = math.inf, dt: Optional[float] = None) -> float:
-        """Advance one step (not past ``until``; of length ``dt`` when given, else the
-        CFL step); returns the dt taken."""
-        fixed = dt
+    def prepare(self, fixed: Optional[float] = None, until: float = math.inf) -> float:
+        """Choose the map's node velocities for the next step and return the rate that
+        bounds it (see :meth:`_rate`). When the map, moved over the step it would take
+        (``fixed``, or the CFL step, not past ``until``), breaks the guard, the map is
+        re-initialised first; when the fresh map would break it too, it is held (zero
+        node velocities) for the step."""
         velocity = self._node_velocity()
-        dt = self._time_step(velocity, until, fixed)
+        rate = self._rate(velocity)
+        dt = self._time_step(rate, until, fixed)
         moved = self.map.moved(velocity, dt)
         why = self.guard.violation(moved, self.reference)
         if why is not None:
             log.info("AGM guard at t = %.6g: %s", self.time, why)
             self.reinitialise()
             velocity = self._node_velocity()
-            dt = self._time_step(velocity, until, fixed)
+            rate = self._rate(velocity)
+            dt = self._time_step(rate, until, fixed)
             moved = self.map.moved(velocity, dt)
             if self.guard.violation(moved, self.reference) is not None:
                 velocity = np.zeros_like(velocity)      # hold the fresh map for this step
-                dt = self._time_step(velocity, until, fixed)
-                moved = self.map
+                rate = self._rate(velocity)
+                dt, moved = None, self.map
+        self._plan = (velocity, dt, moved)
+        return rate
+
+    def advance(self, dt: float) -> None:
+        """The step of length dt that :meth:`prepare` planned: half a diffusion step,
+        the push of particles and map, the remesh, half a diffusion step."""
+        velocity, planned, moved = self._plan
+        if planned is not None and dt != planned:
+            moved = self.map.moved(velocity, dt)
         self._diffuse(0.5 * dt)
         strengths = self.spacing * self.u * (self.jac[1:-1]
                                              + dt * central_difference(self.u, self.spacing))
@@ -387,11 +409,18 @@ class BurgersAGM:
         s = (xh[:, 0] - self.reference[0]) / self.spacing
         if not np.all((s > 0) & (s < self.cells)):
             raise NumericalError(f"a particle left the domain at t = {self.time:.6g}.")
-        self._set_map(moved)
+        self.set_map(moved)
         self._remesh(s, strengths)
         self._diffuse(0.5 * dt)
         if not np.all(np.isfinite(self.u)):
             raise NumericalError(f"u became non-finite at t = {self.time:.6g}.")
+
+    def step(self, until: float = math.inf, dt: Optional[float] = None) -> float:
+        """Advance one step (not past ``until``; of length ``dt`` when given, else the
+        CFL step); returns the dt taken."""
+        fixed = dt
+        dt = self._time_step(self.prepare(fixed, until), until, fixed)
+        self.advance(dt)
         self.time = until if dt == until - self.time else self.time + dt
         self.steps += 1
         return dt

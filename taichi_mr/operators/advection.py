@@ -5,9 +5,12 @@ push never loses digits to the node coordinates. The velocity-gradient norm of a
 lattice box gives the Lagrangian CFL step.
 """
 
+import math
 
+import numpy as np
 import taichi as ti
 
+from ..errors import NumericalError
 from ..kernels.finite import is_finite
 
 # Runge-Kutta coefficients as kernels take them: a float64 array (a vector argument
@@ -72,3 +75,21 @@ def velocity_bounds(u, v, nx: int, ny: int, h: float, periodic: bool):
     component) over the box."""
     gradient, speed = _gradient_norm(u, v, nx, ny, h, periodic)
     return float(gradient), float(speed)
+
+
+def displace_level(level, coefficients, limit: float, where: str) -> float:
+    """Set a level's displacements to sum_s c_s k_s (in spacings) and return the largest
+    component; refuse moves beyond ``limit`` spacings or non-finite ones
+    (NumericalError naming ``where``, e.g. 'step 3, t = 0.1')."""
+    s = level.storage
+    c = np.zeros(4)
+    c[:len(coefficients)] = coefficients
+    largest = displace(s.omega, s.displacement, *s.stage_velocity, c)
+    if not largest <= limit:
+        if not math.isfinite(largest):
+            raise NumericalError(f"non-finite particle displacement at {where}: the "
+                                 "velocity field has blown up.")
+        raise NumericalError(
+            f"particles would move {largest:.1f} spacings in one step (at most "
+            f"{limit:.0f} allowed) at {where}; lower time.dt or time.lagrangian_cfl.")
+    return largest

@@ -42,9 +42,10 @@ import functools
 import numpy as np
 import taichi as ti
 
-from ..backend import real_dtype
+from ..backend import real_dtype, scatter_by_tiles
 from ..kernels.finite import is_finite
 from ..kernels.remeshing import RemeshKernel, get_remesh_kernel
+from ..lattice import support
 from . import tiles
 
 
@@ -432,3 +433,20 @@ def interpolate_vorticity(level, points: np.ndarray, kernel: str = "mp4") -> np.
     out = np.zeros(len(p))
     ops.interpolate_field_to_points(p, out, level.omega, *level.shape)
     return out
+
+
+def remesh_through_box(transfer, level, largest: float, box, work, axis: int | None = None,
+                       bounds=None) -> None:
+    """Remesh a level's particles, moved up to ``largest`` nodes, through a zeroed dense
+    box ``work`` (kept between steps, :mod:`.lattice.boxes`) on the nodes ``box`` =
+    (i0, j0, nx, ny), which hold every particle's stencil (tensor product; with
+    ``axis``, the 1D kernel along that axis for particles displaced along it only): P2M
+    onto the box by ``transfer`` (its :class:`TransferKernels`), by tiles without
+    atomics on the CPU (bit-reproducible), with atomics on the GPU or where a periodic
+    lattice cannot be tiled; the box's blocks that hold vorticity then become the
+    level's support and values. Half the time of a scatter into the sparse field,
+    whose every write looks up (and activates) its block. ``bounds``: the level's
+    active nodes, if known."""
+    transfer.deposit_level_to_box(level, work, *box, largest, scatter_by_tiles(), axis,
+                                  bounds)
+    support.replace_from_box(level, work, *box[:2])

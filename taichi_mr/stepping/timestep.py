@@ -56,3 +56,12 @@ def diffusion_substeps(dt: float, max_rate: float, stability_bound: float,
             f"(more than {MAX_DIFFUSION_SUBSTEPS}); lower time.dt (or time.lagrangian_cfl "
             "for a weak field) or the viscosity.")
     return max(1, math.ceil(needed))
+
+
+def scene_dt(scene, rate: float) -> float:
+    """The step a scene asks for at the rate ``rate`` (the bound on ||grad u||_inf):
+    its fixed ``time.dt``, or the Lagrangian CFL step ``time.lagrangian_cfl`` / rate."""
+    fixed = scene.get("time.dt")
+    if fixed is not None:
+        return fixed
+    return lagrangian_dt(rate, scene.get("time.lagrangian_cfl"))

@@ -15,16 +15,17 @@ def exact_vorticity_errors(sim) -> dict:
     every vortex must have an exact solution (Lamb-Oseen, Gaussian, Perlman (inviscid),
     Taylor-Green). The L2 norm is sum (omega - exact)^2 h^2 over the support's box.
     """
-    for n, vortex in enumerate(sim.vortices):
-        steady = vortex.kind != "perlman" or sim.viscosity == 0
+    for n, vortex in enumerate(sim.model.vortices):
+        steady = vortex.kind != "perlman" or sim.model.viscosity == 0
         if not (vortex.has_exact_solution and steady):
             raise SceneError(f"initial.vortex[{n}] ({vortex.kind}) has no exact solution here.")
-    if len(sim.vortices) > 1 and sim.viscosity == 0 and not sim.periodic:
+    unbounded = sim.scene.get("domain.kind") != "periodic"
+    if len(sim.model.vortices) > 1 and sim.model.viscosity == 0 and unbounded:
         raise SceneError("a superposition of vortices has no exact inviscid solution.")
-    x, y, omega = sim.lattice_vorticity()
-    exact = total_vorticity(sim.vortices, x, y, sim.time, sim.viscosity)
+    x, y, omega = sim.model.lattice_vorticity()
+    exact = total_vorticity(sim.model.vortices, x, y, sim.time, sim.model.viscosity)
     diff = omega - exact
-    return {"l2": float(np.sqrt((diff**2).sum()) * sim.h),
+    return {"l2": float(np.sqrt((diff**2).sum()) * sim.model.h),
             "max": float(np.abs(diff).max()),
             "relative_max": float(np.abs(diff).max() / np.abs(exact).max())}
 

@@ -51,7 +51,7 @@ def stiff_diffusion(number: float):
             peak = sim.diagnostics()["max_vorticity"]
             sim.run()
             error = exact_vorticity_errors(sim)["max"] / peak
-            substeps = sim.diffusion.last_substeps
+            substeps = sim.model.diffusion.last_substeps
         ok = math.isfinite(error) and error < 5e-3
         return ok, f"{substeps} sub-steps per step; max error {error:.1e} of the initial peak"
     return Case(f"stiff diffusion, nu dt/h^2 = {number:g}",
@@ -141,7 +141,7 @@ def _run_to_end(scene):
         d0 = sim.diagnostics()
         sim.run()
         d = sim.diagnostics()
-        drift = abs(d["circulation"] + sim.released["circulation"] - d0["circulation"])
+        drift = abs(d["circulation"] + sim.model.released["circulation"] - d0["circulation"])
         return sim.step_count, sim.time, d0, d, drift / abs(d0["circulation"])
 
 
@@ -161,18 +161,18 @@ def travelling_pair():
                       "circulation": -1.0}]}}
         from ..lattice import support
         with Simulation(scene) as sim:
-            blocks0 = support.active_block_count(sim.level)
+            blocks0 = support.active_block_count(sim.model.level)
             peak_blocks = blocks0
             x0 = sim.diagnostics()["linear_impulse_x"]
             gamma0 = sim.diagnostics()["circulation"]
             while sim.time < sim.end_time:
                 sim.step(until=sim.end_time)
-                peak_blocks = max(peak_blocks, support.active_block_count(sim.level))
+                peak_blocks = max(peak_blocks, support.active_block_count(sim.model.level))
             d = sim.diagnostics()
-            x, y, omega = sim.lattice_vorticity()
+            x, y, omega = sim.model.lattice_vorticity()
             weights = omega.clip(min=0)
             travelled = abs(float((x * weights).sum() / weights.sum()))
-            net = d["circulation"] + sim.released["circulation"] - gamma0
+            net = d["circulation"] + sim.model.released["circulation"] - gamma0
         impulse = abs(d["linear_impulse_x"] - x0) / abs(x0)
         # the pair leaves a weak wake above the threshold, so the support grows with the
         # distance travelled: at most linearly
@@ -233,8 +233,8 @@ def _composite_error(sim) -> float:
     """Max |composite vorticity - exact| at 4000 points around the vortex, relative to the
     exact peak."""
     from ..scenes.initial import total_vorticity
-    points = np.random.default_rng(0).uniform(-0.5, 0.5, (4000, 2)) + sim.vortices[0].center
-    exact = total_vorticity(sim.vortices, points[:, 0], points[:, 1], sim.time, sim.viscosity)
+    points = np.random.default_rng(0).uniform(-0.5, 0.5, (4000, 2)) + sim.model.vortices[0].center
+    exact = total_vorticity(sim.model.vortices, points[:, 0], points[:, 1], sim.time, sim.model.viscosity)
     return float(np.abs(sim.vorticity_at(points) - exact).max() / np.abs(exact).max())
 
 
@@ -242,7 +242,7 @@ def particle_circulation(sim) -> float:
     """The circulation of every level's particles plus what was released: conserved.
     (The AMR diagnostic ``circulation`` samples the composite on the finest level's box,
     which cuts the tail of coarse levels; see tests/stability/test_multiresolution.py.)"""
-    return float(sim.particles()[1].sum()) + sim.released["circulation"]
+    return float(sim.model.particles()[1].sum()) + sim.model.released["circulation"]
 
 
 def _net_drift(sim, gamma0) -> float:
@@ -260,10 +260,10 @@ def amr_stiff_diffusion(number: float):
                  "initial": {"vortex": [_sharp_vortex()]},
                  **_amr_settings(levels=3, refine_tolerance=3e-3, coarsen_tolerance=7.5e-4)}
         with Simulation(scene) as sim:
-            start = sim._level_particles()
+            start = sim.model.level_particles()
             gamma0 = particle_circulation(sim)
             sim.run()
-            substeps = [d.last_substeps for d in sim.diffusions]
+            substeps = [d.last_substeps for d in sim.model.diffusions]
             error, drift = _composite_error(sim), _net_drift(sim, gamma0)
         ok = (start[-1] > 0 and substeps[-1] >= 2 * number and math.isfinite(error)
               and error < 1e-2 and drift < 1e-12)
@@ -286,7 +286,7 @@ def amr_tolerance(refine: float):
                  **_amr_settings(levels=3, refine_tolerance=refine,
                                  coarsen_tolerance=refine / 4, adapt_every=2)}
         with Simulation(scene) as sim:
-            counts = sim._level_particles()
+            counts = sim.model.level_particles()
             gamma0, enstrophy0 = particle_circulation(sim), sim.diagnostics()["enstrophy"]
             sim.run()
             growth = sim.diagnostics()["enstrophy"] / enstrophy0 - 1
@@ -320,8 +320,8 @@ def _nesting_faults(hierarchy) -> int:
 
 def _core_coverage(sim) -> float:
     """Fraction of the nodes with |omega| >= 10% of the peak that the finest level owns."""
-    x, y, omega = sim.composite()
-    hierarchy = sim.hierarchy
+    x, y, omega = sim.model.composite()
+    hierarchy = sim.model.hierarchy
     finest = hierarchy.levels[-1]
     core = np.abs(omega) >= 0.1 * np.abs(omega).max()
     p = finest.to_index_units(np.stack([x[core], y[core]], axis=1))
@@ -340,18 +340,18 @@ def _track_pair(quick):
                              coarsen_tolerance=2.5e-4, adapt_every=1)}
     with Simulation(scene) as sim:
         impulse0 = sim.diagnostics()["linear_impulse_x"]
-        history = [f.copy() for f in sim.hierarchy.refined]
+        history = [f.copy() for f in sim.model.hierarchy.refined]
         changes = [np.zeros_like(f, dtype=int) for f in history]
         coverage, faults = 1.0, 0
         while sim.time < sim.end_time:
             sim.step(until=sim.end_time)
             coverage = min(coverage, _core_coverage(sim))
-            faults += _nesting_faults(sim.hierarchy)
-            for count, old, new in zip(changes, history, sim.hierarchy.refined):
+            faults += _nesting_faults(sim.model.hierarchy)
+            for count, old, new in zip(changes, history, sim.model.hierarchy.refined):
                 count += old != new
-            history = [f.copy() for f in sim.hierarchy.refined]
+            history = [f.copy() for f in sim.model.hierarchy.refined]
         d = sim.diagnostics()
-        x, _, omega = sim.composite()
+        x, _, omega = sim.model.composite()
         weights = omega.clip(min=0)
         travelled = abs(float((x * weights).sum() / weights.sum()))
         impulse = abs(d["linear_impulse_x"] - impulse0) / abs(impulse0)
@@ -386,14 +386,13 @@ def amr_nan_in_fine_level():
     checkpoint.h5 keeps step 2."""
     def run(quick):
         import tempfile
-        from ..io.checkpoint import load_checkpoint
         from ..io.run_folder import RunFolder
         from ..lattice import support
         from ..simulation import Callback
 
         def poison(sim):
             if sim.step_count == 3:
-                level = sim.hierarchy.levels[-1]
+                level = sim.model.hierarchy.levels[-1]
                 i0, j0, i1, j1 = support.active_node_bounds(level)
                 values = support.read_dense(level, i0, j0, i1 - i0, j1 - j0)
                 i, j = np.unravel_index(np.abs(values).argmax(), values.shape)
@@ -410,9 +409,9 @@ def amr_nan_in_fine_level():
                 message = str(err)
             finally:
                 outputs.close()
-            with load_checkpoint(f"{folder}/checkpoint.h5") as kept:
+            with Simulation.from_checkpoint(f"{folder}/checkpoint.h5") as kept:
                 step, enstrophy = kept.step_count, kept.diagnostics()["enstrophy"]
-                populated = kept._level_particles()[-1] > 0
+                populated = kept.model.level_particles()[-1] > 0
         ok = ("NaN or Inf at step 3" in message and "\n" not in message and step == 2
               and math.isfinite(enstrophy) and populated)
         return ok, (f"stopped: {message} checkpoint.h5 holds step {step}, finite "
@@ -449,7 +448,7 @@ def mapped_clustering(strength: float):
         except SceneError as err:
             return True, f"refused: {err}"
         with sim:
-            spacing = np.diff(sim.solver.nodes[:, 0, 0])
+            spacing = np.diff(sim.model.solver.nodes[:, 0, 0])
             gamma0 = sim.diagnostics()["circulation"]
             sim.run()
             d = sim.diagnostics()
@@ -474,7 +473,7 @@ def mapped_stiff_diffusion(number: float):
     def run(quick):
         dt = 0.05
         with Simulation(_mapped(32, dt)) as probe:
-            h_min = float(np.diff(probe.solver.nodes[:, 0, 0]).min())
+            h_min = float(np.diff(probe.model.solver.nodes[:, 0, 0]).min())
         fields, substeps = [], []
         for step in (dt, dt / 10):
             scene = _mapped(32, dt * (1 if quick else 4),
@@ -482,7 +481,7 @@ def mapped_stiff_diffusion(number: float):
             with Simulation(scene) as sim:
                 sim.run()
                 substeps.append(sim.diagnostics()["diffusion_substeps"])
-                fields.append(sim.lattice_vorticity()[2].copy())
+                fields.append(sim.model.lattice_vorticity()[2].copy())
                 error = _mapped_error(sim)
         difference = float(np.abs(fields[0] - fields[1]).max() / np.abs(fields[1]).max())
         ok = math.isfinite(difference) and difference < 5e-3 and substeps[0] >= number
@@ -506,7 +505,7 @@ def mapped_fmm_against_direct():
             with Simulation(_mapped(n, 2.0, **{"velocity.solver": method})) as sim:
                 for _ in range(steps):
                     sim.step()
-                fields[method] = sim.lattice_vorticity()[2].copy()
+                fields[method] = sim.model.lattice_vorticity()[2].copy()
         difference = float(np.abs(fields["fmm"] - fields["direct"]).max()
                            / np.abs(fields["direct"]).max())
         ok = difference < 1e-9
@@ -530,11 +529,11 @@ def _agm_run(scene):
         return None, f"refused: {err}"
     with sim:
         gamma0 = sim.diagnostics()["circulation"]
-        stretch0 = sim.map_stretch()
+        stretch0 = sim.model.map_stretch()
         sim.run()
         d = sim.diagnostics()
         error = _mapped_error(sim)
-        guard, amap, reference = sim.solver.guard, sim.solver.map, sim.solver.reference
+        guard, amap, reference = sim.model.solver.guard, sim.model.solver.map, sim.model.solver.reference
     drift = abs(d["circulation"] + d["released_circulation"] - gamma0) / gamma0
     ok = math.isfinite(error) and drift < 1e-12 and guard.violation(amap, reference) is None
     return (ok, d), (f"{sim.step_count} steps, {d['map_reinitialisations']} "

@@ -67,11 +67,11 @@ def _scene(study: Study, method: Method, h: float, end: float | None) -> Scene:
 def _self_errors(sim: Simulation, reference: Simulation) -> dict:
     """Errors of the run's lattice field against the reference's at the same points;
     the L2 norm weighs each node by the lattice's cell (the finest level's for AMR)."""
-    x, y, omega = sim.lattice_vorticity()
+    x, y, omega = sim.model.lattice_vorticity()
     points = np.stack([x.ravel(), y.ravel()], axis=1)
     exact = reference.vorticity_at(points).reshape(omega.shape)
     diff = omega - exact
-    spacing = float(x[1, 0] - x[0, 0]) if omega.shape[0] > 1 else sim.h
+    spacing = float(x[1, 0] - x[0, 0]) if omega.shape[0] > 1 else sim.model.h
     return {"l2": float(np.sqrt((diff**2).sum()) * spacing),
             "max": float(np.abs(diff).max()),
             "relative_max": float(np.abs(diff).max() / np.abs(exact).max())}

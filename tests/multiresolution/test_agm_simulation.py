@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from taichi_mr import SceneError, Simulation, load_scene
-from taichi_mr.adaptive_simulation import AdaptiveSimulation
+from taichi_mr.models.agm import AdaptiveModel
 from taichi_mr.multiresolution.adaptive_map import AdaptiveMap, MapAdaptation, MapGuard
 
 log = logging.getLogger(__name__)
@@ -81,12 +81,12 @@ def test_the_2d_guard_bounds_the_aspect_ratio_of_a_shear():
 
 def test_the_map_crowds_the_particles_at_the_core():
     with Simulation(load_scene(SCENE, AGM)) as sim:
-        assert isinstance(sim, AdaptiveSimulation)
-        scale = np.sqrt(sim.solver.map.determinant(sim.solver.reference))
-        core = scale[np.linalg.norm(sim.solver.nodes, axis=-1) < 0.3].min()
+        assert isinstance(sim.model, AdaptiveModel)
+        scale = np.sqrt(sim.model.solver.map.determinant(sim.model.solver.reference))
+        core = scale[np.linalg.norm(sim.model.solver.nodes, axis=-1) < 0.3].min()
         log.info("local map scale: smallest at the core %.3f, stretch %.2f", core,
-                 sim.map_stretch())
-        assert core < 0.6 and sim.map_stretch() > 2
+                 sim.model.map_stretch())
+        assert core < 0.6 and sim.model.map_stretch() > 2
 
 
 def test_circulation_is_conserved_through_adaptation_and_reinitialisation():
@@ -94,7 +94,7 @@ def test_circulation_is_conserved_through_adaptation_and_reinitialisation():
         before = sim.diagnostics()["circulation"]
         for _ in range(3):
             sim.step()
-        sim.solver.reinitialise()
+        sim.model.solver.reinitialise()
         for _ in range(3):
             sim.step()
         after = sim.diagnostics()
@@ -112,13 +112,13 @@ def test_a_map_that_follows_the_flow_is_reinitialised_by_the_guard():
                                "time.end": 0.4})
     with Simulation(scene) as sim:
         before = sim.diagnostics()["circulation"]
-        sim.solver.guard = MapGuard(max_stretch=1.005 * sim.map_stretch())
+        sim.model.solver.guard = MapGuard(max_stretch=1.005 * sim.model.map_stretch())
         sim.run()
         after = sim.diagnostics()
         log.info("re-initialisations %d in %d steps, stretch %.3f",
                  after["map_reinitialisations"], sim.step_count, after["map_stretch"])
         assert after["map_reinitialisations"] >= 1
-        assert after["map_stretch"] <= sim.solver.guard.max_stretch
+        assert after["map_stretch"] <= sim.model.solver.guard.max_stretch
         assert abs(after["circulation"] + after["released_circulation"] - before) < 1e-12
 
 

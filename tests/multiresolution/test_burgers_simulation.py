@@ -7,7 +7,8 @@ import meshio
 import numpy as np
 import pytest
 
-from taichi_mr import BurgersSimulation, NumericalError, SceneError, Simulation, load_scene
+from taichi_mr import NumericalError, SceneError, Simulation, load_scene
+from taichi_mr.models.burgers import BurgersModel
 from taichi_mr.cli import main
 from taichi_mr.multiresolution.burgers import BASDEVANT_MAX_SLOPE, BASDEVANT_TIME
 
@@ -20,9 +21,9 @@ def test_the_scene_is_the_basdevant_case_and_meets_the_agm_target():
     """127 particles on the adaptive map reach max |u_x| within 0.5% of 152.00516 at
     t = 1.6037/pi, conserving the integral of u through re-initialisations."""
     sim = burgers()
-    assert isinstance(sim, BurgersSimulation)
+    assert isinstance(sim.model, BurgersModel)
     assert sim.end_time == pytest.approx(BASDEVANT_TIME, rel=1e-15)
-    assert sim.viscosity == pytest.approx(0.01 / math.pi, rel=1e-15)
+    assert sim.model.viscosity == pytest.approx(0.01 / math.pi, rel=1e-15)
     sim.run()
     d = sim.diagnostics()
     assert d["time"] == sim.end_time
@@ -45,7 +46,7 @@ def test_uniform_mode_is_the_same_scene_on_the_identity_map():
 def test_velocity_at_the_nodes_is_the_particle_velocity_and_refuses_outside():
     sim = burgers({"time.end": 0.1})
     sim.run()
-    x, fields = sim.line_fields()
+    x, fields = sim.model.line_fields()
     assert np.allclose(sim.velocity_at(x), fields["u"], rtol=0, atol=1e-10)
     with pytest.raises(SceneError, match="defined on"):
         sim.velocity_at([1.5])
@@ -67,12 +68,12 @@ def test_a_resumed_run_continues_bit_for_bit(tmp_path):
     for _ in range(60):
         straight.step()
     resumed = Simulation.from_checkpoint(path)
-    assert isinstance(resumed, BurgersSimulation) and resumed.step_count == 60
+    assert isinstance(resumed.model, BurgersModel) and resumed.step_count == 60
     for _ in range(60):
         resumed.step()
     assert resumed.time == straight.time
-    assert np.array_equal(resumed.solver.u, straight.solver.u)
-    assert np.array_equal(resumed.solver.map.coefficients, straight.solver.map.coefficients)
+    assert np.array_equal(resumed.model.solver.u, straight.model.solver.u)
+    assert np.array_equal(resumed.model.solver.map.coefficients, straight.model.solver.map.coefficients)
     assert resumed.diagnostics() == straight.diagnostics()
 
 

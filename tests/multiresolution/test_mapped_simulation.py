@@ -10,8 +10,8 @@ import pytest
 
 from taichi_mr import SceneError, Simulation, load_scene
 from taichi_mr.cli import main
-from taichi_mr.adaptive_simulation import AdaptiveSimulation
-from taichi_mr.mapped_simulation import MappedSimulation
+from taichi_mr.models.agm import AdaptiveModel
+from taichi_mr.models.mapped import MappedModel
 from taichi_mr.scenes.initial import total_vorticity
 
 log = logging.getLogger(__name__)
@@ -27,16 +27,16 @@ POLAR = {"multiresolution.map.kind": "polar", "discretization.h": 2 * math.pi / 
 
 
 def max_error(sim) -> float:
-    x, y, omega = sim.lattice_vorticity()
-    return float(np.abs(omega - total_vorticity(sim.vortices, x, y, sim.time,
-                                                sim.viscosity)).max())
+    x, y, omega = sim.model.lattice_vorticity()
+    return float(np.abs(omega - total_vorticity(sim.model.vortices, x, y, sim.time,
+                                                sim.model.viscosity)).max())
 
 
 def test_the_clustered_map_beats_the_identity_map_against_the_exact_solution():
     errors = {}
     for kind in ("stretched", "identity"):
         with Simulation(load_scene(SCENE, {**SMALL, "multiresolution.map.kind": kind})) as sim:
-            assert isinstance(sim, MappedSimulation)
+            assert isinstance(sim.model, MappedModel)
             before = sim.diagnostics()
             sim.run()
             after = sim.diagnostics()
@@ -55,16 +55,16 @@ def test_lagrangian_step_is_the_cfl_over_the_peak_vorticity_and_fmm_agrees_with_
     runs = {}
     for method in ("direct", "fmm"):
         sim = Simulation(load_scene(SCENE, {**SMALL, "velocity.solver": method}))
-        peak = np.abs(sim.solver.omega).max()
+        peak = np.abs(sim.model.solver.omega).max()
         assert sim.stable_dt() == pytest.approx(0.25 / peak)
         assert sim.step() == pytest.approx(0.25 / peak)
         sim.step()
-        runs[method] = sim.lattice_vorticity()[2]
+        runs[method] = sim.model.lattice_vorticity()[2]
         sim.close()
     assert np.abs(runs["fmm"] - runs["direct"]).max() < 1e-9 * np.abs(runs["direct"]).max()
 
 
-@pytest.mark.parametrize("overrides, kind", [(SMALL, MappedSimulation), (AGM, AdaptiveSimulation)])
+@pytest.mark.parametrize("overrides, kind", [(SMALL, MappedModel), (AGM, AdaptiveModel)])
 def test_checkpoint_round_trip_restores_the_state_and_the_run_continues(tmp_path, overrides,
                                                                         kind):
     """Mapped and adaptive (AGM) levels: the state, the counters and, for the AGM, the
@@ -74,19 +74,20 @@ def test_checkpoint_round_trip_restores_the_state_and_the_run_continues(tmp_path
         sim.step()
     path = sim.save_checkpoint(tmp_path / "checkpoint.h5")
     restored = Simulation.from_checkpoint(path)
-    assert type(restored) is kind
-    if kind is AdaptiveSimulation:
-        assert np.array_equal(restored.solver.map.coefficients, sim.solver.map.coefficients)
+    assert type(restored.model) is kind
+    if kind is AdaptiveModel:
+        assert np.array_equal(restored.model.solver.map.coefficients, sim.model.solver.map.coefficients)
     for attribute in ("time", "step_count", "last_dt", "wall_time", "particle_steps",
-                      "peak_particles", "_initial"):
+                      "peak_particles"):
         assert getattr(restored, attribute) == getattr(sim, attribute), attribute
-    assert np.array_equal(restored.solver.omega, sim.solver.omega)
+    assert restored.model.initial == sim.model.initial
+    assert np.array_equal(restored.model.solver.omega, sim.model.solver.omega)
     a, b = sim.diagnostics(), restored.diagnostics()
     assert a.keys() == b.keys() and math.isnan(a["energy"])
     assert {k: v for k, v in a.items() if k != "energy"} == \
         {k: v for k, v in b.items() if k != "energy"}
     assert sim.step() == restored.step()
-    assert np.allclose(restored.solver.omega, sim.solver.omega, rtol=0, atol=1e-12)
+    assert np.allclose(restored.model.solver.omega, sim.model.solver.omega, rtol=0, atol=1e-12)
     sim.close()
     restored.close()
 
@@ -95,8 +96,8 @@ def test_a_checkpoint_of_another_lattice_is_refused(tmp_path):
     with Simulation(load_scene(SCENE, SMALL)) as sim:
         path = sim.save_checkpoint(tmp_path / "checkpoint.h5")
     with h5py.File(path, "r+") as f:
-        del f["reference_vorticity"]
-        f["reference_vorticity"] = np.zeros((8, 8))
+        del f["state/model/reference_vorticity"]
+        f["state/model/reference_vorticity"] = np.zeros((8, 8))
     with pytest.raises(SceneError, match=r"holds a mapped lattice of shape \(8, 8\)"):
         Simulation.from_checkpoint(path)
 
@@ -111,7 +112,7 @@ def test_the_cli_runs_the_scene_into_a_run_folder(tmp_path):
     assert summary["status"] == "finished" and summary["final"]["energy"] is None
     with h5py.File(out / "fields.h5") as f:     # the mesh is the mapped lattice's
         points = [f[name][()] for name in f if f[name].ndim == 2 and f[name].shape[1] == 3]
-    nodes = Simulation(load_scene(SCENE)).lattice_vorticity()
+    nodes = Simulation(load_scene(SCENE)).model.lattice_vorticity()
     assert any(np.allclose(np.sort(p[:, 0]), np.sort(nodes[0].ravel())) for p in points)
 
 

@@ -47,7 +47,7 @@ MOMENTS = ("circulation", "linear_impulse_x", "linear_impulse_y", "angular_impul
 def summed_moments(sim):
     """Moments summed level by level (each level's own particles)."""
     total = dict.fromkeys(MOMENTS, 0.0)
-    for level in sim.hierarchy.levels:
+    for level in sim.model.hierarchy.levels:
         m = level_moments(level)
         for key in total:
             total[key] += m[key]
@@ -56,7 +56,7 @@ def summed_moments(sim):
 
 def booked(sim, moments):
     """``moments`` plus what the released blocks took (the ledger), as an array."""
-    r = sim.released
+    r = sim.model.released
     return np.array([moments["circulation"] + r["circulation"],
                      moments["linear_impulse_x"] + r["moment_y"],
                      moments["linear_impulse_y"] - r["moment_x"],
@@ -64,9 +64,9 @@ def booked(sim, moments):
 
 
 def test_every_level_holds_particles_and_levels_nest(nested):
-    counts = nested._level_particles()
+    counts = nested.model.level_particles()
     assert all(n > 0 for n in counts), counts
-    h = nested.hierarchy
+    h = nested.model.hierarchy
     for l in range(1, len(h)):
         fine = h.refined[l] if l < len(h) - 1 else None
         if fine is not None and fine.any():
@@ -77,7 +77,7 @@ def test_every_level_holds_particles_and_levels_nest(nested):
 @pytest.mark.parametrize("flags", ["none", "all", "shifted"])
 def test_transfers_conserve_circulation_and_impulses(flags):
     with tm.Simulation(scene()) as sim:
-        h = sim.hierarchy
+        h = sim.model.hierarchy
         before = summed_moments(sim)
         new = []
         for l, f in enumerate(h.refined):
@@ -104,7 +104,7 @@ def test_run_with_adaptation_conserves_circulation_and_linear_impulse():
         d0 = sim.diagnostics()
         start = booked(sim, d0)
         sim.run()
-        assert sim.adaptations >= 2
+        assert sim.model.adaptations >= 2
         change = np.abs(booked(sim, sim.diagnostics()) - start)
     gamma0 = d0["circulation"]
     radius = np.sqrt(d0["angular_impulse"] / gamma0)
@@ -117,15 +117,14 @@ def test_the_solve_from_level_0_keeps_the_linear_impulse(monkeypatch):
     each level's particles reach both coarser holes by restriction (ratios 2 and 4) and
     read their far fields by prolongation, and the velocity stays pairwise
     antisymmetric."""
-    from taichi_mr.nested_simulation import NestedSimulation
-    planned = NestedSimulation._geometry
-    monkeypatch.setattr(NestedSimulation, "_geometry",
-                        lambda self, root=0: planned(self, root))
+    from taichi_mr.multiresolution.nested_velocity import NestedVelocity
+    planned = NestedVelocity.geometry
+    monkeypatch.setattr(NestedVelocity, "geometry", lambda self, root=0: planned(self, root))
     with tm.Simulation(scene(**{"time.end": 0.04})) as sim:
         d0 = sim.diagnostics()
         start = booked(sim, d0)
         sim.run()
-        assert sim._geometry().root == 0 and min(sim._level_particles()) > 0
+        assert sim.model.velocity.geometry().root == 0 and min(sim.model.level_particles()) > 0
         change = np.abs(booked(sim, sim.diagnostics()) - start)
     gamma0 = d0["circulation"]
     radius = np.sqrt(d0["angular_impulse"] / gamma0)
@@ -155,13 +154,13 @@ def test_a_level_appears_with_circulation_and_impulses_kept(monkeypatch):
                 return out
             return run
 
-        for owner, name in ((sim.hierarchy, "synchronize"), (sim.hierarchy, "adapt"),
-                            (sim, "_release")):
+        for owner, name in ((sim.model.hierarchy, "synchronize"), (sim.model.hierarchy, "adapt"),
+                            (sim.model, "_release")):
             monkeypatch.setattr(owner, name, watched(getattr(owner, name)))
         d0 = sim.diagnostics()
         start = booked(sim, d0)
-        assert sim._level_particles()[1] == 0
-        while sim._level_particles()[1] == 0 and sim.step_count < 40:
+        assert sim.model.level_particles()[1] == 0
+        while sim.model.level_particles()[1] == 0 and sim.step_count < 40:
             sim.step()
         appeared = sim.step_count
         for _ in range(8):
@@ -169,7 +168,7 @@ def test_a_level_appears_with_circulation_and_impulses_kept(monkeypatch):
         d = sim.diagnostics()
         levels = summed_moments(sim)
         drift = np.abs(booked(sim, d) - start)
-        counts = sim._level_particles()
+        counts = sim.model.level_particles()
     gamma0 = d0["circulation"]
     radius = np.sqrt(d0["angular_impulse"] / gamma0)
     scale = abs(gamma0) * np.array([1, radius, radius, radius**2])
@@ -184,7 +183,7 @@ def test_a_level_appears_with_circulation_and_impulses_kept(monkeypatch):
 def test_composite_velocity_matches_a_uniform_solve_at_the_finest_spacing(nested):
     """The velocity inside each level against one free-space solve, at the finest
     spacing, of the same composite vorticity."""
-    positions, _ = nested.particles()
+    positions, _ = nested.model.particles()
     points = positions[np.random.default_rng(1).choice(len(positions), 3000, replace=False)]
     got = nested.velocity_at(points)
     want = uniform_velocity(nested, scene(**{"multiresolution.mode": "uniform",
@@ -196,13 +195,13 @@ def test_composite_velocity_matches_a_uniform_solve_at_the_finest_spacing(nested
 def uniform_velocity(sim, reference_scene, points) -> np.ndarray:
     """The velocity at ``points`` of one free-space solve at the finest spacing of
     ``sim``'s composite vorticity (on ``reference_scene``'s uniform level)."""
-    x, y, w = sim.composite()
-    hf = sim.hierarchy.levels[-1].h
+    x, y, w = sim.model.composite()
+    hf = sim.model.hierarchy.levels[-1].h
     with tm.Simulation(reference_scene.with_overrides({"discretization.h": hf})) as reference:
-        reference.level.storage.clear()
-        i0 = int(round((x[0, 0] - reference.level.origin[0]) / hf))
-        j0 = int(round((y[0, 0] - reference.level.origin[1]) / hf))
-        support.write_dense(reference.level, w, i0, j0)
+        reference.model.level.storage.clear()
+        i0 = int(round((x[0, 0] - reference.model.level.origin[0]) / hf))
+        j0 = int(round((y[0, 0] - reference.model.level.origin[1]) / hf))
+        support.write_dense(reference.model.level, w, i0, j0)
         return reference.velocity_at(points)
 
 
@@ -211,9 +210,9 @@ def test_zero_step_changes_only_sub_tolerance_detail():
     hands the fine detail just outside a level's kept blocks to its parent, which
     changes the composite only by that detail (far below the refine tolerance)."""
     with tm.Simulation(scene(**{"multiresolution.adapt_every": 1000})) as sim:
-        _, _, before = sim.composite()
+        _, _, before = sim.model.composite()
         sim.step(dt=0.0)
-        _, _, after = sim.composite()
+        _, _, after = sim.model.composite()
         d = sim.diagnostics()
     change = np.abs(after - before).max() / np.abs(before).max()
     assert change <= 1e-6, change
@@ -270,7 +269,7 @@ def test_a_resumed_run_continues_bit_for_bit(tmp_path):
             for _ in range(3):
                 resumed.step()
                 sim.step()
-            assert np.array_equal(resumed.composite()[2], sim.composite()[2])
+            assert np.array_equal(resumed.model.composite()[2], sim.model.composite()[2])
 
 
 def test_viscous_lamb_oseen_on_three_levels_matches_the_exact_solution():
@@ -294,13 +293,13 @@ def test_viscous_lamb_oseen_on_three_levels_matches_the_exact_solution():
     for name, d in (("amr", amr_data), ("uniform", fine_data)):
         with tm.Simulation(tm.Scene.from_dict(d)) as sim:
             sim.run()
-            exact = total_vorticity(sim.vortices, points[:, 0], points[:, 1], sim.time, 1e-3)
+            exact = total_vorticity(sim.model.vortices, points[:, 0], points[:, 1], sim.time, 1e-3)
             errors[name] = np.abs(sim.vorticity_at(points) - exact).max() / exact.max()
             if name == "amr":
-                counts = sim._level_particles()
+                counts = sim.model.level_particles()
                 diag = sim.diagnostics()
-                gamma = sim._initial["circulation"]
-                assert abs(diag["circulation"] + sim.released["circulation"] - gamma) \
+                gamma = sim.model.initial["circulation"]
+                assert abs(diag["circulation"] + sim.model.released["circulation"] - gamma) \
                     <= 1e-12 * gamma
     assert counts[-1] > 0 and sum(counts) < 0.9 * 1024 ** 2, counts
     assert errors["amr"] <= 1.5 * errors["uniform"], errors
@@ -318,20 +317,19 @@ def test_a_finer_root_solves_the_velocity_as_well_on_fewer_nodes():
                  "time.lagrangian_cfl": 0.25, "domain.capacity": 256, "time.end": 0.75}
     with tm.Simulation(tm.load_scene("elliptical-vortex-amr", overrides)) as sim:
         sim.run()
-        chosen, full = sim._geometry(), sim._geometry(root=0)
-        assert chosen.root == 1 and min(sim._level_particles()) > 0
+        chosen, full = sim.model.velocity.geometry(), sim.model.velocity.geometry(root=0)
+        assert chosen.root == 1 and min(sim.model.level_particles()) > 0
         assert chosen.boxes[0] is None and chosen.holes[1] is None
         nodes = {name: sum(b[2] * b[3] for b in g.boxes + g.holes if b is not None)
                  for name, g in (("chosen", chosen), ("full", full))}
         assert nodes["chosen"] < nodes["full"], nodes
         got = {}
         for name, geometry in (("chosen", chosen), ("full", full)):
-            sim._displace_all([])
-            sim._solve(geometry, 0)
+            sim.model.nodal_velocity(geometry)
             got[name] = np.concatenate([
                 level.storage.stage_velocity[0].to_numpy()[i, j]
-                for level, i, j, _ in sim.particle_nodes()])
-        positions, _ = sim.particles()
+                for level, i, j, _ in sim.model.particle_nodes()])
+        positions, _ = sim.model.particles()
         want = uniform_velocity(sim, tm.load_scene("elliptical-vortex",
                                                    {"domain.capacity": 512}), positions)
     errors = {name: np.abs(v - want).max() / np.abs(want).max() for name, v in got.items()}

@@ -8,6 +8,7 @@ import pytest
 import taichi_mr as tm
 from taichi_mr.kernels.remeshing import get_remesh_kernel
 from taichi_mr.lattice import support
+from taichi_mr.multiresolution.nested_velocity import rounded_box
 from taichi_mr.velocity.freespace import FreeSpaceSolver
 
 from .test_nested import booked, scene
@@ -29,7 +30,7 @@ def nested():
 
 def finest_particles(sim) -> np.ndarray:
     """(n, 2) positions of the finest level's nonzero particles."""
-    level = sim.hierarchy.levels[-1]
+    level = sim.model.hierarchy.levels[-1]
     i0, j0, i1, j1 = support.active_node_bounds(level)
     ii, jj = np.nonzero(support.read_dense(level, i0, j0, i1 - i0, j1 - j0))
     return np.stack(level.node_positions(ii + i0, jj + j0), axis=1)
@@ -38,8 +39,8 @@ def finest_particles(sim) -> np.ndarray:
 def uniform_velocity(sim, points) -> np.ndarray:
     """Velocity at the finest level's nodes ``points`` of one free-space solve, at the
     finest spacing, of the simulation's composite vorticity."""
-    x, y, w = sim.composite()
-    solver = FreeSpaceSolver(sim.hierarchy.levels[-1].h)
+    x, y, w = sim.model.composite()
+    solver = FreeSpaceSolver(sim.model.hierarchy.levels[-1].h)
     work = solver.workspace(*w.shape)
     work[...] = w
     u, v = solver.velocity(work, *w.shape)
@@ -67,7 +68,7 @@ def test_additive_variant_gives_the_same_velocity_in_more_iterations(nested):
     points = finest_particles(nested)
     with tm.Simulation(scene(**{**SCHWARZ, "velocity.schwarz_variant": "additive"})) as sim:
         sim.run()
-        assert sim.diagnostics()["schwarz_iterations"] == len(sim.hierarchy) + 1
+        assert sim.diagnostics()["schwarz_iterations"] == len(sim.model.hierarchy) + 1
         got = sim.velocity_at(points)
         want = uniform_velocity(sim, points)
     assert np.abs(got - want).max() / np.abs(want).max() < 1e-6
@@ -87,10 +88,10 @@ def test_a_resumed_run_continues_where_it_stopped(tmp_path):
         sim.run()
         path = sim.save_checkpoint(tmp_path / "checkpoint.h5")
         with tm.Simulation.from_checkpoint(path) as resumed:
-            assert resumed.schwarz_solves == sim.schwarz_solves > 0
+            assert resumed.model.velocity.solves == sim.model.velocity.solves > 0
             resumed.step()
             sim.step()
-            got, want = resumed.composite()[2], sim.composite()[2]
+            got, want = resumed.model.composite()[2], sim.model.composite()[2]
             assert np.array_equal(got, want)
             assert resumed.diagnostics()["schwarz_iterations_mean"] == pytest.approx(2.0)
 
@@ -108,9 +109,9 @@ def test_two_vortices_far_apart_make_two_patches_that_agree_with_a_uniform_fine_
                       "core": 0.15}]}
     with tm.Simulation(scene(**overrides)) as sim:
         sim.run()
-        patches = sim._geometry()[1][1]
-        b, reach = sim.hierarchy.bounds(1, first=1), sim.margins[1]
-        single = sim._rounded(b[0] - reach, b[1] - reach, b[2] + reach, b[3] + reach,
+        patches = sim.model.velocity.geometry()[1][1]
+        b, reach = sim.model.hierarchy.bounds(1, first=1), sim.model.velocity.margins[1]
+        single = rounded_box(b[0] - reach, b[1] - reach, b[2] + reach, b[3] + reach,
                               nodes=True)
         points = finest_particles(sim)
         want = uniform_velocity(sim, points)
@@ -137,7 +138,7 @@ def test_a_level_appears_with_circulation_kept_and_the_impulse_nearly():
     with tm.Simulation(tm.load_scene("elliptical-vortex-amr", overrides)) as sim:
         d0 = sim.diagnostics()
         start = booked(sim, d0)
-        while sim._level_particles()[1] == 0 and sim.step_count < 40:
+        while sim.model.level_particles()[1] == 0 and sim.step_count < 40:
             sim.step()
         appeared = sim.step_count
         drift = []

@@ -125,9 +125,9 @@ def test_split_scheme_is_opt_in_and_conserves_circulation_and_impulse():
         "discretization.h": 0.08, "discretization.remesh_scheme": "split"})
     with Simulation(scene) as sim:
         start = sim.diagnostics()
-        _, _, before = sim.lattice_vorticity()
+        _, _, before = sim.model.lattice_vorticity()
         sim.step(dt=0.0)
-        _, _, after = sim.lattice_vorticity()
+        _, _, after = sim.model.lattice_vorticity()
         assert np.abs(after - before).max() <= 1e-14 * np.abs(before).max()
         for _ in range(4):
             sim.step()

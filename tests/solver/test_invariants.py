@@ -12,9 +12,9 @@ ELLIPSE = {"discretization": {"h": 0.05}, "time": {"end": 1.0},
 
 def test_zero_step_is_identity():
     with Simulation(ELLIPSE) as sim:
-        before = sim.lattice_vorticity()[2].copy()
+        before = sim.model.lattice_vorticity()[2].copy()
         sim.step(dt=0.0)
-        after = sim.lattice_vorticity()[2]
+        after = sim.model.lattice_vorticity()[2]
         assert sim.time == 0.0
         np.testing.assert_array_equal(before, after)
 
@@ -28,24 +28,24 @@ def test_elliptical_vortex_conserves_circulation_and_impulse(kernel):
             sim.step()
         d1 = sim.diagnostics()
         gamma0 = d0["circulation"]
-        drift = abs(d1["circulation"] + sim.released["circulation"] - gamma0) / abs(gamma0)
+        drift = abs(d1["circulation"] + sim.model.released["circulation"] - gamma0) / abs(gamma0)
         print(f"{kernel}: t = {sim.time:.3f}, circulation drift {drift:.2e}")
         assert drift <= 1e-12
         scale = abs(gamma0)          # impulse starts at 0: compare against Gamma * length
         for key, released in (("linear_impulse_x", "moment_y"),
                               ("linear_impulse_y", "moment_x")):
             sign = 1 if key.endswith("x") else -1
-            change = d1[key] + sign * sim.released[released] - d0[key]
+            change = d1[key] + sign * sim.model.released[released] - d0[key]
             assert abs(change) / scale <= 1e-12, (key, change)
         assert sim.time > 0.5        # the vortex really rotated
 
 
 def test_inviscid_scene_builds_no_diffusion():
     with Simulation(ELLIPSE) as sim:
-        assert sim.diffusion is None
+        assert sim.model.diffusion is None
     viscous = {**ELLIPSE, "flow": {"viscosity": 1e-3}}
     with Simulation(viscous) as sim:
-        assert sim.diffusion is not None
+        assert sim.model.diffusion is not None
 
 
 def test_run_hits_end_time_exactly():
@@ -65,13 +65,13 @@ def test_support_follows_vorticity_and_releases_quiet_blocks():
                                      "center": [0.0, -0.5], "circulation": -1.0}]}}
     with Simulation(scene) as sim:
         x0 = sim.diagnostics()["linear_impulse_x"]
-        blocks0 = support.active_block_count(sim.level)
+        blocks0 = support.active_block_count(sim.model.level)
         sim.run()
         d = sim.diagnostics()
         # the pair travels in -x (impulse along x is conserved), support stays bounded
-        assert support.active_block_count(sim.level) <= 3 * blocks0
+        assert support.active_block_count(sim.model.level) <= 3 * blocks0
         assert abs(d["linear_impulse_x"] - x0) / abs(x0) < 1e-3
-        assert sim.released["blocks"] > 0
+        assert sim.model.released["blocks"] > 0
 
 
 @pytest.mark.parametrize("override, word", [
@@ -104,10 +104,10 @@ def test_nan_stops_the_run_with_a_clear_message():
     from taichi_mr import NumericalError
     with Simulation(ELLIPSE) as sim:
         sim.step()
-        i0, j0, _, _ = sim._box()
-        x, y, omega = sim.lattice_vorticity()
+        i0, j0, _, _ = sim.model.support_box()
+        x, y, omega = sim.model.lattice_vorticity()
         a, b = np.unravel_index(np.argmax(omega), omega.shape)
-        sim.level.omega[int(i0 + a), int(j0 + b)] = float("nan")
+        sim.model.level.omega[int(i0 + a), int(j0 + b)] = float("nan")
         with pytest.raises(NumericalError, match="NaN|non-finite") as info:
             sim.run(until=0.5)
         assert "\n" not in str(info.value)

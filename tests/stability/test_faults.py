@@ -31,7 +31,6 @@ from taichi_mr import Simulation, TaichiMRError
 from taichi_mr import cli
 from taichi_mr.cli import main
 from taichi_mr.io import checkpoint
-from taichi_mr.io.checkpoint import load_checkpoint, save_checkpoint
 from taichi_mr.io.files import OutputError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -54,7 +53,7 @@ def one_line(capsys, prefix="taichi-mr: error: ") -> str:
 
 def checkpoint_step(path) -> int:
     with h5py.File(path, "r") as f:
-        return int(f.attrs["step_count"])
+        return int(f["state/clock"].attrs["step"])
 
 
 def diagnostics_steps(folder) -> list:
@@ -80,8 +79,8 @@ def after_step(monkeypatch, action):
 
 def poison(sim, value=math.nan) -> None:
     """Put ``value`` into the vorticity at the node nearest the origin (python scope)."""
-    i, j = (int(round(x)) for x in sim.level.to_index_units(np.array([[0.0, 0.0]]))[0])
-    sim.level.omega[i, j] = value
+    i, j = (int(round(x)) for x in sim.model.level.to_index_units(np.array([[0.0, 0.0]]))[0])
+    sim.model.level.omega[i, j] = value
 
 
 def assert_resumable(folder, step: int) -> None:
@@ -89,7 +88,7 @@ def assert_resumable(folder, step: int) -> None:
     path = folder / "checkpoint.h5"
     assert checkpoint_step(path) == step
     assert not (folder / "checkpoint.h5.partial").exists()
-    with load_checkpoint(path) as sim:
+    with Simulation.from_checkpoint(path) as sim:
         assert sim.step_count == step and math.isfinite(sim.diagnostics()["enstrophy"])
         until = sim.time + 0.6
     assert main(["resume", str(path), "--until", repr(until), "--quiet"]) == 0
@@ -278,9 +277,9 @@ def test_save_checkpoint_raises_output_error(tmp_path, monkeypatch):
     """The API: an OutputError, which is a TaichiMRError and an OSError."""
     sim = Simulation({"discretization": {"h": 0.1},
                       "initial": {"vortex": [{"kind": "perlman"}]}})
-    path = save_checkpoint(sim, tmp_path / "checkpoint.h5")
+    path = sim.save_checkpoint(tmp_path / "checkpoint.h5")
     before = path.read_bytes()
-    monkeypatch.setattr(checkpoint, "_write_state", lambda f, sim: (_ for _ in ()).throw(ENOSPC))
+    monkeypatch.setattr(checkpoint, "_write_tree", lambda group, tree: (_ for _ in ()).throw(ENOSPC))
     with pytest.raises(OutputError) as info:
         sim.save_checkpoint(path)
     sim.close()
@@ -292,11 +291,11 @@ def test_save_checkpoint_raises_output_error(tmp_path, monkeypatch):
 FULL_DISK_SCRIPT = """
 import resource, signal, sys
 from pathlib import Path
-from taichi_mr.io import run_folder
+from taichi_mr import Simulation
 from taichi_mr.cli import main
 
 out = Path(sys.argv[1])
-save = run_folder.save_checkpoint
+save = Simulation.save_checkpoint
 
 def save_then_fill_the_disk(sim, path):
     written = save(sim, path)
@@ -306,7 +305,7 @@ def save_then_fill_the_disk(sim, path):
     resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
     return written
 
-run_folder.save_checkpoint = save_then_fill_the_disk
+Simulation.save_checkpoint = save_then_fill_the_disk
 sys.exit(main(["run", "perlman", "--set", "discretization.h=0.1", "--set", "time.end=50",
                "--set", "output.checkpoint_every=0.01", "--quiet", "--out", str(out)]))
 """

@@ -9,12 +9,12 @@ FMM), Heun's RK2 push, remeshing in x_hat, anisotropic PSE (docs/mappings.md).
 
 Choices made here:
 
-- the time step is ``time.dt``, or the Lagrangian CFL step C / max |omega|: max
-  |omega| stands for ||grad u||_inf. In 2D the rotation part of grad u is omega / 2,
-  and for vortex-dominated flows the strain is of the same size, so the bound is
-  about twice the uniform solver's finite-difference norm (a smaller, safer step) and
-  costs nothing, where a finite-difference gradient would cost one more velocity
-  evaluation per step;
+- the rate that bounds the time step is max |omega|, the stand-in for
+  ||grad u||_inf. In 2D the rotation part of grad u is omega / 2, and for
+  vortex-dominated flows the strain is of the same size, so the bound is about twice
+  the uniform solver's finite-difference norm (a smaller, safer step) and costs
+  nothing, where a finite-difference gradient would cost one more velocity evaluation
+  per step;
 - ``velocity.solver = "auto"`` takes the direct sum up to FMM_CROSSOVER particles and
   the FMM (``velocity.accuracy``) above, re-chosen every step (the crossover measured
   in docs/mappings.md lies between 4096 and 9216 particles);
@@ -27,20 +27,18 @@ Choices made here:
 from __future__ import annotations
 
 import math
-import time as wallclock
 from dataclasses import dataclass
 
 import numpy as np
 
-from .diagnostics import aspect_ratio, effective_viscosity
-from .errors import NumericalError, SceneError
-from .lattice import support
-from .lattice.level import Level
-from .lattice.mapping import Identity, MappedLattice, Polar, SinhClustering, StretchedCartesian
-from .multiresolution.mapped import MappedLevelSolver
-from .scenes.initial import total_vorticity
-from .simulation import Simulation, SolverClock, register_mode
-from .stepping.timestep import lagrangian_dt
+from ..errors import SceneError
+from ..lattice import support
+from ..lattice.level import Level
+from ..lattice.mapping import Identity, MappedLattice, Polar, SinhClustering, StretchedCartesian
+from ..multiresolution.mapped import MappedLevelSolver
+from ..scenes.initial import total_vorticity
+from .uniform import support_box
+from .vorticity import VorticityModel
 
 FMM_CROSSOVER = 6000
 # Largest |omega| on the nodes of a bounded edge of the reference box, relative to the
@@ -85,48 +83,54 @@ class MappedLevel(Level):
         return self.lattice.index_coordinates(self.lattice.mapping.inverse(points))
 
 
-@register_mode("mapped")
-class MappedSimulation(SolverClock, Simulation):
-    """A simulation of one mapped level (see the module docstring)."""
+def check_mapped_scene(scene) -> None:
+    """SceneError unless the scene's choices are ones a mapped level supports."""
+    mode = scene.get("multiresolution.mode")
+    if scene.get("domain.kind") == "periodic":
+        raise SceneError(f"multiresolution.mode {mode!r} needs domain.kind = "
+                         "'unbounded' (a polar map gives a periodic angle).")
+    if scene.get("time.scheme") != "rk2":
+        raise SceneError(f"multiresolution.mode {mode!r} pushes with Heun's RK2; set "
+                         "time.scheme = 'rk2'.")
+    if scene.get("velocity.solver") not in ("auto", "direct", "fmm"):
+        raise SceneError(f"velocity.solver {scene.get('velocity.solver')!r} solves on a "
+                         f"uniform lattice; multiresolution.mode {mode!r} takes 'auto', "
+                         "'direct' or 'fmm'.")
 
-    def _build_level(self) -> MappedLevel:
-        s = self.scene
-        mode = s.get("multiresolution.mode")
-        if self.periodic:
-            raise SceneError(f"multiresolution.mode {mode!r} needs domain.kind = "
-                             "'unbounded' (a polar map gives a periodic angle).")
-        if s.get("time.scheme") != "rk2":
-            raise SceneError(f"multiresolution.mode {mode!r} pushes with Heun's RK2; set "
-                             "time.scheme = 'rk2'.")
-        if s.get("velocity.solver") not in ("auto", "direct", "fmm"):
-            raise SceneError(f"velocity.solver {s.get('velocity.solver')!r} solves on a "
-                             f"uniform lattice; multiresolution.mode {mode!r} takes 'auto', "
-                             "'direct' or 'fmm'.")
+
+class MappedModel(VorticityModel):
+    """The particles of one mapped level and their step (see the module docstring)."""
+
+    def __init__(self, scene, clock):
+        super().__init__(scene, clock)
+        check_mapped_scene(scene)
+        self.velocity_choice = scene.get("velocity.solver")
         vortices = self.vortices
-        self.solver = self._build_solver_of_level(
-            lambda x, y: total_vorticity(vortices, x, y),
-            velocity_method="direct", accuracy=s.get("velocity.accuracy"),
-            threshold=s.get("discretization.support_threshold"),
-            core_ratio=s.get("discretization.pse_core_ratio"),
-            remesh_kernel=self.kernel.name, pse_kernel=s.get("discretization.pse_kernel"))
+        self.solver = self._build_solver(
+            scene, lambda x, y: total_vorticity(vortices, x, y),
+            velocity_method="direct", accuracy=scene.get("velocity.accuracy"),
+            threshold=scene.get("discretization.support_threshold"),
+            core_ratio=scene.get("discretization.pse_core_ratio"),
+            remesh_kernel=self.kernel.name, pse_kernel=scene.get("discretization.pse_kernel"))
         lattice = self.solver.lattice
         n0, n1 = lattice.shape
         block = next(b for b in (16, 8, 4, 2, 1) if n0 % b == 0 and n1 % b == 0)
         origin = tuple(o + shift * self.h for o, shift in zip(lattice.origin, lattice.shift))
-        return MappedLevel(self.h, origin, lattice.shape, block=block,
-                           mapping=lattice.mapping, lattice=lattice)
+        self.level = MappedLevel(self.h, origin, lattice.shape, block=block,
+                                 mapping=lattice.mapping, lattice=lattice)
+        try:
+            self._check_edges()
+            self._mirror()
+            self.initial = self.solver.moments()
+        except BaseException:
+            self.close()
+            raise
 
-    def _build_solver_of_level(self, vorticity, **options) -> MappedLevelSolver:
+    def _build_solver(self, scene, vorticity, **options) -> MappedLevelSolver:
         """The level's particle solver for the initial ``vorticity`` (options as in
         :class:`MappedLevelSolver`): here on the static map of the scene."""
-        return MappedLevelSolver(build_mapping(self.scene), self.h, self.viscosity,
-                                 vorticity, **options)
-
-    def _assemble(self) -> None:
-        self._check_edges()
-        self._start_counters()
-        self._mirror()
-        self._initial = self.solver.moments()
+        return MappedLevelSolver(build_mapping(scene), self.h, self.viscosity, vorticity,
+                                 **options)
 
     def _check_edges(self) -> None:
         """Refuse an initial field that reaches a bounded edge of the reference box."""
@@ -155,48 +159,40 @@ class MappedSimulation(SolverClock, Simulation):
         """The solver's anisotropic PSE (None when inviscid)."""
         return self.solver.diffusion
 
-    # -- stepping -------------------------------------------------------------------
-    def _gradient_bound(self) -> float:
+    # -- the step -----------------------------------------------------------------------
+    def rate(self) -> float:
         """max |omega|, the stand-in for ||grad u||_inf (see the module docstring)."""
         return float(np.abs(self.solver.omega).max())
 
-    def _particle_count(self) -> int:
-        return int(np.count_nonzero(self.solver.omega))
-
     def _choose_velocity_method(self) -> None:
-        choice = self.scene.get("velocity.solver")
+        choice = self.velocity_choice
         if choice == "auto":
-            choice = "fmm" if self._particle_count() > FMM_CROSSOVER else "direct"
+            choice = "fmm" if self.particle_count() > FMM_CROSSOVER else "direct"
         self.solver.velocity_method = choice
 
-    def stable_dt(self) -> float:
-        """The step the scene asks for now: fixed dt, or C / max |omega|."""
-        fixed = self.scene.get("time.dt")
-        if fixed is not None:
-            return fixed
-        return lagrangian_dt(self._gradient_bound(), self.scene.get("time.lagrangian_cfl"))
-
-    def step(self, dt: float | None = None, until: float | None = None) -> float:
-        """Advance one step and return the dt taken (``dt`` and ``until`` as in
-        :meth:`Simulation.step`)."""
-        started = wallclock.perf_counter()
-        dt = self._choose_dt(self._gradient_bound(), dt, until)
+    def advance(self, dt: float) -> None:
+        """Push, remesh and diffuse the particles over dt."""
         self._choose_velocity_method()
         with self.timers("step"):
             self.solver.step(dt)
         with self.timers("support"):
             self._mirror()
-        self._record_step(dt, self._particle_count(), started)
-        return dt
-
-    def check_finite(self) -> None:
-        """Raise NumericalError when the nodal vorticity holds NaN or Inf."""
-        if not np.all(np.isfinite(self.solver.omega)):
-            raise NumericalError(
-                f"the vorticity field holds NaN or Inf at step {self.step_count}, "
-                f"t = {self.time:.6g}; the run was stopped.")
 
     # -- evaluation ---------------------------------------------------------------------
+    def particle_count(self) -> int:
+        """Particles with nonzero vorticity."""
+        return int(np.count_nonzero(self.solver.omega))
+
+    def is_finite(self) -> bool:
+        """Whether the nodal vorticity is finite."""
+        return bool(np.all(np.isfinite(self.solver.omega)))
+
+    def diagnostics(self) -> dict:
+        """The vorticity diagnostics (energy NaN, see the module docstring)."""
+        return self._diagnostics(self.solver.moments(), math.nan,
+                                 self.solver.lost_circulation,
+                                 self.diffusion.last_substeps if self.diffusion else 0)
+
     def vorticity_at(self, points) -> np.ndarray:
         """Vorticity at physical points (n, 2): x_hat = G(x), then M2P in x_hat (0
         outside the mapped region)."""
@@ -225,59 +221,42 @@ class MappedSimulation(SolverClock, Simulation):
         return rows + [(nodes[:, j, 0], nodes[:, j, 1])
                        for j in range(0, nodes.shape[1], every)]
 
-    def diagnostics(self) -> dict:
-        """The diagnostics of DESIGN.md section 5 (energy NaN, see the module)."""
-        m = self.solver.moments()
-        out = {
-            "time": self.time,
-            "step": self.step_count,
-            "dt": self.last_dt,
-            "particles": m["particles"],
-            "circulation": m["circulation"],
-            "linear_impulse_x": m["linear_impulse_x"],
-            "linear_impulse_y": m["linear_impulse_y"],
-            "angular_impulse": m["angular_impulse"],
-            "enstrophy": m["enstrophy"],
-            "energy": math.nan,
-            "max_vorticity": m["max_vorticity"],
-            "min_vorticity": m["min_vorticity"],
-            "released_circulation": self.solver.lost_circulation,
-            "diffusion_substeps": self.diffusion.last_substeps if self.diffusion else 0,
-        }
-        if any(v.kind == "elliptical" for v in self.vortices):
-            initial = self._initial
-            out["aspect_ratio"] = aspect_ratio(m["J20"], m["J11"], m["J02"])
-            out["effective_viscosity"] = effective_viscosity(
-                m["J20"] + m["J02"], initial["J20"] + initial["J02"], m["circulation"],
-                self.time)
-        return out
+    def export_grids(self) -> list:
+        """One grid: the mapped lattice's nodes, at their physical positions."""
+        return [("", self.level, lambda box: support.read_dense(self.level, *box))]
 
-    # -- checkpoints (see taichi_mr.io.checkpoint) ----------------------------------------
-    def _save_fields(self, group) -> None:
-        """The reference-lattice vorticity, the clock, the counters, the initial moments."""
-        solver = self.solver
-        group.attrs.update({
-            "time": solver.time, "steps": solver.steps,
-            "lost_circulation": solver.lost_circulation,
-            "diffusion_substeps": self.diffusion.last_substeps if self.diffusion else 0,
-            **self._counters()})
-        group.create_group("initial").attrs.update(self._initial)
-        group.create_dataset("reference_vorticity", data=solver.omega)
+    def support_box(self):
+        """(i0, j0, nx, ny) of the mirror level's nodes around its support."""
+        return support_box(self.level, 0)
 
-    def _load_fields(self, group) -> None:
-        """Restore what :meth:`_save_fields` wrote (SceneError if the lattice differs)."""
+    # -- state ----------------------------------------------------------------------------
+    def state(self) -> dict:
+        """The reference-lattice vorticity, the solver's clock and ledger, the initial
+        moments."""
         solver = self.solver
-        values = np.array(group["reference_vorticity"][()], dtype=np.float64)
+        return {"time": solver.time, "steps": solver.steps,
+                "lost_circulation": solver.lost_circulation,
+                "diffusion_substeps": self.diffusion.last_substeps if self.diffusion else 0,
+                "initial": dict(self.initial), "reference_vorticity": solver.omega}
+
+    def restore(self, state: dict) -> None:
+        """Take the state :meth:`state` gave (SceneError if the lattice differs)."""
+        solver = self.solver
+        values = np.array(state["reference_vorticity"], dtype=np.float64)
         if values.shape != solver.lattice.shape:
             raise SceneError(f"holds a mapped lattice of shape {values.shape}, not the "
                              f"{solver.lattice.shape} its scene builds.")
-        attrs = group.attrs
         solver.omega = values
-        solver.time = float(attrs["time"])
-        solver.steps = int(attrs["steps"])
-        solver.lost_circulation = float(attrs["lost_circulation"])
-        self._restore_counters(attrs)
+        solver.time = float(state["time"])
+        solver.steps = int(state["steps"])
+        solver.lost_circulation = float(state["lost_circulation"])
         if self.diffusion is not None:
-            self.diffusion.last_substeps = int(attrs["diffusion_substeps"])
-        self._initial = {k: v.item() for k, v in group["initial"].attrs.items()}
+            self.diffusion.last_substeps = int(state["diffusion_substeps"])
+        self.initial = dict(state["initial"])
         self._mirror()
+
+    def close(self) -> None:
+        """Give the mirror level's storage back."""
+        if self.level is not None:
+            self.level.close()
+            self.level = None

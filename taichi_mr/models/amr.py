@@ -1,0 +1,437 @@
+"""The remeshed vortex method on nested levels (``multiresolution.mode = "amr"``).
+
+A :class:`~taichi_mr.multiresolution.hierarchy.Hierarchy` holds the levels; the
+vorticity is the sum of their fields. One step:
+
+1. velocity for every Runge-Kutta stage from nested free-space solves, level by level
+   (:class:`~taichi_mr.multiresolution.nested_velocity.NestedVelocity`), or with
+   ``velocity.solver = "schwarz"`` from the levels as Schwarz subdomains
+   (:class:`~taichi_mr.multiresolution.nested_schwarz.NestedSchwarz`);
+2. the push and remesh of each level on its own lattice;
+3. PSE diffusion of each level's share with its own operator (diffusion is linear and
+   each share is smooth);
+4. synchronisation: values move to the level owning their node (restriction and
+   prolongation, conservative);
+5. every ``adapt_every`` steps, refinement by multiresolution detail;
+6. release of quiet blocks per level, with the ledger.
+
+All levels take the same step (the Lagrangian CFL step does not depend on h).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..backend import default_threads, real_dtype
+from ..diagnostics import dense_moments
+from ..errors import SceneError
+from ..lattice import support
+from ..lattice.boxes import KeptBox, margin_for
+from ..multiresolution.hierarchy import Hierarchy
+from ..multiresolution.nested_schwarz import NestedSchwarz
+from ..multiresolution.nested_velocity import NestedVelocity
+from ..operators.advection import displace_level
+from ..operators.diffusion import IsotropicPSE
+from ..operators.transfer import remesh_through_box, transfer_kernels
+from ..scenes.initial import total_vorticity
+from ..stepping.runge_kutta import get_runge_kutta
+from ..stepping.stages import push_through_stages
+from ..velocity.freespace import FreeSpaceSolver
+from ..velocity.nbody import biot_savart
+from .uniform import sample_initial_support, support_box
+from .vorticity import VorticityModel
+
+
+def check_nested_scene(scene, kernel) -> None:
+    """SceneError unless the scene's choices are ones nested levels support."""
+    if scene.get("domain.kind") == "periodic":
+        raise SceneError("multiresolution.mode 'amr' needs domain.kind = 'unbounded'.")
+    if scene.get("discretization.remesh_scheme") != "tensor":
+        raise SceneError("multiresolution.mode 'amr' remeshes with the tensor-product "
+                         "scheme; set discretization.remesh_scheme = 'tensor'.")
+    if scene.get("velocity.solver") not in ("auto", "freespace", "schwarz"):
+        raise SceneError("multiresolution.mode 'amr' solves the velocity with 'auto' "
+                         "(free space, level by level) or 'schwarz'; set velocity.solver "
+                         "to one of them.")
+    if scene.get("velocity.solver") == "schwarz":
+        overlap = scene.get("velocity.schwarz_overlap")
+        if overlap <= kernel.support:
+            raise SceneError(
+                f"velocity.schwarz_overlap ({overlap} nodes) must be wider than the "
+                f"support of the remeshing kernel {kernel.name!r} "
+                f"({kernel.support} nodes).")
+    refine = scene.get("multiresolution.refine_tolerance")
+    coarsen = scene.get("multiresolution.coarsen_tolerance")
+    if not coarsen < refine:
+        raise SceneError(
+            f"multiresolution.coarsen_tolerance ({coarsen:g}) must be smaller than "
+            f"multiresolution.refine_tolerance ({refine:g}).")
+
+
+def nested_velocity(scene, hierarchy, transfer, timers) -> NestedVelocity:
+    """The velocity machinery ``velocity.solver`` names for the hierarchy."""
+    workers = default_threads()
+    if scene.get("velocity.solver") != "schwarz":
+        return NestedVelocity(hierarchy, transfer, timers, workers)
+    return NestedSchwarz(hierarchy, transfer, timers, workers,
+                         halo=scene.get("velocity.schwarz_overlap"),
+                         mode=scene.get("velocity.schwarz_variant"),
+                         tol=scene.get("velocity.schwarz_tolerance"),
+                         max_iterations=scene.get("velocity.schwarz_max_iterations"))
+
+
+class AmrModel(VorticityModel):
+    """The particles of a hierarchy of nested levels of spacing h / 2^l and their step."""
+
+    def __init__(self, scene, clock):
+        super().__init__(scene, clock)
+        self.scheme = get_runge_kutta(scene.get("time.scheme"))
+        self.threshold = scene.get("discretization.support_threshold")
+        self.adapt_every = scene.get("multiresolution.adapt_every")
+        check_nested_scene(scene, self.kernel)
+        block = scene.get("discretization.block")
+        capacity = int(math.ceil(scene.get("domain.capacity") / block) * block)
+        self.hierarchy = Hierarchy(self.h, scene.get("domain.origin"), capacity,
+                                   scene.get("multiresolution.levels"), block,
+                                   self.kernel.name, scene.get("multiresolution.buffer"))
+        try:
+            self._assemble(scene)
+        except BaseException:
+            self.close()        # a refused scene gives its pooled lattices back
+            raise
+
+    def _assemble(self, scene) -> None:
+        levels = self.hierarchy.levels
+        self.transfer = transfer_kernels(self.kernel.name, False)
+        self.diffusions = []
+        if self.viscosity > 0:
+            self.diffusions = [IsotropicPSE(level, self.viscosity,
+                                            scene.get("discretization.pse_kernel"),
+                                            scene.get("discretization.pse_core_ratio"),
+                                            self.scheme)
+                               for level in levels]
+        self.velocity = nested_velocity(scene, self.hierarchy, self.transfer, self.timers)
+        self.velocity.margins = [self._margin_for(0.0, 0.0, levels[0].h)] * len(levels)
+        self._remesh_boxes = [KeptBox(real_dtype()) for _ in levels]
+        self._step_geometry = None
+        self.adaptations = 0
+        self._adapt_args = (scene.get("multiresolution.refine_tolerance"),
+                            scene.get("multiresolution.coarsen_tolerance"),
+                            scene.get("multiresolution.indicator"))
+        self.released = support.empty_ledger()
+        sample_initial_support(levels[0], self.vortices, self.velocity.margins[0])
+        self._release()
+        vortices = self.vortices
+        self.hierarchy.initialize(lambda x, y: total_vorticity(vortices, x, y),
+                                  *self._adapt_args)
+        self._release()
+        self.released = support.empty_ledger()
+        self.initial = self.moments()
+
+    @property
+    def levels(self) -> list:
+        """The hierarchy's levels, coarsest first."""
+        return self.hierarchy.levels
+
+    def _margin_for(self, speed: float, dt: float, h: float) -> int:
+        """Margin in pairs of nodes, not whole blocks: a coarse level's margin, doubled,
+        widens every finer box."""
+        return margin_for(speed, dt, h, self.kernel.support, granularity=2)
+
+    # -- the step -----------------------------------------------------------------------
+    def _displace_all(self, coefficients_of) -> None:
+        """Set every level's displacements to ``coefficients_of(level)``, sum_s c_s k_s."""
+        S = self.kernel.support
+        velocity = self.velocity
+        where = self.clock.where()
+        for l, level in enumerate(self.levels):
+            with self.timers("push"):
+                velocity.largest[l] = displace_level(level, coefficients_of(level),
+                                                     velocity.margins[l] - S - 1, where)
+
+    def nodal_velocity(self, geometry=None):
+        """(geometry, fields): the velocity of the particles on their nodes (the first
+        stage of a step) from the solves of ``geometry`` (default: the cheapest plan),
+        kept as every level's first stage velocity; ``fields`` the velocity boxes."""
+        if geometry is None:
+            with self.timers("support"):
+                geometry = self.velocity.geometry()
+        self._displace_all(lambda level: [])
+        return geometry, self.velocity.solve(geometry, 0)
+
+    def rate(self) -> float:
+        """||grad u||_inf over every level's velocity box (the first stage's velocity,
+        which the step keeps)."""
+        self.velocity.start_step()
+        geometry, fields = self.nodal_velocity()
+        with self.timers("cfl"):
+            gradient, self._speed = self.velocity.bounds(geometry, fields)
+        self._step_geometry = geometry
+        return gradient
+
+    def advance(self, dt: float) -> None:
+        """The rest of the step begun by :meth:`rate` (see the module docstring)."""
+        if self._step_geometry is None:
+            self.rate()
+        geometry, self._step_geometry = self._step_geometry, None
+        velocity = self.velocity
+        # margins only grow, so the boxes keep their shapes
+        margins = [self._margin_for(self._speed, dt, level.h) for level in self.levels]
+        if margins != velocity.margins and any(m > n for m, n in zip(margins, velocity.margins)):
+            velocity.margins = [max(m, n) for m, n in zip(margins, velocity.margins)]
+            with self.timers("support"):
+                geometry = velocity.geometry()
+            velocity.solve(geometry, 0)
+        push_through_stages(self.scheme,
+                            lambda row: self._displace_all(lambda level: dt / level.h * row),
+                            lambda stage: velocity.solve(geometry, stage))
+        with self.timers("remesh"):
+            for l, level in enumerate(self.levels):
+                box = velocity.particle_box(l, geometry.nodes[l])
+                if box is not None:
+                    remesh_through_box(self.transfer, level, velocity.largest[l], box,
+                                       self._remesh_boxes[l].zeroed(box[2:]),
+                                       bounds=geometry.nodes[l])
+        if self.diffusions and dt > 0:
+            with self.timers("diffusion"):
+                for diffusion in self.diffusions:
+                    diffusion.step(dt)
+        with self.timers("synchronize"):
+            self.hierarchy.synchronize()
+        if (self.clock.step + 1) % self.adapt_every == 0:
+            with self.timers("adapt"):
+                self.hierarchy.adapt(*self._adapt_args)
+                self.adaptations += 1
+        with self.timers("support"):
+            self._release()
+        velocity.finish_step()
+
+    def _release(self) -> None:
+        reference = max(support.level_peak(level) for level in self.levels)
+        for level in self.levels:
+            support.book_released(
+                self.released, support.release_quiet_blocks(level, self.threshold, reference),
+                self.clock.where())
+
+    # -- evaluation ---------------------------------------------------------------------
+    def level_particles(self) -> list:
+        """Particles held per level: the nodes of its active blocks."""
+        return [support.active_block_count(level) * level.block**2 for level in self.levels]
+
+    def particle_count(self) -> int:
+        """Particles held by every level."""
+        return sum(self.level_particles())
+
+    def _finest_box(self):
+        """(level index, box) of the finest level's dense box holding all vorticity."""
+        l = len(self.hierarchy) - 1
+        # wide enough for the prolonged field of the coarsest level (its kernel reaches
+        # support * 2^l nodes of the finest level beyond its blocks)
+        reach = self.kernel.support * 2**l
+        return l, self.hierarchy.block_box(l, margin_blocks=1 + reach // self.levels[0].block)
+
+    def composite(self):
+        """(x, y, omega) of the composite vorticity sampled on the finest level's nodes
+        over the box of the support."""
+        l, box = self._finest_box()
+        level = self.levels[l]
+        if box is None:
+            return np.zeros((0, 0)), np.zeros((0, 0)), np.zeros((0, 0))
+        values = self.hierarchy.composite(l, box)
+        i0, j0, nx, ny = box
+        x, y = level.node_positions(np.arange(i0, i0 + nx)[:, None],
+                                    np.arange(j0, j0 + ny)[None, :])
+        return np.broadcast_to(x, values.shape), np.broadcast_to(y, values.shape), values
+
+    lattice_vorticity = composite
+
+    def support_box(self):
+        """(i0, j0, nx, ny) of level 0's dense box around its support (see
+        :func:`~taichi_mr.models.uniform.support_box`)."""
+        return support_box(self.levels[0], self.velocity.margins[0])
+
+    def moments(self) -> dict:
+        """Moments of the composite vorticity on the finest level's nodes."""
+        l, box = self._finest_box()
+        level = self.levels[l]
+        if box is None:
+            return dense_moments(np.zeros((1, 1)), level.h, *level.origin)
+        values = self.hierarchy.composite(l, box)
+        x0, y0 = level.node_positions(box[0], box[1])
+        return dense_moments(values, level.h, float(x0), float(y0))
+
+    def vorticity_at(self, points) -> np.ndarray:
+        """The composite vorticity at points (n, 2): the finest level's kernel
+        interpolation of the composite field's samples on its nodes."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        l, box = self._finest_box()
+        out = np.zeros((len(points), 2))
+        if box is None or not len(points):
+            return out[:, 0]
+        S = self.kernel.support
+        i0, j0, nx, ny = box
+        i0, j0, nx, ny = i0 - S, j0 - S, nx + 2 * S, ny + 2 * S
+        values = np.ascontiguousarray(self.hierarchy.composite(l, (i0, j0, nx, ny)))
+        p = self.levels[l].to_index_units(points)
+        inside = ((p[:, 0] >= i0 + S) & (p[:, 0] < i0 + nx - S - 1)
+                  & (p[:, 1] >= j0 + S) & (p[:, 1] < j0 + ny - S - 1))
+        if inside.any():
+            got = np.zeros((int(inside.sum()), 2))
+            self.transfer.interpolate_box_to_points(np.ascontiguousarray(p[inside]), got,
+                                                    values, values, i0, j0, nx, ny)
+            out[inside] = got
+        return out[:, 0]
+
+    def export_grids(self) -> list:
+        """One grid per level (``fields_level_<l>.xdmf``): the composite field on the
+        nodes of that level's active blocks, so that ParaView shows the levels."""
+        h = self.hierarchy
+        return [(f"_level_{l}", level, lambda box, l=l: h.composite(l, box))
+                for l, level in enumerate(h.levels)]
+
+    def level_outlines(self) -> list:
+        """Per level l >= 1: (x, y, area) with area the blocks of level l - 1 that level l
+        owns, at the block centres (x, y); figures draw its 0.5 contour."""
+        out = []
+        for l, flags in enumerate(self.hierarchy.refined):
+            level = self.levels[l]
+            rows, cols = np.nonzero(flags)
+            if not len(rows):
+                continue
+            r0, c0 = max(rows.min() - 1, 0), max(cols.min() - 1, 0)
+            area = flags[r0:rows.max() + 2, c0:cols.max() + 2]
+            b = level.block
+            x, y = level.node_positions((np.arange(area.shape[0])[:, None] + r0 + 0.5) * b,
+                                        (np.arange(area.shape[1])[None, :] + c0 + 0.5) * b)
+            out.append((*np.broadcast_arrays(x, y), area))
+        return out
+
+    def particle_nodes(self):
+        """(level, i, j, omega) per level with particles: the node indices and values of
+        its nonzero particles, in the order of :meth:`particles`."""
+        for level in self.levels:
+            box = support.active_node_bounds(level)
+            if box is None:
+                continue
+            i0, j0, i1, j1 = box
+            values = support.read_dense(level, i0, j0, i1 - i0, j1 - j0)
+            ii, jj = np.nonzero(values)
+            yield level, ii + i0, jj + j0, values[ii, jj]
+
+    def particles(self):
+        """(positions (n, 2), circulations (n,)) of every level's nonzero particles."""
+        positions, strengths = [], []
+        for level, i, j, omega in self.particle_nodes():
+            x, y = level.node_positions(i, j)
+            positions.append(np.stack([x, y], axis=1))
+            strengths.append(omega * level.h**2)
+        if not positions:
+            return np.zeros((0, 2)), np.zeros(0)
+        return np.concatenate(positions), np.concatenate(strengths)
+
+    def velocity_at(self, points) -> np.ndarray:
+        """Velocity (n, 2) at physical points: from the finest level whose cut holds the
+        point, the direct sum over all particles beyond the coarsest box."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        velocity = self.velocity
+        geometry, fields = self.nodal_velocity()
+        out = np.zeros((len(points), 2))
+        done = np.zeros(len(points), dtype=bool)
+        for l, box, (u, v) in reversed(list(velocity.boxes(geometry, fields))):
+            p = self.levels[l].to_index_units(points)
+            r = velocity.valid_region(l, geometry.cuts, box)
+            inside = ((p[:, 0] >= r[0]) & (p[:, 0] < r[2]) & (p[:, 1] >= r[1]) & (p[:, 1] < r[3]))
+            pick = inside & ~done
+            if pick.any():
+                values = np.zeros((int(pick.sum()), 2))
+                self.transfer.interpolate_box_to_points(
+                    np.ascontiguousarray(p[pick]), values, u, v, *box)
+                out[pick] = values
+                done |= pick
+        if not done.all():
+            positions, gamma = self.particles()
+            out[~done] = biot_savart(positions, gamma, points[~done], core=self.h)
+        return out
+
+    def streamfunction_energy(self) -> float:
+        """E = 1/2 int psi omega of the composite field (finest-level solve)."""
+        _, _, values = self.composite()
+        if values.size == 0:
+            return 0.0
+        level = self.levels[-1]
+        nx, ny = values.shape
+        solver = FreeSpaceSolver(level.h)
+        work = solver.workspace(nx, ny)
+        work[:] = values
+        psi = solver.streamfunction(work, nx, ny)[:nx, :ny]
+        return 0.5 * float((psi * values).sum()) * level.h**2
+
+    def diagnostics(self) -> dict:
+        """The vorticity diagnostics (``diffusion_substeps`` the most of any level's PSE),
+        particles per level; with the Schwarz solver, the last step's most iterations
+        and largest final residual over its velocity solves (one per Runge-Kutta
+        stage), and the mean iterations per solve of the run."""
+        extra = {f"particles_level_{l}": n for l, n in enumerate(self.level_particles())}
+        if isinstance(self.velocity, NestedSchwarz):
+            extra["schwarz_iterations"], extra["schwarz_residual"] = self.velocity.last
+            extra["schwarz_iterations_mean"] = (self.velocity.iteration_total
+                                                / max(self.velocity.solves, 1))
+        return self._diagnostics(self.moments(), self.streamfunction_energy(),
+                                 self.released["circulation"],
+                                 max((d.last_substeps for d in self.diffusions), default=0),
+                                 extra)
+
+    # -- state ----------------------------------------------------------------------------
+    def state(self) -> dict:
+        """Box margins, ledger, initial moments, counters, and per level its blocks,
+        vorticity and refinement flags (displacements and stage values are recomputed
+        every step)."""
+        state = {"margins": np.asarray(self.velocity.margins, dtype=np.int64),
+                 "released": dict(self.released), "initial": dict(self.initial),
+                 "adaptations": self.adaptations,
+                 "diffusion_substeps": np.asarray([d.last_substeps for d in self.diffusions],
+                                                  dtype=np.int64),
+                 "levels": {}}
+        if isinstance(self.velocity, NestedSchwarz):
+            state["schwarz"] = {"solves": self.velocity.solves,
+                                "iteration_total": self.velocity.iteration_total}
+        for l, level in enumerate(self.levels):
+            state["levels"][f"level_{l}"] = support.level_state(level)
+            if l < len(self.hierarchy) - 1:
+                state["levels"][f"level_{l}"]["refined"] = \
+                    self.hierarchy.refined[l].astype(np.uint8)
+        return state
+
+    def restore(self, state: dict) -> None:
+        """Take the state :meth:`state` gave (SceneError when its levels differ)."""
+        count = len(self.hierarchy)
+        if len(state["levels"]) != count:
+            raise SceneError(f"holds {len(state['levels'])} levels, not the {count} its "
+                             "scene builds.")
+        flags = []
+        for l, level in enumerate(self.levels):
+            stored = state["levels"][f"level_{l}"]
+            support.restore_level(level, stored)
+            if l < count - 1:
+                flag = np.asarray(stored["refined"], dtype=bool)
+                if flag.shape != level.blocks:
+                    raise SceneError("its refinement flags do not fit its levels.")
+                flags.append(flag)
+        self.hierarchy.set_refined(flags)
+        self.velocity.margins = [int(m) for m in state["margins"]]
+        self.released = dict(state["released"])
+        self.initial = dict(state["initial"])
+        self.adaptations = int(state["adaptations"])
+        for diffusion, substeps in zip(self.diffusions, state["diffusion_substeps"]):
+            diffusion.last_substeps = int(substeps)
+        if isinstance(self.velocity, NestedSchwarz):
+            self.velocity.solves = int(state["schwarz"]["solves"])
+            self.velocity.iteration_total = int(state["schwarz"]["iteration_total"])
+
+    def close(self) -> None:
+        """Give every level's storage back; the model is unusable afterwards."""
+        if self.hierarchy is not None:
+            self.hierarchy.close()
+            self.hierarchy = None

@@ -1,0 +1,441 @@
+"""The remeshed vortex method on one uniform level (``multiresolution.mode = "uniform"``).
+
+One step (seed Sec. 2):
+
+1. velocity at the particles for every Runge-Kutta stage: the particles are
+   deposited (P2M) onto a dense box around the support, the box's Poisson problem is
+   solved by FFT, and the velocity is interpolated back (M2P); at the first stage the
+   particles sit on the nodes, and both transfers are copies (no stencils);
+2. the push: displacement = dt * sum_s b_s k_s;
+3. remeshing of the circulation onto the lattice (activating the blocks it reaches);
+4. PSE diffusion (only when the viscosity is positive);
+5. release of blocks whose vorticity fell below the support threshold, with a ledger
+   of what they carried.
+
+Only the pieces a scene needs are built: no diffusion operator when nu = 0.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..backend import default_threads, real_dtype, scatter_by_tiles
+from ..diagnostics import level_moments
+from ..errors import CapacityError, SceneError
+from ..lattice import support
+from ..lattice.boxes import KeptBox, check_capacity, margin_for
+from ..lattice.level import Level
+from ..operators.advection import displace_level, velocity_bounds
+from ..operators.diffusion import IsotropicPSE
+from ..operators.transfer import interpolate_vorticity, remesh_through_box, transfer_kernels
+from ..scenes.initial import total_vorticity
+from ..stepping.runge_kutta import get_runge_kutta
+from ..stepping.stages import push_through_stages
+from ..velocity.freespace import FreeSpaceSolver, box_size
+from ..velocity.nbody import biot_savart
+from ..velocity.periodic import PeriodicSolver
+from .vorticity import VorticityModel
+
+MARGIN_BLOCKS = 1
+
+
+def lattice_solver(scene, h: float, periodic: bool, workers: int):
+    """The velocity solver of a uniform level that ``velocity.solver`` names."""
+    name = scene.get("velocity.solver")
+    if name == "auto":
+        name = "periodic" if periodic else "freespace"
+    if name == "periodic" and not periodic:
+        raise SceneError("velocity.solver 'periodic' needs domain.kind = 'periodic'.")
+    if name in ("freespace", "direct") and periodic:
+        raise SceneError(f"velocity.solver {name!r} needs domain.kind = 'unbounded'.")
+    if name == "direct":
+        raise SceneError("velocity.solver 'direct' is a reference for velocity_at(); "
+                         "choose 'freespace' to run a simulation.")
+    if name not in ("freespace", "periodic"):
+        raise SceneError(f"velocity.solver {name!r} is not a solver of a uniform level "
+                         "(it serves multiresolution.mode 'amr' for 'schwarz', 'mapped' "
+                         "and 'agm' for 'fmm'); choose 'auto', 'freespace' or "
+                         "'periodic'.")
+    if name == "periodic":
+        return PeriodicSolver(h, workers)
+    return FreeSpaceSolver(h, workers, cache_size=8)
+
+
+def periodic_level(scene, h: float) -> Level:
+    """The level that fills the periodic box of ``domain.origin`` and ``domain.size``."""
+    shape = []
+    for length in scene.get("domain.size"):
+        n = length / h
+        if abs(n - round(n)) > 1e-9 * n or round(n) < 8:
+            raise SceneError(
+                f"domain.size {length:g} must be a whole number (>= 8) of "
+                f"discretization.h = {h:g}.")
+        shape.append(int(round(n)))
+    block = next(b for b in (16, 8, 4, 2, 1) if shape[0] % b == 0 and shape[1] % b == 0)
+    return Level(h, tuple(scene.get("domain.origin")), tuple(shape), periodic=True,
+                 block=block)
+
+
+def unbounded_level(scene, h: float) -> Level:
+    """The square level of ``domain.capacity`` nodes per axis centred on
+    ``domain.origin``."""
+    block = scene.get("discretization.block")
+    capacity = int(math.ceil(scene.get("domain.capacity") / block) * block)
+    center = scene.get("domain.origin")
+    origin = (center[0] - capacity // 2 * h, center[1] - capacity // 2 * h)
+    return Level(h, origin, (capacity, capacity), periodic=False, block=block)
+
+
+def sample_initial_support(level, vortices, margin: int) -> None:
+    """Write the vortices' vorticity on the nodes of the rectangle that holds their
+    extents (CapacityError when it, with ``margin`` nodes around it, leaves the level's
+    index range)."""
+    lows, highs = [], []
+    for n, vortex in enumerate(vortices):
+        extent = vortex.extent()
+        if extent is None:
+            raise SceneError(
+                f"initial.vortex[{n}] of kind {vortex.kind!r} fills space and needs "
+                "domain.kind = 'periodic'.")
+        c = np.asarray(vortex.center)
+        lows.append(c - extent)
+        highs.append(c + extent)
+    low = level.to_index_units(np.min(lows, axis=0)[None])[0]
+    high = level.to_index_units(np.max(highs, axis=0)[None])[0]
+    if not (low.min() >= 0 and high.max() <= max(level.shape)):   # also catches inf/NaN
+        raise CapacityError(
+            "the initial vorticity does not fit the lattice's index range "
+            f"(domain.capacity = {level.shape[0]} nodes per axis, h = {level.h:g}); "
+            "raise domain.capacity or shrink the vortices.")
+    i0, j0 = np.floor(low).astype(int) - 1
+    i1, j1 = np.ceil(high).astype(int) + 2
+    check_capacity(level, (i0, j0, i1, j1), margin)
+    x, y = level.node_positions(np.arange(i0, i1)[:, None], np.arange(j0, j1)[None, :])
+    support.write_dense(level, total_vorticity(vortices, x, y), int(i0), int(j0),
+                        threshold=0.0)
+
+
+def sample_periodic(level, vortices) -> None:
+    """Write the vortices' vorticity on every node of a periodic level (SceneError when
+    it is not periodic in the box)."""
+    nx, ny = level.shape
+    x, y = level.node_positions(np.arange(nx + 1)[:, None], np.arange(ny + 1)[None, :])
+    values = total_vorticity(vortices, x, y)
+    scale = max(np.abs(values).max(), 1e-300)
+    gap = max(np.abs(values[-1, :] - values[0, :]).max(),
+              np.abs(values[:, -1] - values[:, 0]).max())
+    if gap > 1e-10 * scale:
+        raise SceneError(
+            "the initial vorticity is not periodic in the domain box (it differs "
+            f"by {gap / scale:.1e} of its peak across the box edges); choose a "
+            "periodic initial condition or a larger box.")
+    support.activate_all_blocks(level)
+    support.write_dense(level, values[:nx, :ny], 0, 0, threshold=-1.0)
+
+
+def wrap_points(level, points):
+    """Physical points moved into a periodic level's box."""
+    origin = np.asarray(level.origin)
+    size = np.asarray(level.shape) * level.h
+    return origin + np.mod(points - origin, size)
+
+
+def support_box(level, margin: int, extra=None):
+    """(i0, j0, nx, ny) of the dense box holding a level's support (a block at the
+    lattice's centre when it has none) and the node rectangle ``extra`` with ``margin``
+    nodes around them, its sides on the FFT ladder (CapacityError when the margin leaves
+    the index range)."""
+    bounds = support.active_node_bounds(level)
+    if bounds is None:
+        c = level.shape[0] // 2
+        bounds = (c, c, c + level.block, c + level.block)
+    check_capacity(level, bounds, margin)
+    i0, j0, i1, j1 = bounds
+    if extra is not None:
+        i0, j0 = min(i0, extra[0]), min(j0, extra[1])
+        i1, j1 = max(i1, extra[2]), max(j1, extra[3])
+    nx = box_size(i1 - i0 + 2 * margin)
+    ny = box_size(j1 - j0 + 2 * margin)
+    return (i0 - margin - (nx - (i1 - i0 + 2 * margin)) // 2,
+            j0 - margin - (ny - (j1 - j0 + 2 * margin)) // 2, nx, ny)
+
+
+class UniformModel(VorticityModel):
+    """The particles of one uniform (sparse or periodic) level and their step."""
+
+    def __init__(self, scene, clock):
+        super().__init__(scene, clock)
+        self.scheme = get_runge_kutta(scene.get("time.scheme"))
+        self.split = scene.get("discretization.remesh_scheme") == "split"
+        self.threshold = scene.get("discretization.support_threshold")
+        self.periodic = scene.get("domain.kind") == "periodic"
+        self.level = (periodic_level if self.periodic else unbounded_level)(scene, self.h)
+        try:
+            self._assemble(scene)
+        except BaseException:
+            self.close()        # a refused scene gives its pooled lattice back
+            raise
+
+    def _assemble(self, scene) -> None:
+        """Everything after the lattice: operators, ledger, the initial field."""
+        self.transfer = transfer_kernels(self.kernel.name, self.periodic)
+        self._remesh_box = KeptBox(real_dtype())
+        self.solver = lattice_solver(scene, self.h, self.periodic, default_threads())
+        self.diffusion = None
+        if self.viscosity > 0:
+            self.diffusion = IsotropicPSE(
+                self.level, self.viscosity, scene.get("discretization.pse_kernel"),
+                scene.get("discretization.pse_core_ratio"), self.scheme)
+        self.margin = MARGIN_BLOCKS * self.level.block
+        self._largest_displacement = 0.0
+        self._step_box = None
+        self.released = support.empty_ledger()
+        if self.periodic:
+            sample_periodic(self.level, self.vortices)
+        else:
+            sample_initial_support(self.level, self.vortices, self.margin)
+            self._release()
+            self.released = support.empty_ledger()
+        self.initial = self.moments()
+
+    # -- geometry of the velocity box ---------------------------------------------------
+    def support_box(self, extra=None):
+        """(i0, j0, nx, ny) of the dense box holding the support (and the node rectangle
+        ``extra``) with the margin, its sides on the FFT ladder; the whole lattice of a
+        periodic level."""
+        if self.periodic:
+            return 0, 0, self.level.shape[0], self.level.shape[1]
+        return support_box(self.level, self.margin, extra)
+
+    def _max_displacement(self) -> float:
+        if self.periodic:
+            return min(self.level.shape) / 4
+        return self.margin - self.kernel.support - 1
+
+    def _margin_for(self, speed: float, dt: float) -> int:
+        block = self.level.block
+        return margin_for(speed, dt, self.h, self.kernel.support, self.split,
+                          granularity=block, least=MARGIN_BLOCKS * block)
+
+    # -- the step -----------------------------------------------------------------------
+    def _stage_velocity(self, box, stage: int):
+        """Solve for the velocity of the particles at their current displacement."""
+        s = self.level.storage
+        i0, j0, nx, ny = box
+        timers = self.timers
+        with timers("p2m"):
+            work = self.solver.workspace(nx, ny)
+            self._deposit_to_box(work, box)
+        with timers("kernels"):         # once per new box shape, then from the cache
+            self.solver.prepare(nx, ny)
+        with timers("fft"):
+            u, v = self.solver.velocity(work, nx, ny)
+        with timers("m2p"):
+            self.transfer.interpolate_box_to_level(self.level, s.stage_velocity[stage], u, v,
+                                                   i0, j0, nx, ny, self._largest_displacement)
+        return u, v
+
+    def _deposit_to_box(self, work, box) -> None:
+        """P2M of the particles (at their current displacement) onto the dense box."""
+        self.transfer.deposit_level_to_box(self.level, work, *box,
+                                           self._largest_displacement, scatter_by_tiles())
+
+    def _displace(self, coefficients) -> float:
+        with self.timers("push"):
+            largest = displace_level(self.level, coefficients, self._max_displacement(),
+                                     self.clock.where())
+        self._largest_displacement = largest
+        return largest
+
+    def rate(self) -> float:
+        """||grad u||_inf of the current field (the first stage's velocity, which the
+        step keeps)."""
+        with self.timers("support"):
+            box = self.support_box()
+        # the remesh put the particles on their nodes, where the first stage's transfers
+        # are copies that do not read the displacement
+        self._largest_displacement = 0.0
+        u, v = self._stage_velocity(box, 0)
+        with self.timers("cfl"):
+            gradient, self._speed = velocity_bounds(u, v, box[2], box[3], self.h,
+                                                    self.periodic)
+        self._step_box = box
+        return gradient
+
+    def advance(self, dt: float) -> None:
+        """The rest of the step begun by :meth:`rate`: stages, push, remesh, diffusion,
+        release."""
+        if self._step_box is None:
+            self.rate()
+        box, self._step_box = self._step_box, None
+        if not self.periodic:
+            margin = self._margin_for(self._speed, dt)
+            if margin > self.margin:
+                self.margin = margin
+                with self.timers("support"):
+                    box = self.support_box()
+                self._stage_velocity(box, 0)
+        scale = dt / self.h
+        if self.split:
+            self._split_push_and_remesh(box, scale)
+        else:
+            push_through_stages(self.scheme, lambda row: self._displace(scale * row),
+                                lambda stage: self._stage_velocity(box, stage))
+            with self.timers("remesh"):
+                self._remesh(box)
+        if self.diffusion is not None and dt > 0:
+            with self.timers("diffusion"):
+                self.diffusion.step(dt)
+        with self.timers("support"):
+            self._release()
+
+    def _split_push_and_remesh(self, box, scale: float) -> None:
+        """Dimension-split transport (Magni & Cottet 2012; Cottet et al. 2014): Strang
+        sweeps along x over dt/2, y over dt, x over dt/2, each a 1D push along the axis
+        followed by a 1D remesh onto the lattice, in a velocity frozen over the step.
+        That velocity is the midpoint field u(t + dt/2), solved from the particles moved
+        by half an Euler step (second order in time, like RK2, with two solves)."""
+        self._displace([0.5 * scale])
+        velocity = self._stage_velocity(box, 1)
+        for axis, fraction in ((0, 0.5), (1, 1.0), (0, 0.5)):
+            self._sweep(box, velocity[axis], axis, fraction * scale)
+
+    def _sweep(self, box, component, axis: int, scale: float) -> None:
+        """Push the particles along ``axis`` with the scene's Runge-Kutta scheme in the
+        box velocity ``component`` (interpolated along the line) over scale = dt / h,
+        then remesh them along that axis."""
+        s = self.level.storage
+
+        def line_velocity(stage):
+            with self.timers("m2p"):
+                self.transfer.interpolate_box_to_level_along(
+                    s.omega, s.displacement, s.stage_velocity[stage], component, *box, axis)
+
+        push_through_stages(self.scheme, lambda row: self._displace(scale * row),
+                            line_velocity, first=0)
+        with self.timers("remesh"):
+            self._remesh(box, axis)
+
+    def _remesh(self, box, axis: int | None = None) -> None:
+        """Remesh the particles through a dense box on the step's ``box`` (along
+        ``axis`` only for a sweep of the split scheme)."""
+        remesh_through_box(self.transfer, self.level, self._largest_displacement, box,
+                           self._remesh_box.zeroed(box[2:]), axis)
+
+    def _release(self) -> None:
+        if self.periodic:
+            return
+        support.book_released(self.released,
+                              support.release_quiet_blocks(self.level, self.threshold),
+                              self.clock.where())
+
+    # -- evaluation ---------------------------------------------------------------------
+    def particle_count(self) -> int:
+        """Particles held: the nodes of the active blocks."""
+        return support.active_block_count(self.level) * self.level.block**2
+
+    def moments(self) -> dict:
+        """Moments of the vorticity (see :func:`taichi_mr.diagnostics.level_moments`)."""
+        return level_moments(self.level)
+
+    def diagnostics(self) -> dict:
+        """The vorticity diagnostics (with the energy), the elliptical vortex's where the
+        scene has one."""
+        return self._diagnostics(self.moments(), self.streamfunction_energy(),
+                                 self.released["circulation"],
+                                 self.diffusion.last_substeps if self.diffusion else 0)
+
+    def vorticity_at(self, points) -> np.ndarray:
+        """Vorticity interpolated (with the remeshing kernel) at physical points (n, 2)."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        if self.periodic:
+            points = wrap_points(self.level, points)
+        return interpolate_vorticity(self.level, points, self.kernel.name)
+
+    def velocity_at(self, points) -> np.ndarray:
+        """Velocity (n, 2) at physical points from the lattice solve of the current field
+        (the direct sum for points far beyond the support)."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        level = self.level
+        if self.periodic:
+            points = wrap_points(level, points)
+        p = level.to_index_units(points)
+        extra = None
+        if not self.periodic and len(p):
+            low = np.floor(p.min(axis=0)).astype(int) - self.kernel.support - 1
+            high = np.ceil(p.max(axis=0)).astype(int) + self.kernel.support + 2
+            extra = (low[0], low[1], high[0], high[1])
+            bounds = support.active_node_bounds(level)
+            if bounds is not None:
+                span = max(high[0] - low[0], high[1] - low[1])
+                if span > 4 * max(bounds[2] - bounds[0], bounds[3] - bounds[1], 256):
+                    positions, gamma = self.particles()
+                    return biot_savart(positions, gamma, points, core=self.h)
+        box = self.support_box(extra)
+        self._displace([])
+        i0, j0, nx, ny = box
+        work = self.solver.workspace(nx, ny)
+        self._deposit_to_box(work, box)
+        u, v = self.solver.velocity(work, nx, ny)
+        out = np.zeros((len(p), 2))
+        self.transfer.interpolate_box_to_points(np.ascontiguousarray(p), out, u, v,
+                                                i0, j0, nx, ny)
+        return out
+
+    def lattice_vorticity(self):
+        """(x, y, omega): node coordinates and vorticity on the dense box of the support."""
+        i0, j0, nx, ny = self.support_box()
+        values = support.read_dense(self.level, i0, j0, nx, ny)
+        x, y = self.level.node_positions(np.arange(i0, i0 + nx)[:, None],
+                                         np.arange(j0, j0 + ny)[None, :])
+        return np.broadcast_to(x, values.shape), np.broadcast_to(y, values.shape), values
+
+    def export_grids(self) -> list:
+        """The grids field exports write: (file-name suffix, level, vorticity on a box
+        (i0, j0, nx, ny) of that level's nodes)."""
+        return [("", self.level, lambda box: support.read_dense(self.level, *box))]
+
+    def particles(self):
+        """(positions (n, 2), circulations (n,)) of the particles with nonzero strength."""
+        i0, j0, nx, ny = self.support_box()
+        values = support.read_dense(self.level, i0, j0, nx, ny)
+        ii, jj = np.nonzero(values)
+        x, y = self.level.node_positions(ii + i0, jj + j0)
+        return np.stack([x, y], axis=1), values[ii, jj] * self.h**2
+
+    def streamfunction_energy(self) -> float:
+        """E = 1/2 int psi omega (the conserved kinetic energy of the unbounded flow)."""
+        i0, j0, nx, ny = self.support_box()
+        self._displace([])
+        work = self.solver.workspace(nx, ny)
+        self._deposit_to_box(work, (i0, j0, nx, ny))
+        omega = work[:nx, :ny].copy()
+        psi = self.solver.streamfunction(work, nx, ny)[:nx, :ny]
+        return 0.5 * float((psi * omega).sum()) * self.h**2
+
+    # -- state ----------------------------------------------------------------------------
+    def state(self) -> dict:
+        """What persists between steps: the box margin (it grows with the flow speed and
+        never shrinks), the ledger, the initial moments, the PSE's last sub-steps and
+        the lattice (displacements and stage values are recomputed every step)."""
+        return {"margin": self.margin, "released": dict(self.released),
+                "initial": dict(self.initial),
+                "diffusion_substeps": self.diffusion.last_substeps if self.diffusion else 0,
+                "level": support.level_state(self.level)}
+
+    def restore(self, state: dict) -> None:
+        """Take the state :meth:`state` gave (SceneError when its lattice differs)."""
+        support.restore_level(self.level, state["level"])
+        self.margin = int(state["margin"])
+        self.released = dict(state["released"])
+        self.initial = dict(state["initial"])
+        if self.diffusion is not None:
+            self.diffusion.last_substeps = int(state["diffusion_substeps"])
+
+    def close(self) -> None:
+        """Give the lattice storage back; the model is unusable afterwards."""
+        if self.level is not None:
+            self.level.close()
+            self.level = None

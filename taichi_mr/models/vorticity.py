@@ -1,0 +1,44 @@
+"""What the models of the 2D vorticity equation share."""
+
+from __future__ import annotations
+
+import math
+
+from ..diagnostics import elliptical_diagnostics, vorticity_diagnostics
+from ..kernels.remeshing import get_remesh_kernel
+from ..scenes.initial import build_vortices
+from ..timing import StageTimers
+
+
+class VorticityModel:
+    """The base of the 2D vorticity models: the run's clock, the stage timers, and the
+    scene's viscosity, spacing ``h``, remeshing kernel and initial vortices; the
+    diagnostics from the model's moments (the subclass gives ``moments()``,
+    ``particle_count()`` and ``initial``, the moments at t = 0)."""
+
+    dimension = 2
+    field_name = "vorticity field"
+    max_step = math.inf
+
+    def __init__(self, scene, clock):
+        self.clock = clock
+        self.timers = StageTimers()
+        self.viscosity = scene.get("flow.viscosity")
+        self.h = scene.get("discretization.h")
+        self.kernel = get_remesh_kernel(scene.get("discretization.remesh_kernel"))
+        self.vortices = build_vortices(scene.vortices)
+
+    def is_finite(self) -> bool:
+        """Whether the circulation and enstrophy (so every value) are finite."""
+        m = self.moments()
+        return math.isfinite(m["circulation"]) and math.isfinite(m["enstrophy"])
+
+    def _diagnostics(self, m: dict, energy: float, released: float, substeps: int,
+                     extra=None) -> dict:
+        """The vorticity diagnostics from the moments ``m``, then ``extra``, then the
+        elliptical vortex's where the scene has one."""
+        out = vorticity_diagnostics(self.particle_count(), m,
+                                    energy, released, substeps) | (extra or {})
+        if any(v.kind == "elliptical" for v in self.vortices):
+            out |= elliptical_diagnostics(m, self.initial, self.clock.time)
+        return out
