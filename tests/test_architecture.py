@@ -173,17 +173,43 @@ def test_classes_and_functions_are_of_readable_size():
     assert not long, long
 
 
-@pytest.mark.parametrize("scene", [name for name, _ in list_scenes()])
+# Small versions of the built-in scenes, on lattices the rest of the suite builds too:
+# every new lattice shape is a Taichi tree the process keeps (see taichi_mr.backend).
+SMALL = {
+    "burgers-agm": {},
+    "elliptical-vortex": {"discretization.h": 0.1},
+    "elliptical-vortex-quartic": {"discretization.h": 0.1},
+    "elliptical-vortex-amr": {"discretization.h": 0.04, "multiresolution.levels": 2,
+                              "discretization.block": 8, "domain.capacity": 256},
+    "elliptical-vortex-agm": {"discretization.h": 0.15, "velocity.solver": "direct",
+                              "multiresolution.agm.cells": 8},
+    "lamb-oseen": {"discretization.h": 0.1},
+    "lamb-oseen-mapped": {"discretization.h": 3 / 32},
+    "perlman": {"discretization.h": 0.1},
+    "taylor-green": {"discretization.h": 2 * 3.141592653589793 / 16},
+}
+
+
+def test_every_builtin_scene_has_a_small_version_here():
+    assert set(SMALL) == {name for name, _ in list_scenes()}
+
+
+@pytest.mark.parametrize("scene", sorted(SMALL))
 def test_every_builtin_scene_runs_on_the_one_driver(scene):
-    expected = MODELS[tm.load_scene(scene).get("flow.equation"),
-                      tm.load_scene(scene).get("multiresolution.mode")]
-    with tm.Simulation(tm.load_scene(scene)) as sim:
+    loaded = tm.load_scene(scene, SMALL[scene])
+    expected = MODELS[loaded.get("flow.equation"), loaded.get("multiresolution.mode")]
+    with tm.Simulation(loaded) as sim:
         assert type(sim) is tm.Simulation
         assert type(sim.model) is expected
 
 
 PROTOCOL = [name for name in dir(Model) if not name.startswith("_")
             and callable(getattr(Model, name, None))]
+# A built-in scene of each (equation, mode), small.
+OF_MODE = {("vorticity", "uniform"): "perlman", ("vorticity", "amr"): "elliptical-vortex-amr",
+           ("vorticity", "mapped"): "lamb-oseen-mapped",
+           ("vorticity", "agm"): "elliptical-vortex-agm",
+           ("burgers", "uniform"): "burgers-agm", ("burgers", "agm"): "burgers-agm"}
 
 
 @pytest.mark.parametrize("key", sorted(MODELS), ids=lambda key: "-".join(key))
@@ -199,27 +225,17 @@ def test_every_registered_model_keeps_the_protocol(key):
             list(inspect.signature(getattr(Model, name)).parameters)[1:], name
     views = LINE_VIEWS if cls.dimension == 1 else VORTICITY_VIEWS
     assert all(callable(getattr(cls, view, None)) for view in views), views
-    scene = small_scene(*key)
-    with tm.Simulation(scene) as sim, tm.Simulation(scene) as twin:
+    name = OF_MODE[key]
+    scene = tm.load_scene(name, {**SMALL[name], "multiresolution.mode": key[1]})
+    with tm.Simulation(scene) as sim:
         model = sim.model
         assert isinstance(model, Model) and model.dimension in (1, 2)
         rate = model.rate()
         assert rate > 0 and np.isfinite(rate)
         model.advance(1e-3)
         assert model.is_finite() and model.particle_count() > 0
-        twin.model.restore(model.state())
-        assert twin.model.diagnostics() == pytest.approx(model.diagnostics(), nan_ok=True,
+        state, diagnostics = model.state(), model.diagnostics()
+    with tm.Simulation(scene) as twin:
+        twin.model.restore(state)
+        assert twin.model.diagnostics() == pytest.approx(diagnostics, nan_ok=True,
                                                          rel=1e-12, abs=1e-14)
-
-
-def small_scene(equation: str, mode: str):
-    """A quick scene of the equation and mode."""
-    if equation == "burgers":
-        return tm.load_scene("burgers-agm", {"multiresolution.mode": mode})
-    return tm.load_scene({"uniform": "perlman", "amr": "elliptical-vortex-amr",
-                          "mapped": "lamb-oseen-mapped", "agm": "elliptical-vortex-agm"}[mode],
-                         {"uniform": {"discretization.h": 0.1},
-                          "amr": {"discretization.h": 0.08, "multiresolution.levels": 2,
-                                  "discretization.block": 8},
-                          "mapped": {"discretization.h": 0.1},
-                          "agm": {"discretization.h": 0.15}}[mode])
