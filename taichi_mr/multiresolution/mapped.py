@@ -160,9 +160,10 @@ class MappedLevelSolver:
 
     # -- the P2M / M2P pair in reference coordinates --------------------------------
     def _stencil(self, xh):
-        """Node indices (m, w, 1), (m, 1, w) and weights (m, w, w) of points at xh.
-
-        Nodes beyond a bounded reference box get weight 0 (their index is clipped)."""
+        """Node indices (m, w, 1), (m, 1, w) of points at xh, the weights (m, w, w) of
+        the nodes inside the lattice, and the weights (m, w, w) of the stencil nodes
+        that lie beyond a bounded reference box (their index is clipped; None when every
+        node lies inside)."""
         index = self.lattice.index_coordinates(xh)
         width = self.kernel.width
         axes = []
@@ -171,28 +172,37 @@ class MappedLevelSolver:
             nodes = base[:, None] + np.arange(width)
             weights = self.kernel.weight_numpy(index[:, k, None] - nodes)
             n = self.lattice.shape[k]
+            inside = np.ones(nodes.shape, dtype=bool)
             if self.lattice.periodic[k]:
                 nodes = nodes % n
             else:
-                weights = np.where((nodes >= 0) & (nodes < n), weights, 0.0)
+                inside = (nodes >= 0) & (nodes < n)
                 nodes = np.clip(nodes, 0, n - 1)
-            axes.append((nodes, weights))
-        (i, wi), (j, wj) = axes
-        return i[:, :, None], j[:, None, :], wi[:, :, None] * wj[:, None, :]
+            axes.append((nodes, weights, inside))
+        (i, wi, ini), (j, wj, inj) = axes
+        weight = wi[:, :, None] * wj[:, None, :]
+        if ini.all() and inj.all():
+            return i[:, :, None], j[:, None, :], weight, None
+        inside = ini[:, :, None] & inj[:, None, :]
+        return (i[:, :, None], j[:, None, :], np.where(inside, weight, 0.0),
+                np.where(inside, 0.0, weight))
 
     def _remesh(self, xh, gamma):
-        """Circulation on the nodes from particles at reference points xh (P2M)."""
-        i, j, weight = self._stencil(xh)
+        """Circulation on the nodes from particles at reference points xh (P2M); the
+        circulation the stencils put on nodes beyond a bounded box is counted in
+        ``lost_circulation`` as it leaves."""
+        i, j, weight, beyond = self._stencil(xh)
         flat = np.broadcast_to(i * self.lattice.shape[1] + j, weight.shape)
         nodes = np.bincount(flat.ravel(), (gamma[:, None, None] * weight).ravel(),
                             self.lattice.shape[0] * self.lattice.shape[1])
-        self.lost_circulation += float(gamma.sum() - nodes.sum())
+        if beyond is not None:
+            self.lost_circulation += float((gamma[:, None, None] * beyond).sum())
         return nodes.reshape(self.lattice.shape)
 
     def vorticity_at(self, points):
         """Vorticity at physical points (m, 2): x_hat = G(x), then M2P in x_hat."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
-        i, j, weight = self._stencil(self.mapping.inverse(points))
+        i, j, weight, _ = self._stencil(self.mapping.inverse(points))
         return (weight * self.omega[i, j]).sum(axis=(1, 2))
 
     # -- diagnostics ------------------------------------------------------------------

@@ -33,7 +33,7 @@ _TG = {"time": {"end": 1.0, "dt": 0.05}, "flow": {"viscosity": 0.05},
        "initial": {"vortex": [{"kind": "taylor-green"}]}}
 STUDIES.register(Study(
     "taylor-green", "Taylor-Green cell (nu = 0.05, periodic) at t = 1 against the exact solution.",
-    _TG, [Method("mp4-rk2", {}, 1.0)],
+    _TG, [Method("mp4-rk2", {}, 2.0)],
     spacings=[2 * math.pi / n for n in (16, 32, 64, 128)],
     quick_spacings=[2 * math.pi / n for n in (16, 32, 64)]))
 

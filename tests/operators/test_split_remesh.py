@@ -139,28 +139,38 @@ def test_split_scheme_is_opt_in_and_conserves_circulation_and_impulse():
     assert abs(end["max_vorticity"] / start["max_vorticity"] - 1) < 0.05
 
 
-def test_split_taylor_green_order_at_fixed_lagrangian_cfl():
-    """Inviscid Taylor-Green (steady), M'4, RK2, CFL 0.25, t = 1, n = 16, 32, 64.
+def taylor_green_errors(scheme: str, sizes=(16, 32, 64)) -> list:
+    """L2 errors of inviscid Taylor-Green (steady), M'4, RK2, Lagrangian CFL 0.25, at
+    t = 1 on n x n lattices, remeshed by ``scheme``."""
+    errors = []
+    for n in sizes:
+        scene = {"discretization": {"h": 2 * math.pi / n, "remesh_scheme": scheme},
+                 "flow": {"viscosity": 0.0}, "domain": {"kind": "periodic"},
+                 "time": {"end": 1.0, "lagrangian_cfl": 0.25},
+                 "initial": {"vortex": [{"kind": "taylor-green"}]}}
+        with Simulation(scene) as sim:
+            sim.run()
+            errors.append(exact_vorticity_errors(sim)["l2"])
+    return errors
 
-    Measured: split 1.39, tensor 1.37 (benchmarks/split_remesh.py). At a fixed
-    Lagrangian CFL both remeshings carry an h-independent error of a strained particle
-    set (docs/numerics.md), so the split scheme does not reach 2 here; the test asserts
-    the order it delivers and that it is not less accurate than the tensor product.
-    """
-    errors = {"tensor": [], "split": []}
-    sizes = (16, 32, 64)
-    for scheme in errors:
-        for n in sizes:
-            scene = {"discretization": {"h": 2 * math.pi / n, "remesh_scheme": scheme},
-                     "flow": {"viscosity": 0.0}, "domain": {"kind": "periodic"},
-                     "time": {"end": 1.0, "lagrangian_cfl": 0.25},
-                     "initial": {"vortex": [{"kind": "taylor-green"}]}}
-            with Simulation(scene) as sim:
-                sim.run()
-                errors[scheme].append(exact_vorticity_errors(sim)["l2"])
-    spacings = [2 * math.pi / n for n in sizes]
-    rate = fitted_order(spacings, errors["split"])
-    print(f"taylor-green split: errors {errors['split']}, rate = {rate:.2f} (expected 2; "
-          f"tensor {fitted_order(spacings, errors['tensor']):.2f})")
-    assert rate >= 1.3
-    assert all(s < t for s, t in zip(errors["split"], errors["tensor"]))
+
+@pytest.fixture(scope="module")
+def taylor_green():
+    return {scheme: taylor_green_errors(scheme) for scheme in ("tensor", "split")}
+
+
+@pytest.mark.xfail(strict=True, reason="at a fixed Lagrangian CFL both remeshings carry an "
+                   "h-independent error of a strained particle set (docs/numerics.md): "
+                   "measured split 1.39, tensor 1.37 over n = 16, 32, 64")
+def test_split_taylor_green_is_second_order_at_fixed_lagrangian_cfl(taylor_green):
+    """Inviscid Taylor-Green (steady), M'4, RK2, CFL 0.25, t = 1, n = 16, 32, 64: the
+    split scheme is second order in space and time (Magni & Cottet 2012)."""
+    spacings = [2 * math.pi / n for n in (16, 32, 64)]
+    rate = fitted_order(spacings, taylor_green["split"])
+    print(f"taylor-green split: errors {taylor_green['split']}, rate = {rate:.2f} "
+          f"(expected 2; tensor {fitted_order(spacings, taylor_green['tensor']):.2f})")
+    assert rate >= 1.7
+
+
+def test_split_remeshing_is_not_less_accurate_than_the_tensor_product(taylor_green):
+    assert all(s < t for s, t in zip(taylor_green["split"], taylor_green["tensor"]))
