@@ -1,9 +1,11 @@
 """The elliptical vortex benchmark (demos/elliptical_vortex) at low resolution.
 
-Runs the benchmark's runner on one coarse case to t = 1.5 with the command line, and
-its report on the run folder: the vortex must have lost most of its ellipticity
-(lambda(1.5) < 1.6, published 1.1) while circulation and linear impulse are kept to
-round-off. About 20 s on 2 idle cores.
+Runs the benchmark's runner on two coarse cases to t = 1.5 with the command line, and
+its report on the run folders: the aspect ratio follows an independent code's (the
+pseudo-spectral fluidsim ns2d at 512^2 in a 4 pi periodic box: lambda = 1.776 at
+t = 0.5 and 1.317 at t = 1.0, docs/benchmarks/elliptical-vortex.md; its periodic images
+and removed mean vorticity make it close, not exact) while circulation and linear
+impulse are kept to round-off. About 20 s on 2 idle cores.
 """
 
 import math
@@ -42,15 +44,24 @@ def test_benchmark_axisymmetrises_and_conserves(coarse_runs):
     report.add_errors(coarse_runs, metrics)
     coarse, fine = metrics
     assert fine["end"] == pytest.approx(1.5)
-    assert 1.0 < fine["lambda_1.5"] < 1.6
+    # measured 1.7837 and 1.3368 at h = 0.04 and at h = 0.02: converged in h, 0.4% and
+    # 1.5% from the periodic reference; the effect (lambda from 2.0) is 0.22 and 0.66
+    history = coarse_runs[1]["diagnostics"]
+    for t, reference, tolerance in ((0.5, 1.776, 0.015), (1.0, 1.317, 0.03)):
+        got = np.interp(t, history["time"], history["aspect_ratio"])
+        assert abs(got - reference) < tolerance, (t, got)
+    assert 1.0 < fine["lambda_1.5"] < 1.1          # published about 1.1 (Koumoutsakos 1997)
     assert fine["circulation_change"] < 1e-12
     assert fine["impulse_change"] < 1e-12
     assert fine["max_vorticity_change"] < 0.025      # 1.4% at h = 0.04: the peak smears
     assert 0 < fine["enstrophy_loss"] < 0.02
-    assert fine["re_eff_end"] > 1e3
+    # the time step's numerical viscosity at Lagrangian CFL 0.25: Re_eff = 5.8e4 at
+    # h = 0.08, 0.04 and 0.02 alike (the published 1e8 needs CFL 0.035)
+    assert fine["re_eff_end"] > 5e4
     # the coarse run is compared with the reference and is further from it than zero
     assert fine["reference"] == "" and coarse["reference"] == "test-h0.04"
-    assert 0 < coarse["error_l2_1.5"] < 1
+    # measured 0.097 (relative L2 at t = 1.5); h = 0.04 against h = 0.02 gives 0.046
+    assert 0.05 < coarse["error_l2_1.5"] < 0.15
     tables = report.markdown_tables(metrics)
     assert "### uniform" in tables and "test-h0.08" in tables
     # the runner records the load during each leg; the report reads spacing and levels

@@ -12,7 +12,9 @@ COLUMNS = {"study", "method", "h", "reference", "error_l2", "error_max", "wall_t
 
 
 def test_quick_perlman_study(tmp_path, capsys):
-    """`taichi-mr study perlman --quick`: tables, figure, and orders in range."""
+    """`taichi-mr study perlman --quick`: tables, figure, and orders within 0.5 of the
+    schemes' (measured over h = 0.1, 0.05, 0.025: 2.49 for M'4, 4.30 for M'6, the
+    coarse end pre-asymptotic; the full sweep to 0.0125 gives 2.27 and 3.81-4.02)."""
     study = STUDIES["perlman"]
     assert main(["study", "perlman", "--quick", "--quiet", "--out", str(tmp_path)]) == 0
     assert capsys.readouterr().out.count("rate = ") == len(study.methods)
@@ -28,7 +30,7 @@ def test_quick_perlman_study(tmp_path, capsys):
         order = orders[method.name]
         print(f"{method.name}: rate = {order:.2f} (expected {method.expected_order})")
         assert math.isfinite(order)
-        assert method.expected_order - 0.3 <= order <= method.expected_order + 1.0
+        assert abs(order - method.expected_order) <= 0.5
 
 
 def test_study_errors_reproduce_exactly():
