@@ -211,3 +211,22 @@ def test_a_checkpoint_of_the_first_format_is_refused_naming_its_version(tmp_path
         Simulation.from_checkpoint(path)
     assert str(info.value) == (f"checkpoint {str(path)!r} has format version 1; this "
                                "taichi_mr reads version 2.")
+
+
+def test_a_grown_box_margin_is_restored_and_the_run_continues_bit_for_bit(tmp_path):
+    """A fast vortex and a long fixed step grow the velocity box's margin past its
+    first block (travel 1.5 u dt / h = 13 nodes); the restored run must use the grown
+    margin, or its first step solves on another box and differs in the last bits."""
+    scene = {"time": {"end": 1.0, "dt": 0.5}, "discretization": {"h": 0.02},
+             "initial": {"vortex": [{"kind": "lamb-oseen", "core": 0.3}]}}
+    with Simulation(scene) as sim:
+        start = sim.model.margin
+        sim.step()
+        assert sim.model.margin > start
+        path = sim.save_checkpoint(tmp_path / "checkpoint.h5")
+        with Simulation.from_checkpoint(path) as restored:
+            assert restored.model.margin == sim.model.margin
+            sim.step()
+            restored.step()
+            (o1, v1), (o2, v2) = vorticity(sim), vorticity(restored)
+            assert o1 == o2 and np.array_equal(v1, v2)
