@@ -165,6 +165,9 @@ class AmrModel(VorticityModel):
         """||grad u||_inf over every level's velocity box (the first stage's velocity,
         which the step keeps)."""
         self.velocity.start_step()
+        if self.particle_count() == 0:
+            self._step_geometry = None
+            return 0.0              # no vorticity, no velocity: the step is the identity
         geometry, fields = self.nodal_velocity()
         with self.timers("cfl"):
             gradient, self._speed = self.velocity.bounds(geometry, fields)
@@ -173,8 +176,8 @@ class AmrModel(VorticityModel):
 
     def advance(self, dt: float) -> None:
         """The rest of the step begun by :meth:`rate` (see the module docstring)."""
-        if self._step_geometry is None:
-            self.rate()
+        if self._step_geometry is None and self.rate() == 0.0 and self._step_geometry is None:
+            return
         geometry, self._step_geometry = self._step_geometry, None
         velocity = self.velocity
         # margins only grow, so the boxes keep their shapes
@@ -335,6 +338,8 @@ class AmrModel(VorticityModel):
         """Velocity (n, 2) at physical points: from the finest level whose cut holds the
         point, the direct sum over all particles beyond the coarsest box."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
+        if self.particle_count() == 0:
+            return np.zeros_like(points)
         velocity = self.velocity
         geometry, fields = self.nodal_velocity()
         out = np.zeros((len(points), 2))

@@ -90,7 +90,7 @@ def unbounded_level(scene, h: float) -> Level:
 
 def sample_initial_support(level, vortices, margin: int) -> None:
     """Write the vortices' vorticity on the nodes of the rectangle that holds their
-    extents (CapacityError when it, with ``margin`` nodes around it, leaves the level's
+    extents (SceneError when it and ``margin`` nodes around it do not fit the level's
     index range)."""
     lows, highs = [], []
     for n, vortex in enumerate(vortices):
@@ -105,13 +105,16 @@ def sample_initial_support(level, vortices, margin: int) -> None:
     low = level.to_index_units(np.min(lows, axis=0)[None])[0]
     high = level.to_index_units(np.max(highs, axis=0)[None])[0]
     if not (low.min() >= 0 and high.max() <= max(level.shape)):   # also catches inf/NaN
-        raise CapacityError(
+        raise SceneError(
             "the initial vorticity does not fit the lattice's index range "
             f"(domain.capacity = {level.shape[0]} nodes per axis, h = {level.h:g}); "
             "raise domain.capacity or shrink the vortices.")
     i0, j0 = np.floor(low).astype(int) - 1
     i1, j1 = np.ceil(high).astype(int) + 2
-    check_capacity(level, (i0, j0, i1, j1), margin)
+    try:
+        check_capacity(level, (i0, j0, i1, j1), margin)
+    except CapacityError as err:     # at the start: the scene's lattice is too small
+        raise SceneError(str(err)) from None
     x, y = level.node_positions(np.arange(i0, i1)[:, None], np.arange(j0, j1)[None, :])
     support.write_dense(level, total_vorticity(vortices, x, y), int(i0), int(j0),
                         threshold=0.0)

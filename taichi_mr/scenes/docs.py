@@ -26,6 +26,21 @@ default. Any key can be overridden on the command line with
 keys by their index: `--set initial.vortex.0.peak=10`. A misspelt key, a value of
 the wrong type or out of its range stops the run with a one-line message naming the
 key.
+
+Bounds every scene obeys besides each key's range (refused with one sentence, exit 2):
+
+- every number lies within +-1e12 (beyond it, squares and products of scene values
+  leave the range of a double);
+- `discretization.h` is at most the smallest length of every initial vortex: a
+  Gaussian's or Lamb-Oseen's `core`, a Perlman patch's `radius`, an ellipse's shorter
+  semi-axis, half the wavelength pi / k of a Taylor-Green cell (the built-in studies'
+  coarsest spacings are 1/3 of that or less: h = 0.1 for a core of 0.3, 0.16 for a
+  semi-axis of 0.8, 2 pi / 16 for pi);
+- a lattice has at most 32768 nodes per axis (`domain.capacity`, a periodic box of
+  `domain.size / h`, a mapped box of `2 half_widths / h`, which must also be at least 4
+  cells) and a 1D Burgers run at most 2^20 cells;
+- the initial vorticity, with a block of margin, fits the unbounded lattice's index
+  range (`domain.capacity` nodes of `h` about `domain.origin`).
 """
 
 

@@ -17,6 +17,10 @@ from typing import Any
 from ..errors import SceneError
 
 REQUIRED = object()
+# Every number of a scene lies within +-LARGEST: beyond it squares and products of
+# scene values (enstrophy, kernel arguments, map stretching) leave the range of a
+# double, where NumPy warns and the run ends in NaN.
+LARGEST = 1e12
 
 
 @dataclass(frozen=True)
@@ -92,7 +96,7 @@ SCENE_KEYS = [
        "AMR: coarsen a block where the detail stays below this fraction of max |omega|.",
        minimum=0.0, maximum=1.0),
     _k("multiresolution.adapt_every", "int", 4, "AMR: steps between adaptations.",
-       minimum=1),
+       minimum=1, maximum=10**6),
     _k("multiresolution.indicator", "str", "detail",
        "AMR refinement indicator: multiresolution detail or vorticity gradient.",
        choices=("detail", "gradient")),
@@ -109,7 +113,7 @@ SCENE_KEYS = [
        "Mapped: where a stretched map clusters its nodes; the pole of a polar map."),
     _k("multiresolution.map.strength", "vector2", [2.0, 2.0],
        "Mapped stretched: sinh clustering strength per axis (0: uniform on that axis).",
-       minimum=0.0),
+       minimum=0.0, maximum=20.0),
     _k("multiresolution.map.inner_radius", "float", 0.1,
        "Mapped polar: inner radius of the annulus (the pole itself is singular).",
        minimum=0.0, exclusive_minimum=True),
@@ -119,14 +123,14 @@ SCENE_KEYS = [
        "Mapped polar: log-polar (rho = ln r, conformal) instead of rho = r."),
     _k("multiresolution.agm.cells", "int", 16,
        "AGM: map cells per axis of the B-spline map lattice (at least 4, at most half "
-       "the particle cells).", minimum=4),
+       "the particle cells).", minimum=4, maximum=4096),
     _k("multiresolution.agm.monitor", "str", "arc-length",
        "AGM: the monitor the map equidistributes, of |grad omega| / max |omega| "
        "(arc-length) or |lap omega| / max |omega| (curvature).",
        choices=("arc-length", "curvature")),
     _k("multiresolution.agm.alpha", "float", 0.1,
        "AGM: monitor scale (a length for arc-length, a squared length for curvature).",
-       minimum=0.0),
+       minimum=0.0, maximum=1e6),
     _k("multiresolution.agm.relaxation_time", "float", 0.1,
        "AGM: time scale tau on which the map relaxes to the equidistributing map.",
        minimum=0.0, exclusive_minimum=True),
@@ -135,7 +139,7 @@ SCENE_KEYS = [
        minimum=0.0, maximum=1.0),
     _k("multiresolution.agm.smoothing", "int", 4,
        "AGM: (1, 2, 1) / 4 filter passes on the monitor along and the targets across "
-       "map lines.", minimum=0),
+       "map lines.", minimum=0, maximum=64),
     _k("multiresolution.agm.max_ratio", "float", 6.0,
        "AGM: cap of the monitor's interval averages over their minimum per line.",
        minimum=1.0),
@@ -160,16 +164,18 @@ SCENE_KEYS = [
        "relative to max |psi|.", minimum=0.0, exclusive_minimum=True, maximum=0.1),
     _k("velocity.schwarz_max_iterations", "int", 20,
        "Schwarz: iteration cap per velocity solve (not converged by then: the run stops).",
-       minimum=2),
+       minimum=2, maximum=10**4),
     _k("velocity.schwarz_overlap", "int", 48,
        "Schwarz: nodes of a level beyond its patch, inside its parent, over which its own "
        "vorticity tapers off (its overlap with the parent); wider than the remeshing "
-       "kernel's support.", minimum=1),
+       "kernel's support.", minimum=1, maximum=1024),
     _k("velocity.schwarz_variant", "str", "multiplicative",
        "Schwarz: multiplicative (levels in turn, newest data) or additive (all from the "
        "previous iterate, the parallel form).", choices=("multiplicative", "additive")),
-    _k("output.diagnostics_every", "int", 1, "Steps between diagnostics rows.", minimum=1),
-    _k("output.check_every", "int", 10, "Steps between NaN/Inf checks.", minimum=1),
+    _k("output.diagnostics_every", "int", 1, "Steps between diagnostics rows.", minimum=1,
+       maximum=10**9),
+    _k("output.check_every", "int", 10, "Steps between NaN/Inf checks.", minimum=1,
+       maximum=10**9),
     _k("output.fields_every", "float", 0.0,
        "Simulated time between field exports; 0: initial and final only.", minimum=0.0),
     _k("output.checkpoint_every", "float", 0.0,
@@ -198,7 +204,8 @@ VORTEX_KEYS = {
                  exclusive_minimum=True),
     "peak": _k("peak", "float", None, "Peak vorticity (overrides circulation).",
                optional=True),
-    "semi_axes": _k("semi_axes", "vector2", [0.8, 1.6], "Semi-axes (a_x, a_y) of an ellipse."),
+    "semi_axes": _k("semi_axes", "vector2", [0.8, 1.6], "Semi-axes (a_x, a_y) of an ellipse.",
+                    minimum=0.0, exclusive_minimum=True),
     "profile": _k("profile", "str", "mmz", "Elliptical profile: mmz (q = 2.56085) or quartic.",
                   choices=("mmz", "quartic")),
     "wavenumber": _k("wavenumber", "float", 1.0, "Wavenumber k of a Taylor-Green cell.",
@@ -234,6 +241,14 @@ def show(value, limit: int = 60) -> str:
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
+def _as_float(value, where: str) -> float:
+    """float(value); an integer beyond the range of a double is refused."""
+    try:
+        return float(value)
+    except OverflowError:
+        raise SceneError(f"{where} must lie within +-{LARGEST:g}, not {show(value)}.") from None
+
+
 def check_value(key: Key, value, where: str):
     """Return ``value`` converted to the key's type, or raise SceneError."""
     if value is None and key.optional:
@@ -242,12 +257,14 @@ def check_value(key: Key, value, where: str):
     if kind == "float":
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise SceneError(f"{where} must be a number, not {show(value)}.")
-        value = float(value)
+        value = _as_float(value, where)
         if not math.isfinite(value):
             raise SceneError(f"{where} must be finite, not {show(value)}.")
+        if abs(value) > LARGEST:
+            raise SceneError(f"{where} must lie within +-{LARGEST:g}, not {show(value)}.")
     elif kind == "int":
         if isinstance(value, bool) or not isinstance(value, int):
-            if isinstance(value, float) and value.is_integer():
+            if isinstance(value, float) and value.is_integer() and abs(value) <= LARGEST:
                 value = int(value)
             else:
                 raise SceneError(f"{where} must be an integer, not {show(value)}.")
@@ -261,20 +278,26 @@ def check_value(key: Key, value, where: str):
         if (not isinstance(value, (list, tuple)) or len(value) != 2
                 or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
             raise SceneError(f"{where} must be a pair of numbers [x, y], not {show(value)}.")
-        value = [float(v) for v in value]
+        value = [_as_float(v, where) for v in value]
         if not all(math.isfinite(v) for v in value):
             raise SceneError(f"{where} must hold finite numbers, not {show(value)}.")
+        if any(abs(v) > LARGEST for v in value):
+            raise SceneError(f"{where} must hold numbers within +-{LARGEST:g}, not "
+                             f"{show(value)}.")
     if key.choices and value not in key.choices:
         choices = ", ".join(repr(c) for c in key.choices)
         hint = suggest(value, key.choices) if isinstance(value, str) else ""
         raise SceneError(f"{where} must be one of {choices}, not {show(value)}.{hint}")
-    if key.minimum is not None and isinstance(value, (int, float)):
-        low_bad = value <= key.minimum if key.exclusive_minimum else value < key.minimum
-        if low_bad:
-            op = ">" if key.exclusive_minimum else ">="
-            raise SceneError(f"{where} must be {op} {key.minimum:g}, not {show(value)}.")
-    if key.maximum is not None and isinstance(value, (int, float)) and value > key.maximum:
-        raise SceneError(f"{where} must be <= {key.maximum:g}, not {show(value)}.")
+    numbers = value if kind == "vector2" else [value]
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in numbers):
+        return value
+    each = "each number of " if kind == "vector2" else ""
+    if key.minimum is not None:
+        op = ">" if key.exclusive_minimum else ">="
+        if any(v <= key.minimum if key.exclusive_minimum else v < key.minimum for v in numbers):
+            raise SceneError(f"{each}{where} must be {op} {key.minimum:g}, not {show(value)}.")
+    if key.maximum is not None and any(v > key.maximum for v in numbers):
+        raise SceneError(f"{each}{where} must be <= {key.maximum:g}, not {show(value)}.")
     return value
 
 
@@ -351,6 +374,64 @@ def _check_equation(scene: dict) -> None:
                          "hold every particle (fields_<step>.vtu); leave it false.")
 
 
+# Nodes per axis a lattice may have: an unbounded level's index range (domain.capacity),
+# a periodic box, a mapped or adaptive reference box; 1D Burgers particles.
+MAX_NODES = 32768
+MAX_PARTICLES_1D = 2**20
+
+
+def feature_length(vortex: dict) -> float:
+    """The smallest length of a resolved initial vortex: a Gaussian's or Lamb-Oseen's
+    core, a Perlman patch's radius, an ellipse's shorter semi-axis, half the wavelength
+    pi / k of a Taylor-Green cell."""
+    kind = vortex["kind"]
+    if kind in ("lamb-oseen", "gaussian"):
+        return vortex["core"]
+    if kind == "perlman":
+        return vortex["radius"]
+    if kind == "elliptical":
+        return min(abs(a) for a in vortex["semi_axes"])
+    return math.pi / vortex["wavenumber"]
+
+
+def _check_scales(scene: dict) -> None:
+    """Refuse a spacing larger than the flow's smallest feature, and lattices of more
+    than MAX_NODES nodes per axis (one sentence each)."""
+    h = scene["discretization"]["h"]
+    if scene["flow"]["equation"] == "burgers":
+        lo, hi = scene["domain"]["interval"]
+        if (hi - lo) / h > MAX_PARTICLES_1D:
+            raise SceneError(f"discretization.h = {h:g} makes {(hi - lo) / h:.3g} Burgers "
+                             f"cells; at most {MAX_PARTICLES_1D} are allowed.")
+        return
+    for n, vortex in enumerate(scene["initial"]["vortex"]):
+        length = feature_length(vortex)
+        if h > length:
+            raise SceneError(
+                f"discretization.h = {h:g} is larger than the smallest length of "
+                f"initial.vortex[{n}] ({length:g}, its {FEATURE_NAMES[vortex['kind']]}); "
+                "the lattice would not resolve it.")
+    mode = scene["multiresolution"]["mode"]
+    if scene["domain"]["kind"] == "periodic":
+        for side in scene["domain"]["size"]:
+            if not side / h <= MAX_NODES:
+                raise SceneError(f"domain.size {side:g} holds {side / h:.3g} nodes of "
+                                 f"discretization.h = {h:g}; at most {MAX_NODES} per axis.")
+    elif mode in ("mapped", "agm") and (mode == "agm"
+                                        or scene["multiresolution"]["map"]["kind"] != "polar"):
+        for half in scene["multiresolution"]["map"]["half_widths"]:
+            cells = 2 * half / h
+            if not 4 <= cells <= MAX_NODES:
+                raise SceneError(
+                    f"multiresolution.map.half_widths {half:g} gives {cells:.3g} cells of "
+                    f"discretization.h = {h:g} per axis; between 4 and {MAX_NODES} are "
+                    "allowed.")
+
+
+FEATURE_NAMES = {"lamb-oseen": "core", "gaussian": "core", "perlman": "radius",
+                 "elliptical": "shorter semi-axis", "taylor-green": "half wavelength pi / k"}
+
+
 def _check_keys(table: dict, prefix: str, known: list | None = None) -> None:
     """Refuse a key of ``table`` (the table at dotted ``prefix``) that is not in
     ``known`` (default: the names the scene keys give it), and check its nested tables
@@ -404,6 +485,7 @@ def resolve(data: dict) -> dict:
             target[leaf] = value
     out["initial"] = _resolve_initial(data.get("initial", {}), out["flow"]["equation"])
     _check_equation(out)
+    _check_scales(out)
     return out
 
 

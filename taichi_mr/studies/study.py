@@ -57,7 +57,9 @@ class Study:
     history: str | None = field(default=None)   # diagnostic compared along the run
 
 
-def _scene(study: Study, method: Method, h: float, end: float | None) -> Scene:
+def method_scene(study: Study, method: Method, h: float, end: float | None) -> Scene:
+    """The scene of one run of a study: its scene with the method's overrides, the
+    spacing h and (if given) the end time."""
     overrides = {"discretization.h": h, **method.overrides}
     if end is not None:
         overrides["time.end"] = end
@@ -109,13 +111,13 @@ def run_study(study: Study, quick: bool = False, progress=print) -> list:
         reference = reference_series = None
         if study.reference == "finest":
             finest = min(spacings)
-            reference, reference_series = _run(_scene(study, method, finest, end), study.history)
+            reference, reference_series = _run(method_scene(study, method, finest, end), study.history)
             spacings_run = [h for h in spacings if h != finest]
         else:
             spacings_run = list(spacings)
         try:
             for h in sorted(spacings_run, reverse=True):
-                scene = _scene(study, method, h, end)
+                scene = method_scene(study, method, h, end)
                 with Simulation(scene) as warm:       # compile kernels, fill FFT caches
                     warm.step()
                     warm.step()
