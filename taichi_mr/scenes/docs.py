@@ -31,11 +31,12 @@ Bounds every scene obeys besides each key's range (refused with one sentence, ex
 
 - every number lies within +-1e12 (beyond it, squares and products of scene values
   leave the range of a double);
-- `discretization.h` is at most the smallest length of every initial vortex: a
-  Gaussian's or Lamb-Oseen's `core`, a Perlman patch's `radius`, an ellipse's shorter
-  semi-axis, half the wavelength pi / k of a Taylor-Green cell (the built-in studies'
-  coarsest spacings are 1/3 of that or less: h = 0.1 for a core of 0.3, 0.16 for a
-  semi-axis of 0.8, 2 pi / 16 for pi);
+- on uniform and nested levels (modes `uniform` and `amr`, where it is a physical
+  spacing; a mapped level's `h` is a reference spacing) `discretization.h` is at most
+  the smallest length of every initial vortex: a Gaussian's or Lamb-Oseen's `core`, a
+  Perlman patch's `radius`, an ellipse's shorter semi-axis, half the wavelength pi / k
+  of a Taylor-Green cell (the built-in studies' coarsest spacings are 1/3 of that or
+  less: h = 0.1 for a core of 0.3, 0.16 for a semi-axis of 0.8, 2 pi / 16 for pi);
 - a lattice has at most 32768 nodes per axis (`domain.capacity`, a periodic box of
   `domain.size / h`, a mapped box of `2 half_widths / h`, which must also be at least 4
   cells) and a 1D Burgers run at most 2^20 cells;

@@ -395,8 +395,9 @@ def feature_length(vortex: dict) -> float:
 
 
 def _check_scales(scene: dict) -> None:
-    """Refuse a spacing larger than the flow's smallest feature, and lattices of more
-    than MAX_NODES nodes per axis (one sentence each)."""
+    """Refuse a spacing larger than the flow's smallest feature (on uniform and nested
+    levels, where h is a physical spacing; on a mapped level it is the reference one),
+    and lattices of more than MAX_NODES nodes per axis (one sentence each)."""
     h = scene["discretization"]["h"]
     if scene["flow"]["equation"] == "burgers":
         lo, hi = scene["domain"]["interval"]
@@ -404,14 +405,14 @@ def _check_scales(scene: dict) -> None:
             raise SceneError(f"discretization.h = {h:g} makes {(hi - lo) / h:.3g} Burgers "
                              f"cells; at most {MAX_PARTICLES_1D} are allowed.")
         return
+    mode = scene["multiresolution"]["mode"]
     for n, vortex in enumerate(scene["initial"]["vortex"]):
         length = feature_length(vortex)
-        if h > length:
+        if mode in ("uniform", "amr") and h > length:      # a physical spacing there
             raise SceneError(
                 f"discretization.h = {h:g} is larger than the smallest length of "
                 f"initial.vortex[{n}] ({length:g}, its {FEATURE_NAMES[vortex['kind']]}); "
                 "the lattice would not resolve it.")
-    mode = scene["multiresolution"]["mode"]
     if scene["domain"]["kind"] == "periodic":
         for side in scene["domain"]["size"]:
             if not side / h <= MAX_NODES:
