@@ -47,6 +47,7 @@ class AdaptiveModel(MappedModel):
             raise
 
     def _build_solver(self, scene, vorticity, **options) -> AdaptiveLevelSolver:
+        """The level's particle solver on a fresh adaptive map of the scene's box."""
         get = scene.get
         origin = np.asarray(get("domain.origin"), dtype=float)
         half = np.asarray(get("multiresolution.map.half_widths"), dtype=float)
@@ -78,6 +79,7 @@ class AdaptiveModel(MappedModel):
                                   "map_coefficients": self.solver.map.coefficients}
 
     def restore(self, state: dict) -> None:
+        """The map's node values first, then the mapped mode's state."""
         solver = self.solver
         solver.set_map(solver.map.with_coefficients(
             np.array(state["map_coefficients"], dtype=np.float64)))

@@ -38,9 +38,12 @@ class NestedSchwarz(NestedVelocity):
         """None: each solve builds the solvers of its patches."""
 
     def start_step(self) -> None:
+        """Forget the solves of the step before."""
         self._solves = []
 
     def finish_step(self) -> None:
+        """Book this step's solves: their most iterations and largest residual, and
+        the run's totals."""
         if self._solves:
             iterations, residuals = zip(*self._solves)
             self.last = (max(iterations), max(residuals))
@@ -48,6 +51,7 @@ class NestedSchwarz(NestedVelocity):
             self.iteration_total += sum(iterations)
 
     def _layout(self, nodes, root: int | None) -> Geometry:
+        """The patches of every level (no cuts, holes or roots)."""
         return Geometry(None, self._patches(), None, None, nodes)
 
     def solve(self, geometry: Geometry, stage: int):

@@ -115,6 +115,8 @@ class NestedVelocity:
         return self._layout(nodes, root)
 
     def _layout(self, nodes, root: int | None) -> Geometry:
+        """The cuts, nested in each other around the finer levels' supports, and the
+        plan from ``root`` (by default the cheapest)."""
         count = len(nodes)
         cuts = [None] * count
         cuts[0] = EVERYTHING
