@@ -39,25 +39,45 @@ def _ellipse(h, end, **time):
 
 
 def stiff_diffusion(number: float):
-    """Taylor-Green cell with nu dt / h^2 = ``number``: explicit PSE with sub-steps."""
+    """Taylor-Green cell with nu dt / h^2 = ``number``: explicit PSE with sub-steps. A
+    step of that stiffness damps the cell by exp(-2 number (k h)^2), so the lattice is
+    refined with the number until the exact field keeps at least 1e-2 of its start
+    over the run (1 step quick, 4 full), and the error is measured against the exact
+    field at the end."""
     def run(quick):
-        n, dt = 32, 0.05
+        steps, dt = (1 if quick else 4), 0.05
+        n = lattice_for_stiffness(number, steps)
         h = 2 * math.pi / n
         scene = {"discretization": {"h": h}, "domain": {"kind": "periodic"},
                  "flow": {"viscosity": number * h * h / dt},
-                 "time": {"dt": dt, "end": dt if quick else 4 * dt},
+                 "time": {"dt": dt, "end": steps * dt},
                  "initial": {"vortex": [{"kind": "taylor-green"}]}}
         with Simulation(scene) as sim:
-            peak = sim.diagnostics()["max_vorticity"]
             sim.run()
-            error = exact_vorticity_errors(sim)["max"] / peak
+            errors = exact_vorticity_errors(sim)
+            left = math.exp(-2 * sim.model.viscosity * sim.time)     # k = 1
             substeps = sim.model.diffusion.last_substeps
-        ok = math.isfinite(error) and error < 5e-3
-        return ok, f"{substeps} sub-steps per step; max error {error:.1e} of the initial peak"
+        error = errors["relative_max"]
+        # the second-order PSE (eps = h) on the cell: about 1% of its decay rate at
+        # n = 32, so 0.8% of a field halved by the run's decay (nu dt/h^2 = 10)
+        ok = math.isfinite(error) and error < 1e-2
+        return ok, (f"n = {n}; {substeps} sub-steps per step; the exact field keeps "
+                    f"{left:.1e} of its peak; max error {error:.1e} of the exact peak")
     return Case(f"stiff diffusion, nu dt/h^2 = {number:g}",
-                f"Taylor-Green, n = 32, dt = 0.05, nu = {number:g} h^2/dt",
+                f"Taylor-Green, dt = 0.05, nu = {number:g} h^2/dt, 1 (4) steps, n^2 nodes "
+                "(n the smallest power of 2 >= 32 keeping exp(-2 nu k^2 t) >= 1e-2)",
                 "stable; sub-steps grow like nu dt/h^2",
-                "finite; max error vs exact < 5e-3 of the initial peak", run)
+                "finite; max error vs the exact field at the end < 1e-2 of its peak", run)
+
+
+def lattice_for_stiffness(number: float, steps: int) -> int:
+    """The smallest power of two n >= 32 for which ``steps`` steps of stiffness
+    nu dt / h^2 = ``number`` damp a Taylor-Green cell (k = 1, h = 2 pi / n) by at most
+    100: 2 number steps (2 pi / n)^2 <= ln 100."""
+    n = 32
+    while 2 * number * steps * (2 * math.pi / n) ** 2 > math.log(100):
+        n *= 2
+    return n
 
 
 def cfl(coefficient: float, amr: bool = False):
@@ -279,29 +299,44 @@ def amr_stiff_diffusion(number: float):
 
 def amr_tolerance(refine: float):
     """Inviscid sharp vortex with refine_tolerance ``refine`` (coarsen: a quarter of it):
-    1e-9 refines wherever there is vorticity, 0.5 nowhere (level 0 alone)."""
+    1e-9 refines wherever there is vorticity, 0.5 nowhere (level 0 alone). The level
+    that holds every particle must behave as one uniform level of its spacing: the
+    enstrophy change and the error against the exact (steady) vortex are measured
+    against those of a uniform run at that spacing."""
     def run(quick):
-        scene = {"discretization": {"h": 0.04}, "time": {"end": 0.1 if quick else 0.5},
-                 "initial": {"vortex": [_sharp_vortex()]},
-                 **_amr_settings(levels=3, refine_tolerance=refine,
-                                 coarsen_tolerance=refine / 4, adapt_every=2)}
+        base = {"discretization": {"h": 0.04}, "time": {"end": 0.1 if quick else 0.5},
+                "initial": {"vortex": [_sharp_vortex()]}}
+        scene = {**base, **_amr_settings(levels=3, refine_tolerance=refine,
+                                         coarsen_tolerance=refine / 4, adapt_every=2)}
         with Simulation(scene) as sim:
             counts = sim.model.level_particles()
             gamma0, enstrophy0 = particle_circulation(sim), sim.diagnostics()["enstrophy"]
             sim.run()
-            growth = sim.diagnostics()["enstrophy"] / enstrophy0 - 1
+            change = sim.diagnostics()["enstrophy"] / enstrophy0 - 1
             drift = _net_drift(sim, gamma0)
+            error = _composite_error(sim)
         owner = len(counts) - 1 if refine < 1e-6 else 0
-        ok = (math.isfinite(growth) and growth < 1e-3 and drift < 1e-12
-              and counts[owner] == sum(counts))
+        uniform = {**base, "discretization": {"h": 0.04 / 2**owner}}
+        with Simulation(uniform) as reference:
+            enstrophy0 = reference.diagnostics()["enstrophy"]
+            reference.run()
+            reference_change = reference.diagnostics()["enstrophy"] / enstrophy0 - 1
+            reference_error = _composite_error(reference)
+        ok = (math.isfinite(change) and counts[owner] == sum(counts) and drift < 1e-12
+              and abs(change - reference_change) <= 0.2 * abs(reference_change) + 1e-3
+              and error <= 1.2 * reference_error + 1e-3)
         return ok, (f"{sim.step_count} steps; particles per level at start {counts}; "
-                    f"enstrophy {100 * growth:+.2f}%; circulation drift {drift:.1e}")
+                    f"enstrophy {100 * change:+.2f}% (uniform h = {0.04 / 2**owner:g}: "
+                    f"{100 * reference_change:+.2f}%); max error {error:.1e} of the exact "
+                    f"peak (uniform: {reference_error:.1e}); circulation drift {drift:.1e}")
     return Case(f"AMR: refine tolerance {refine:g}",
                 f"Lamb-Oseen core 0.08, 3 levels, refine {refine:g}, coarsen {refine / 4:g}, "
-                "t = 0.1 (0.5)",
+                "t = 0.1 (0.5); a uniform run at the owning level's spacing",
                 "the finest level holds everything (1e-9), level 0 alone (0.5); stable",
                 "every particle on the finest level (1e-9) / on level 0 (0.5); enstrophy "
-                "grows < 0.1%; particle circulation drift < 1e-12", run)
+                "change within 20% (+-1e-3) of the uniform run's; max error vs exact "
+                "within 1.2x (+1e-3) of the uniform run's; particle circulation drift "
+                "< 1e-12", run)
 
 
 def _nesting_faults(hierarchy) -> int:
@@ -445,8 +480,8 @@ def mapped_clustering(strength: float):
                                                       [strength, strength]})
         try:
             sim = Simulation(scene)
-        except SceneError as err:
-            return True, f"refused: {err}"
+        except SceneError as err:        # the row expects every strength to run
+            return False, f"refused: {err}"
         with sim:
             spacing = np.diff(sim.model.solver.nodes[:, 0, 0])
             gamma0 = sim.diagnostics()["circulation"]
