@@ -41,9 +41,10 @@ def _ellipse(h, end, **time):
 def stiff_diffusion(number: float):
     """Taylor-Green cell with nu dt / h^2 = ``number``: explicit PSE with sub-steps. A
     step of that stiffness damps the cell by exp(-2 number (k h)^2), so the lattice is
-    refined with the number until the exact field keeps at least 1e-2 of its start
-    over the run (1 step quick, 4 full), and the error is measured against the exact
-    field at the end."""
+    refined with the number until the exact field keeps at least a quarter of its
+    start over the run (1 step quick, 4 full; a PSE's relative error grows with the
+    decay it has integrated), and the error is measured against the exact field at
+    the end."""
     def run(quick):
         steps, dt = (1 if quick else 4), 0.05
         n = lattice_for_stiffness(number, steps)
@@ -58,24 +59,22 @@ def stiff_diffusion(number: float):
             left = math.exp(-2 * sim.model.viscosity * sim.time)     # k = 1
             substeps = sim.model.diffusion.last_substeps
         error = errors["relative_max"]
-        # the second-order PSE (eps = h) on the cell: about 1% of its decay rate at
-        # n = 32, so 0.8% of a field halved by the run's decay (nu dt/h^2 = 10)
-        ok = math.isfinite(error) and error < 1e-2
+        ok = math.isfinite(error) and error < 5e-3
         return ok, (f"n = {n}; {substeps} sub-steps per step; the exact field keeps "
                     f"{left:.1e} of its peak; max error {error:.1e} of the exact peak")
     return Case(f"stiff diffusion, nu dt/h^2 = {number:g}",
                 f"Taylor-Green, dt = 0.05, nu = {number:g} h^2/dt, 1 (4) steps, n^2 nodes "
-                "(n the smallest power of 2 >= 32 keeping exp(-2 nu k^2 t) >= 1e-2)",
+                "(n the smallest power of 2 >= 32 keeping exp(-2 nu k^2 t) >= 1/4)",
                 "stable; sub-steps grow like nu dt/h^2",
-                "finite; max error vs the exact field at the end < 1e-2 of its peak", run)
+                "finite; max error vs the exact field at the end < 5e-3 of its peak", run)
 
 
 def lattice_for_stiffness(number: float, steps: int) -> int:
     """The smallest power of two n >= 32 for which ``steps`` steps of stiffness
     nu dt / h^2 = ``number`` damp a Taylor-Green cell (k = 1, h = 2 pi / n) by at most
-    100: 2 number steps (2 pi / n)^2 <= ln 100."""
+    a factor 4: 2 number steps (2 pi / n)^2 <= ln 4."""
     n = 32
-    while 2 * number * steps * (2 * math.pi / n) ** 2 > math.log(100):
+    while 2 * number * steps * (2 * math.pi / n) ** 2 > math.log(4):
         n *= 2
     return n
 
