@@ -64,16 +64,18 @@ def stiff_diffusion(number: float):
                     f"{left:.1e} of its peak; max error {error:.1e} of the exact peak")
     return Case(f"stiff diffusion, nu dt/h^2 = {number:g}",
                 f"Taylor-Green, dt = 0.05, nu = {number:g} h^2/dt, 1 (4) steps, n^2 nodes "
-                "(n the smallest power of 2 >= 32 keeping exp(-2 nu k^2 t) >= 1/4)",
+                "(n the smallest power of 2 >= 64 keeping exp(-2 nu k^2 t) >= 1/4)",
                 "stable; sub-steps grow like nu dt/h^2",
                 "finite; max error vs the exact field at the end < 5e-3 of its peak", run)
 
 
 def lattice_for_stiffness(number: float, steps: int) -> int:
-    """The smallest power of two n >= 32 for which ``steps`` steps of stiffness
+    """The smallest power of two n >= 64 for which ``steps`` steps of stiffness
     nu dt / h^2 = ``number`` damp a Taylor-Green cell (k = 1, h = 2 pi / n) by at most
-    a factor 4: 2 number steps (2 pi / n)^2 <= ln 4."""
-    n = 32
+    a factor 4: 2 number steps (2 pi / n)^2 <= ln 4. (At n = 32 the second-order PSE
+    with eps = h misses the cell's decay rate by 1%: 0.76% of the field after one step
+    at nu dt / h^2 = 10, more than the row allows.)"""
+    n = 64
     while 2 * number * steps * (2 * math.pi / n) ** 2 > math.log(4):
         n *= 2
     return n
