@@ -176,8 +176,10 @@ class AmrModel(VorticityModel):
 
     def advance(self, dt: float) -> None:
         """The rest of the step begun by :meth:`rate` (see the module docstring)."""
-        if self._step_geometry is None and self.rate() == 0.0 and self._step_geometry is None:
-            return
+        if self._step_geometry is None:
+            self.rate()
+            if self._step_geometry is None:     # no vorticity: the step is the identity
+                return
         geometry, self._step_geometry = self._step_geometry, None
         velocity = self.velocity
         # margins only grow, so the boxes keep their shapes
