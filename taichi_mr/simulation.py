@@ -29,7 +29,7 @@ from .io.checkpoint import checkpoint_errors, read_checkpoint, write_checkpoint
 from .models import build_model
 from .scenes.schema import Scene
 from .stepping.clock import Clock
-from .stepping.timestep import check_lagrangian_cfl, lagrangian_dt, scene_dt
+from .stepping.timestep import check_lagrangian_cfl, scene_dt
 
 
 @dataclass
@@ -59,7 +59,7 @@ class Simulation:
         self.scene = as_scene(scene)
         backend.init(self.scene.get("backend.arch"), self.scene.get("backend.precision"))
         self.clock = Clock()
-        self.model = None
+        self.model = None           # close() and __del__ see no model if the build fails
         self.model = build_model(self.scene, self.clock)
         self.last_dt = 0.0
         self.wall_time = 0.0
@@ -95,17 +95,14 @@ class Simulation:
     # -- stepping -----------------------------------------------------------------------
     def stable_dt(self) -> float:
         """The step the scene asks for now: fixed dt, or the Lagrangian CFL step."""
-        return scene_dt(self.scene, self.model.rate())
+        return scene_dt(self.scene, self.model.rate(), self.model.max_step)
 
     def _choose_dt(self, rate: float, dt: float | None, until: float | None) -> float:
         """The step to take: ``dt``, the scene's fixed step or the Lagrangian CFL step
         (at most the model's longest), shortened so as not to pass ``until``; refused
         when not finite or unstable."""
         if dt is None:
-            dt = self.scene.get("time.dt")
-            if dt is None:
-                dt = min(lagrangian_dt(rate, self.scene.get("time.lagrangian_cfl")),
-                         self.model.max_step)
+            dt = scene_dt(self.scene, rate, self.model.max_step)
         if until is not None:
             remaining = until - self.time
             dt = remaining if dt >= remaining * (1 - 1e-12) else dt

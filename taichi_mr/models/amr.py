@@ -88,7 +88,6 @@ class AmrModel(VorticityModel):
     def __init__(self, scene, clock):
         super().__init__(scene, clock)
         self.scheme = get_runge_kutta(scene.get("time.scheme"))
-        self.threshold = scene.get("discretization.support_threshold")
         self.adapt_every = scene.get("multiresolution.adapt_every")
         check_nested_scene(scene, self.kernel)
         block = scene.get("discretization.block")
@@ -116,6 +115,7 @@ class AmrModel(VorticityModel):
         self.velocity.margins = [self._margin_for(0.0, 0.0, levels[0].h)] * len(levels)
         self._remesh_boxes = [KeptBox(real_dtype()) for _ in levels]
         self._step_geometry = None
+        self._speed = 0.0
         self.adaptations = 0
         self._adapt_args = (scene.get("multiresolution.refine_tolerance"),
                             scene.get("multiresolution.coarsen_tolerance"),
@@ -154,10 +154,13 @@ class AmrModel(VorticityModel):
     def nodal_velocity(self, geometry=None):
         """(geometry, fields): the velocity of the particles on their nodes (the first
         stage of a step) from the solves of ``geometry`` (default: the cheapest plan),
-        kept as every level's first stage velocity; ``fields`` the velocity boxes."""
+        kept as every level's first stage velocity; ``fields`` the velocity boxes.
+        (None, None) when no level holds particles."""
         if geometry is None:
             with self.timers("support"):
                 geometry = self.velocity.geometry()
+            if geometry is None:
+                return None, None
         self._displace_all(lambda level: [])
         return geometry, self.velocity.solve(geometry, 0)
 
@@ -165,13 +168,12 @@ class AmrModel(VorticityModel):
         """||grad u||_inf over every level's velocity box (the first stage's velocity,
         which the step keeps)."""
         self.velocity.start_step()
-        if self.particle_count() == 0:
-            self._step_geometry = None
-            return 0.0              # no vorticity, no velocity: the step is the identity
         geometry, fields = self.nodal_velocity()
+        self._step_geometry = geometry
+        if geometry is None:
+            return 0.0              # no vorticity, no velocity: the step is the identity
         with self.timers("cfl"):
             gradient, self._speed = self.velocity.bounds(geometry, fields)
-        self._step_geometry = geometry
         return gradient
 
     def advance(self, dt: float) -> None:
@@ -340,10 +342,10 @@ class AmrModel(VorticityModel):
         """Velocity (n, 2) at physical points: from the finest level whose cut holds the
         point, the direct sum over all particles beyond the coarsest box."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
-        if self.particle_count() == 0:
-            return np.zeros_like(points)
         velocity = self.velocity
         geometry, fields = self.nodal_velocity()
+        if geometry is None:
+            return np.zeros_like(points)
         out = np.zeros((len(points), 2))
         done = np.zeros(len(points), dtype=bool)
         for l, box, (u, v) in reversed(list(velocity.boxes(geometry, fields))):

@@ -109,7 +109,7 @@ class MappedModel(VorticityModel):
         self.solver = self._build_solver(
             scene, lambda x, y: total_vorticity(vortices, x, y),
             velocity_method="direct", accuracy=scene.get("velocity.accuracy"),
-            threshold=scene.get("discretization.support_threshold"),
+            threshold=self.threshold,
             core_ratio=scene.get("discretization.pse_core_ratio"),
             remesh_kernel=self.kernel.name, pse_kernel=scene.get("discretization.pse_kernel"))
         lattice = self.solver.lattice

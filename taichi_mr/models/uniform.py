@@ -172,7 +172,6 @@ class UniformModel(VorticityModel):
         super().__init__(scene, clock)
         self.scheme = get_runge_kutta(scene.get("time.scheme"))
         self.split = scene.get("discretization.remesh_scheme") == "split"
-        self.threshold = scene.get("discretization.support_threshold")
         self.periodic = scene.get("domain.kind") == "periodic"
         self.level = (periodic_level if self.periodic else unbounded_level)(scene, self.h)
         try:
@@ -194,6 +193,7 @@ class UniformModel(VorticityModel):
         self.margin = MARGIN_BLOCKS * self.level.block
         self._largest_displacement = 0.0
         self._step_box = None
+        self._speed = 0.0
         self.released = support.empty_ledger()
         if self.periodic:
             sample_periodic(self.level, self.vortices)

@@ -12,9 +12,9 @@ from ..timing import StageTimers
 
 class VorticityModel:
     """The base of the 2D vorticity models: the run's clock, the stage timers, and the
-    scene's viscosity, spacing ``h``, remeshing kernel and initial vortices; the
-    diagnostics from the model's moments (the subclass gives ``moments()``,
-    ``particle_count()`` and ``initial``, the moments at t = 0)."""
+    scene's viscosity, spacing ``h``, remeshing kernel, support threshold and initial
+    vortices; the diagnostics from the model's moments (the subclass gives
+    ``moments()``, ``particle_count()`` and ``initial``, the moments at t = 0)."""
 
     dimension = 2
     field_name = "vorticity field"
@@ -26,6 +26,7 @@ class VorticityModel:
         self.viscosity = scene.get("flow.viscosity")
         self.h = scene.get("discretization.h")
         self.kernel = get_remesh_kernel(scene.get("discretization.remesh_kernel"))
+        self.threshold = scene.get("discretization.support_threshold")
         self.vortices = build_vortices(scene.vortices)
 
     def is_finite(self) -> bool:

@@ -108,10 +108,12 @@ class NestedVelocity:
     def geometry(self, root: int | None = None) -> Geometry:
         """The cuts (level-0 units), velocity boxes, hole boxes (level l-1 units) and own
         boxes of the levels. The coarsest level solved (``root``; by default the one
-        whose boxes hold the fewest nodes, see :meth:`_plan`). Raises CapacityError
-        when a level's margin leaves its index range."""
+        whose boxes hold the fewest nodes, see :meth:`_plan`); None when no level holds
+        particles. Raises CapacityError when a level's margin leaves its index range."""
         nodes = [support.active_node_bounds(level) for level in self.hierarchy.levels]
         self.hierarchy.check_room(self.margins, nodes)
+        if all(n is None for n in nodes):
+            return None
         return self._layout(nodes, root)
 
     def _layout(self, nodes, root: int | None) -> Geometry:

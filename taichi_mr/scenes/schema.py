@@ -21,6 +21,10 @@ REQUIRED = object()
 # scene values (enstrophy, kernel arguments, map stretching) leave the range of a
 # double, where NumPy warns and the run ends in NaN.
 LARGEST = 1e12
+# Nodes per axis a lattice may have: an unbounded level's index range (domain.capacity),
+# a periodic box, a mapped or adaptive reference box; 1D Burgers particles.
+MAX_NODES = 32768
+MAX_PARTICLES_1D = 2**20
 
 
 @dataclass(frozen=True)
@@ -68,7 +72,7 @@ SCENE_KEYS = [
        "Burgers: the interval [lo, hi]; walls at both ends hold u = 0."),
     _k("domain.capacity", "int", 4096,
        "Unbounded lattices: nodes per axis of the index range the support may use.",
-       minimum=32, maximum=32768),
+       minimum=32, maximum=MAX_NODES),
     _k("discretization.h", "float", REQUIRED, "Lattice spacing (particle distance).",
        minimum=0.0, exclusive_minimum=True),
     _k("discretization.remesh_kernel", "str", "mp4", "Remeshing kernel.",
@@ -374,24 +378,16 @@ def _check_equation(scene: dict) -> None:
                          "hold every particle (fields_<step>.vtu); leave it false.")
 
 
-# Nodes per axis a lattice may have: an unbounded level's index range (domain.capacity),
-# a periodic box, a mapped or adaptive reference box; 1D Burgers particles.
-MAX_NODES = 32768
-MAX_PARTICLES_1D = 2**20
-
-
-def feature_length(vortex: dict) -> float:
-    """The smallest length of a resolved initial vortex: a Gaussian's or Lamb-Oseen's
-    core, a Perlman patch's radius, an ellipse's shorter semi-axis, half the wavelength
-    pi / k of a Taylor-Green cell."""
-    kind = vortex["kind"]
-    if kind in ("lamb-oseen", "gaussian"):
-        return vortex["core"]
-    if kind == "perlman":
-        return vortex["radius"]
-    if kind == "elliptical":
-        return min(abs(a) for a in vortex["semi_axes"])
-    return math.pi / vortex["wavenumber"]
+# The smallest length of each kind of initial vortex, and its name in messages: a
+# Gaussian's or Lamb-Oseen's core, a Perlman patch's radius, an ellipse's shorter
+# semi-axis, half the wavelength pi / k of a Taylor-Green cell.
+FEATURES = {
+    "lamb-oseen": ("core", lambda v: v["core"]),
+    "gaussian": ("core", lambda v: v["core"]),
+    "perlman": ("radius", lambda v: v["radius"]),
+    "elliptical": ("shorter semi-axis", lambda v: min(v["semi_axes"])),
+    "taylor-green": ("half wavelength pi / k", lambda v: math.pi / v["wavenumber"]),
+}
 
 
 def _check_scales(scene: dict) -> None:
@@ -407,12 +403,12 @@ def _check_scales(scene: dict) -> None:
         return
     mode = scene["multiresolution"]["mode"]
     for n, vortex in enumerate(scene["initial"]["vortex"]):
-        length = feature_length(vortex)
-        if mode in ("uniform", "amr") and h > length:      # a physical spacing there
+        name, length = FEATURES[vortex["kind"]]
+        if mode in ("uniform", "amr") and h > length(vortex):    # a physical spacing there
             raise SceneError(
                 f"discretization.h = {h:g} is larger than the smallest length of "
-                f"initial.vortex[{n}] ({length:g}, its {FEATURE_NAMES[vortex['kind']]}); "
-                "the lattice would not resolve it.")
+                f"initial.vortex[{n}] ({length(vortex):g}, its {name}); the lattice would "
+                "not resolve it.")
     if scene["domain"]["kind"] == "periodic":
         for side in scene["domain"]["size"]:
             if not side / h <= MAX_NODES:
@@ -427,10 +423,6 @@ def _check_scales(scene: dict) -> None:
                     f"multiresolution.map.half_widths {half:g} gives {cells:.3g} cells of "
                     f"discretization.h = {h:g} per axis; between 4 and {MAX_NODES} are "
                     "allowed.")
-
-
-FEATURE_NAMES = {"lamb-oseen": "core", "gaussian": "core", "perlman": "radius",
-                 "elliptical": "shorter semi-axis", "taylor-green": "half wavelength pi / k"}
 
 
 def _check_keys(table: dict, prefix: str, known: list | None = None) -> None:

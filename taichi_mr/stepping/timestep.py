@@ -58,10 +58,11 @@ def diffusion_substeps(dt: float, max_rate: float, stability_bound: float,
     return max(1, math.ceil(needed))
 
 
-def scene_dt(scene, rate: float) -> float:
+def scene_dt(scene, rate: float, longest: float = math.inf) -> float:
     """The step a scene asks for at the rate ``rate`` (the bound on ||grad u||_inf):
-    its fixed ``time.dt``, or the Lagrangian CFL step ``time.lagrangian_cfl`` / rate."""
+    its fixed ``time.dt``, or the Lagrangian CFL step ``time.lagrangian_cfl`` / rate,
+    at most ``longest``."""
     fixed = scene.get("time.dt")
     if fixed is not None:
         return fixed
-    return lagrangian_dt(rate, scene.get("time.lagrangian_cfl"))
+    return min(lagrangian_dt(rate, scene.get("time.lagrangian_cfl")), longest)
