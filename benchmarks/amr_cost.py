@@ -1,74 +1,146 @@
-"""Cost per particle-step of nested levels against one uniform level, stage by stage.
+"""Cost per particle-step of nested levels against one uniform level, whole runs.
 
-Runs the elliptical vortex on two levels (h0 = 0.02, finest 0.01, blocks of 8, refine
-tolerance 5e-3: the configuration of docs/amr.md) and uniform at the finest spacing
-(M'6, CFL 0.1, as the AMR scene) to ``--start``, then times the steps to ``--end``,
-one step of each in turn so that both see the same load (compilation and the early,
-small hierarchy excluded), and prints microseconds per particle-step for both, their
-ratio, and the hierarchy's stages.
+Two cases, each run uniform at the hierarchy's finest spacing and on the hierarchy, in
+one process, one after the other (a compiling run of each first, a few steps):
 
-    python benchmarks/amr_cost.py [--start 0.9] [--end 1.0]     # about 2 minutes
+- ``pair``: a Gaussian vortex of core 0.05 and circulation 1 at the origin beside one
+  of core 0.5 and circulation 2 at (1.2, 0), inviscid, M'6, Lagrangian CFL 0.1, to
+  t = 0.3; three levels from h = 0.02 (finest 0.005), refine tolerance 1e-3, buffer 2;
+- ``elliptical``: the built-in ``elliptical-vortex-amr`` scene to t = 1.5 against the
+  uniform elliptical vortex at its finest spacing (0.01, M'6, CFL 0.1).
+
+Printed per run: steps, wall seconds of stepping, mean particles (the nodes holding
+vorticity, every level's, sampled every ``--sample`` steps outside the timed steps:
+coarse nodes under a finer level that hold none are not counted), microseconds per
+particle-step, its ratio to the uniform run's, the largest difference of the final
+composite field from the uniform one (relative to the uniform peak; the hierarchy's
+field read on the finest level's nodes), and the share of the step of each stage
+timer.
+
+    python benchmarks/amr_cost.py                 # both cases, about 5 minutes
+    python benchmarks/amr_cost.py --cases pair --end 0.1
 """
 
 import argparse
 import os
+import time
+
+import numpy as np
 
 import taichi_mr as tm
+from taichi_mr.lattice import support
 
-AMR = {"discretization.h": 0.02, "multiresolution.levels": 2, "discretization.block": 8,
-       "multiresolution.refine_tolerance": 5e-3}
-UNIFORM = {"discretization.h": 0.01, "discretization.remesh_kernel": "mp6",
-           "time.lagrangian_cfl": 0.1}
+PAIR = {
+    "description": "a small vortex beside a large one",
+    "time": {"end": 0.3, "lagrangian_cfl": 0.1},
+    "discretization": {"h": 0.005, "remesh_kernel": "mp6"},
+    "domain": {"capacity": 2048},
+    "initial": {"vortex": [
+        {"kind": "gaussian", "center": [0.0, 0.0], "core": 0.05, "circulation": 1.0},
+        {"kind": "gaussian", "center": [1.2, 0.0], "core": 0.5, "circulation": 2.0}]},
+}
+PAIR_AMR = {"discretization.h": 0.02, "domain.capacity": 512, "multiresolution.mode": "amr",
+            "multiresolution.levels": 3, "multiresolution.refine_tolerance": 1e-3,
+            "multiresolution.buffer": 2}
+ELLIPTICAL_UNIFORM = {"discretization.h": 0.01, "discretization.remesh_kernel": "mp6",
+                      "time.lagrangian_cfl": 0.1, "domain.capacity": 1024}
 
 
-def windows(runs: dict, start: float, end: float) -> dict:
-    """Per run name: (us per particle-step, mean particles, stage seconds) over
-    [start, end], the runs stepped in turn (one step each) so that they share the
-    machine's load."""
-    sims = {name: tm.Simulation(tm.load_scene(scene, {**overrides, "time.end": end}))
-            for name, (scene, overrides) in runs.items()}
-    try:
-        marks = {}
-        for name, sim in sims.items():
-            sim.run(start)
-            sim.timers.reset()
-            marks[name] = (sim.wall_time, sim.particle_steps, sim.step_count)
-        while any(sim.time < end for sim in sims.values()):
-            for sim in sims.values():
-                if sim.time < end:
-                    sim.step(until=end)
-        out = {}
-        for name, sim in sims.items():
-            wall, particle_steps, steps = (now - then for now, then in zip(
-                (sim.wall_time, sim.particle_steps, sim.step_count), marks[name]))
-            out[name] = (1e6 * wall / particle_steps, particle_steps / steps,
-                         sim.timers.as_dict())
-        return out
-    finally:
-        for sim in sims.values():
-            sim.close()
+def cases(end: float | None) -> dict:
+    """Per case: (uniform scene, hierarchy scene)."""
+    pair = tm.Scene.from_dict(PAIR)
+    out = {"pair": (pair, pair.with_overrides(PAIR_AMR)),
+           "elliptical": (tm.load_scene("elliptical-vortex", ELLIPTICAL_UNIFORM),
+                          tm.load_scene("elliptical-vortex-amr"))}
+    if end is not None:
+        out = {name: tuple(s.with_overrides({"time.end": end}) for s in scenes)
+               for name, scenes in out.items()}
+    return out
+
+
+def held_particles(sim) -> int:
+    """Nodes holding vorticity, on every level."""
+    levels = sim.model.levels if hasattr(sim.model, "levels") else [sim.model.level]
+    held = 0
+    for level in levels:
+        bounds = support.active_node_bounds(level)
+        if bounds is not None:
+            i0, j0, i1, j1 = bounds
+            held += int(np.count_nonzero(support.read_dense(level, i0, j0, i1 - i0, j1 - j0)))
+    return held
+
+
+def finest_field(sim):
+    """(x0, y0, h, values): the field on the finest nodes over its support."""
+    if hasattr(sim.model, "composite"):
+        x, y, values = sim.model.composite()
+        h = sim.model.levels[-1].h
+    else:
+        x, y, values = sim.model.lattice_vorticity()
+        h = sim.model.h
+    return float(x[0, 0]), float(y[0, 0]), h, values
+
+
+def difference(a, b) -> float:
+    """max |a - b| over the nodes both fields hold, relative to max |b| (the fields
+    are zero beyond their boxes)."""
+    (ax, ay, h, av), (bx, by, _, bv) = a, b
+    di, dj = int(round((ax - bx) / h)), int(round((ay - by) / h))
+    nx, ny = bv.shape
+    grown = np.zeros((max(nx, av.shape[0] + max(di, 0)) + max(-di, 0),
+                      max(ny, av.shape[1] + max(dj, 0)) + max(-dj, 0)))
+    oi, oj = max(-di, 0), max(-dj, 0)
+    grown[oi:oi + nx, oj:oj + ny] -= bv
+    grown[oi + di:oi + di + av.shape[0], oj + dj:oj + dj + av.shape[1]] += av
+    return float(np.abs(grown).max() / np.abs(bv).max())
+
+
+def run(scene, sample: int) -> dict:
+    """Step ``scene`` to its end; the figures printed (see the module docstring)."""
+    with tm.Simulation(scene.with_overrides({"time.end": 1e-9})) as warm:
+        warm.run()
+        warm.step()
+    sim = tm.Simulation(scene)
+    counts = []
+    while sim.time < sim.end_time:
+        if sim.step_count % sample == 0:
+            counts.append(held_particles(sim))
+        sim.step(until=sim.end_time)
+    particles = float(np.mean(counts))
+    result = {"steps": sim.step_count, "wall": sim.wall_time, "particles": particles,
+              "us": 1e6 * sim.wall_time / (particles * sim.step_count),
+              "stages": sim.timers.as_dict(), "field": finest_field(sim)}
+    sim.close()
+    return result
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--start", type=float, default=0.9)
-    parser.add_argument("--end", type=float, default=1.0)
+    parser.add_argument("--cases", nargs="+", default=["pair", "elliptical"])
+    parser.add_argument("--end", type=float, default=None, help="end time of every run")
+    parser.add_argument("--sample", type=int, default=10)
     args = parser.parse_args()
-    load = os.getloadavg()[0]
-    results = windows({"amr": ("elliptical-vortex-amr", AMR),
-                       "uniform": ("elliptical-vortex", UNIFORM)}, args.start, args.end)
-    (amr, amr_particles, stages), (uniform, uniform_particles, uniform_stages) = \
-        results.values()
-    print(f"t = {args.start:g} ... {args.end:g}, load {load:.1f}-{os.getloadavg()[0]:.1f}")
-    print(f"AMR, 2 levels:    {amr:.2f} us per particle-step ({amr_particles:,.0f} particles)")
-    print(f"uniform h = 0.01: {uniform:.2f} us per particle-step ({uniform_particles:,.0f} "
-          f"particles)")
-    print(f"ratio: {amr / uniform:.2f}")
-    for name, times in (("AMR", stages), ("uniform", uniform_stages)):
-        total = sum(times.values())
-        print(f"{name} stages: " + ", ".join(
-            f"{stage} {100 * seconds / total:.0f}%" for stage, seconds
-            in sorted(times.items(), key=lambda kv: -kv[1]) if seconds >= 0.005 * total))
+    for name in args.cases:
+        uniform_scene, amr_scene = cases(args.end)[name]
+        load = os.getloadavg()[0]
+        began = time.perf_counter()
+        uniform = run(uniform_scene, args.sample)
+        amr = run(amr_scene, args.sample)
+        print(f"\n{name} to t = {uniform_scene.get('time.end'):g} (load {load:.1f}-"
+              f"{os.getloadavg()[0]:.1f}, {time.perf_counter() - began:.0f} s in all)")
+        print("| run | steps | wall s | mean particles | us / particle-step | ratio | "
+              "max difference of the peak |")
+        print("|---|---|---|---|---|---|---|")
+        for label, r in (("uniform", uniform), ("nested", amr)):
+            diff = difference(r["field"], uniform["field"]) if r is amr else 0.0
+            print(f"| {label} | {r['steps']} | {r['wall']:.1f} | {r['particles']:,.0f} | "
+                  f"{r['us']:.2f} | {r['us'] / uniform['us']:.2f} | {diff:.1e} |")
+        for label, r in (("uniform", uniform), ("nested", amr)):
+            total = r["wall"]
+            print(f"{label} stages (share of the stepping): " + ", ".join(
+                f"{stage} {100 * seconds / total:.1f}%" for stage, seconds
+                in sorted(r["stages"].items(), key=lambda kv: -kv[1])
+                if seconds >= 0.005 * total))
 
 
 if __name__ == "__main__":

@@ -11,6 +11,10 @@ placed in its blocks, and Taichi's allocator); it is compared with the fields' o
 bytes. Linux only.
 
     python benchmarks/amr_memory.py          # n = 256 ... 2048; under a minute
+    python benchmarks/amr_memory.py --stages 4 --rates 4   # a viscous RK4 level
+
+``--stages`` and ``--rates`` are the stage velocities and PSE stage rates a node keeps
+(default 2 and 0: the inviscid RK2 level of ``elliptical-vortex-amr``).
 """
 
 import argparse
@@ -46,9 +50,12 @@ def fill(level, n: int) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[256, 512, 1024, 1536, 2048])
+    parser.add_argument("--stages", type=int, default=2)
+    parser.add_argument("--rates", type=int, default=0)
     args = parser.parse_args()
     backend.init("cpu", "f64")
-    level = Level(0.0025, (-20.48, -20.48), (16384, 16384), block=16)
+    level = Level(0.0025, (-20.48, -20.48), (16384, 16384), block=16, stages=args.stages,
+                  rates=args.rates)
     fill(level, 16)                   # compile, first blocks
     base = resident_bytes()
     nodes, growth = [], []

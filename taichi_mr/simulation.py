@@ -158,10 +158,11 @@ class Simulation:
                                  f"{self.clock.where()}; the run was stopped.")
 
     # -- evaluation ---------------------------------------------------------------------
-    def diagnostics(self) -> dict:
-        """Time, step and dt, then the model's diagnostics (DESIGN.md section 5)."""
+    def diagnostics(self, energy: bool = True) -> dict:
+        """Time, step and dt, then the model's diagnostics (docs/outputs.md); with
+        ``energy`` false, those that cost a velocity solve are None."""
         return {"time": self.time, "step": self.step_count, "dt": self.last_dt} \
-            | self.model.diagnostics()
+            | self.model.diagnostics(energy)
 
     def vorticity_at(self, points):
         """Vorticity at physical points (n, 2)."""

@@ -6,16 +6,19 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
+import tomli_w
 
 from taichi_mr import SceneError, Simulation, load_scene
 from taichi_mr.cli import main
 from taichi_mr.lattice import support
 from taichi_mr.lattice.support import active_blocks
+from taichi_mr.scenes.schema import SCENE_KEYS
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = {"discretization.h": 0.1}
@@ -230,3 +233,33 @@ def test_a_grown_box_margin_is_restored_and_the_run_continues_bit_for_bit(tmp_pa
             restored.step()
             (o1, v1), (o2, v2) = vorticity(sim), vorticity(restored)
             assert o1 == o2 and np.array_equal(v1, v2)
+
+
+def test_a_checkpoint_whose_scene_holds_the_whole_schema_resumes_naming_what_it_drops(
+        tmp_path, capsys):
+    """Checkpoints written before scenes kept only the keys they read hold every key of
+    the schema: resuming one leaves out the keys its run does not read, in one note."""
+    sim = Simulation(load_scene("perlman", TINY))
+    sim.run(until=0.1)
+    path = sim.save_checkpoint(tmp_path / "checkpoint.h5")
+    whole = tomllib.loads(tomli_w.dumps(sim.scene.data))
+    for key in SCENE_KEYS:
+        *tables, leaf = key.path.split(".")
+        node = whole
+        for table in tables:
+            node = node.setdefault(table, {})
+        if key.default is not None:
+            node.setdefault(leaf, key.default)
+    with h5py.File(path, "r+") as f:
+        f.attrs["scene"] = tomli_w.dumps(whole)
+    capsys.readouterr()
+    resumed = Simulation.from_checkpoint(path)
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and err.startswith("note: "), err
+    assert "multiresolution.levels" in err and "multiresolution.map.kind" in err
+    assert resumed.scene.data == sim.scene.data
+    resumed.run(until=0.2)
+    sim.run(until=0.2)
+    assert np.array_equal(vorticity(resumed)[1], vorticity(sim)[1])
+    sim.close()
+    resumed.close()

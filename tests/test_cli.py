@@ -16,6 +16,8 @@ from taichi_mr import NumericalError, Simulation, load_scene
 from taichi_mr.cli import main
 from taichi_mr.scenes.loader import parse_override
 
+from .test_scenes import PERLMAN_KEYS, dotted_keys
+
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["--set", "discretization.h=0.1", "--set", "time.end=0.1"]
 
@@ -73,10 +75,32 @@ def test_the_written_scene_reproduces_the_run(tmp_path):
     assert main(["run", "perlman", *TINY, "--out", str(first), "--quiet"]) == 0
     assert main(["run", str(first / "scene.toml"), "--out", str(second), "--quiet"]) == 0
     assert (first / "scene.toml").read_text() == (second / "scene.toml").read_text()
+    assert dotted_keys(tomllib.loads((first / "scene.toml").read_text())) == PERLMAN_KEYS
+    tables = []
+    for folder in (first, second):
+        with open(folder / "diagnostics.csv", newline="") as f:
+            tables.append(list(csv.DictReader(f)))
+    assert len(tables[0]) == len(tables[1])
+    for a, b in zip(*tables):   # sums of parallel atomics: equal to round-off
+        assert a.keys() == b.keys() and all(
+            (a[k] == b[k] == "") or float(a[k]) == pytest.approx(float(b[k]), rel=1e-12,
+                                                                 abs=1e-15) for k in a)
     summaries = [json.loads((p / "summary.json").read_text()) for p in (first, second)]
     assert summaries[0]["steps"] == summaries[1]["steps"]
     assert summaries[0]["final"]["circulation"] == pytest.approx(
         summaries[1]["final"]["circulation"], rel=1e-12)
+
+
+def test_the_energy_is_in_the_rows_of_its_own_schedule_and_the_last(tmp_path):
+    out = tmp_path / "run"
+    assert main(["run", "perlman", "--set", "discretization.h=0.1", "--set", "time.end=2",
+                 "--set", "time.lagrangian_cfl=0.1", "--set", "output.energy_every=3",
+                 "--out", str(out), "--quiet"]) == 0
+    with open(out / "diagnostics.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    held = [int(r["step"]) for r in rows if r["energy"]]
+    last = int(rows[-1]["step"])
+    assert last > 3 and held == sorted({*range(0, last + 1, 3), last})
 
 
 def test_checkpoints_follow_their_schedule_and_resume_continues_the_folder(tmp_path,

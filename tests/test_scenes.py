@@ -1,6 +1,7 @@
 """Scenes: built-ins, TOML files, overrides, validation messages, the generated reference."""
 
 import math
+import re
 import tomllib
 from pathlib import Path
 
@@ -257,3 +258,54 @@ def test_a_uniform_level_refuses_the_solvers_of_other_modes():
         with pytest.raises(SceneError, match=f"velocity.solver '{name}' is not a solver of a "
                                              "uniform level"):
             Simulation(load_scene("perlman", {"velocity.solver": name}))
+
+
+# -- a scene holds only the keys it reads ---------------------------------------------
+# What a uniform, inviscid, unbounded scene reads, listed by hand from the models.
+PERLMAN_KEYS = {
+    "description", "time.end", "time.lagrangian_cfl", "time.scheme", "flow.equation",
+    "flow.viscosity", "domain.kind", "domain.origin", "domain.capacity", "discretization.h",
+    "discretization.remesh_kernel", "discretization.remesh_scheme", "discretization.block",
+    "discretization.support_threshold", "multiresolution.mode", "velocity.solver",
+    "output.diagnostics_every", "output.energy_every", "output.check_every",
+    "output.fields_every", "output.checkpoint_every", "output.particles", "backend.arch",
+    "backend.precision", "initial.vortex"}
+
+
+def dotted_keys(table: dict, prefix: str = "") -> set:
+    """The dotted paths of the leaves of a nested table (lists are leaves)."""
+    keys = set()
+    for name, value in table.items():
+        path = f"{prefix}{name}"
+        keys |= dotted_keys(value, path + ".") if isinstance(value, dict) else {path}
+    return keys
+
+
+def test_keys_a_mode_does_not_read_are_refused_naming_the_mode_that_does():
+    for name, key, value, reader in [
+            ("perlman", "multiresolution.levels", 3, "multiresolution.mode 'amr'"),
+            ("perlman", "multiresolution.map.kind", "polar", "multiresolution.mode 'mapped'"),
+            ("perlman", "discretization.pse_kernel", "gaussian4", "flow.viscosity > 0"),
+            ("perlman", "velocity.schwarz_overlap", 32, "multiresolution.mode 'amr'"),
+            ("lamb-oseen-mapped", "time.scheme", "rk3",
+             "multiresolution.mode 'uniform' or 'amr'"),
+            ("taylor-green", "domain.capacity", 512, "domain.kind 'unbounded'")]:
+        with pytest.raises(SceneError, match=rf"^{re.escape(name)}: {re.escape(key)} is read "
+                                             rf"only with {re.escape(reader)}, and this "
+                                             "scene has "):
+            load_scene(name, {key: value})
+
+
+def test_switching_the_mode_by_an_override_names_the_keys_left_out_once(capsys):
+    scene = load_scene("elliptical-vortex-amr", {"multiresolution.mode": "uniform"})
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and err.startswith("note: "), err
+    for key in ("multiresolution.levels", "multiresolution.buffer"):
+        assert key in err and scene.get(key) is None
+    assert scene.get("multiresolution.mode") == "uniform"
+    assert scene.get("discretization.h") == 0.04
+
+
+def test_a_uniform_inviscid_unbounded_scene_holds_no_key_of_another_mode():
+    written = tomli_w.dumps(load_scene("perlman").data)
+    assert dotted_keys(tomllib.loads(written)) == PERLMAN_KEYS

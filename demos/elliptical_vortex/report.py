@@ -55,10 +55,12 @@ OVERVIEW = 4.4            # half width of the AMR overview (level 1 reaches |y| 
 
 
 def read_rows(path: Path) -> dict:
-    """The columns of a CSV file as float arrays."""
+    """The columns of a CSV file as float arrays (an empty cell, a row that skipped
+    the energy, as NaN)."""
     with open(path, newline="") as handle:
         rows = list(csv.DictReader(handle))
-    return {key: np.array([float(r[key]) for r in rows]) for key in rows[0]}
+    return {key: np.array([float(r[key]) if r[key] else np.nan for r in rows])
+            for key in rows[0]}
 
 
 def field_snapshots(folder: Path, stem: str = "fields") -> list:

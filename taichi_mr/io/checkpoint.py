@@ -114,4 +114,5 @@ def _read_scene(f: h5py.File) -> Scene:
     if f.attrs["format_version"] != FORMAT_VERSION:
         raise SceneError(f"has format version {f.attrs['format_version']}; this taichi_mr "
                          f"reads version {FORMAT_VERSION}.")
-    return Scene.from_dict(tomllib.loads(f.attrs["scene"]), name=f.attrs["scene_name"])
+    return Scene.from_dict(tomllib.loads(f.attrs["scene"]), name=f.attrs["scene_name"],
+                           lenient=True)

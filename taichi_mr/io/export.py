@@ -27,7 +27,6 @@ import h5py
 import meshio
 import numpy as np
 
-from ..lattice import support
 from .files import ensure_free_space, replacing
 
 
@@ -79,8 +78,8 @@ def box_fields(sim, box, points, grid: int = 0) -> dict:
     export grid ``grid`` (see ``Simulation.export_grids``)."""
     velocity = np.zeros((len(points), 3))
     velocity[:, :2] = sim.velocity_at(points[:, :2])
-    _, _, vorticity_on = sim.model.export_grids()[grid]
-    return {"vorticity": vorticity_on(box).ravel(), "velocity": velocity}
+    return {"vorticity": sim.model.export_grids()[grid].vorticity(box).ravel(),
+            "velocity": velocity}
 
 
 def _contains(outer, inner) -> bool:
@@ -123,8 +122,8 @@ class FieldSeries:
     def write(self, sim) -> None:
         """Append the current fields of ``sim`` (starting a new file when needed); a
         grid without particles (an empty level) writes nothing."""
-        _, level, _ = sim.model.export_grids()[self.grid]
-        bounds = support.active_node_bounds(level)
+        _, level, bounds_of, _ = sim.model.export_grids()[self.grid]
+        bounds = bounds_of()
         if bounds is None and not level.periodic:
             if self.grid:
                 return
@@ -218,8 +217,8 @@ def field_series(folder, sim, until: float | None = None) -> list:
     2D, VTU polylines (``fields.pvd``) in 1D; ``until`` as in :class:`SnapshotSeries`."""
     if sim.dimension == 1:
         return [SnapshotSeries(folder, "fields", write_line_fields, until)]
-    return [FieldSeries(folder, f"fields{suffix}", grid=k)
-            for k, (suffix, _, _) in enumerate(sim.model.export_grids())]
+    return [FieldSeries(folder, f"fields{grid.suffix}", grid=k)
+            for k, grid in enumerate(sim.model.export_grids())]
 
 
 def write_particles(sim, path) -> None:

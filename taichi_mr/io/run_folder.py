@@ -1,8 +1,9 @@
 """The folder of a run: what a run writes, and when.
 
-``scene.toml`` (the resolved scene, so that ``taichi-mr run <folder>/scene.toml``
-repeats the run), ``diagnostics.csv`` (a row every ``output.diagnostics_every`` steps
-and at the end), ``summary.json`` (written at the end), field exports every
+``scene.toml`` (the resolved scene, the keys it reads, so that ``taichi-mr run
+<folder>/scene.toml`` repeats the run), ``diagnostics.csv`` (a row every
+``output.diagnostics_every`` steps and at the end, the energy in those of multiples of
+``output.energy_every`` steps and the last), ``summary.json`` (written at the end), field exports every
 ``output.fields_every`` of simulated time (0: at the start and the end only), particle
 snapshots with them when ``output.particles`` is true, and ``checkpoint.h5`` every
 ``output.checkpoint_every`` (0: at the end only). Outputs are due at the first step at
@@ -165,7 +166,7 @@ class RunFolder:
         if not (self.path / SCENE).exists():
             atomic_write_text(self.path / SCENE, tomli_w.dumps(sim.scene.data))
         rows = self._kept_rows() if continuing else []
-        self._columns = list(rows[0]) if rows else list(sim.diagnostics())
+        self._columns = list(rows[0]) if rows else list(sim.diagnostics(energy=False))
         self._rows = _Rows(self.path / DIAGNOSTICS, self._columns, rows)
         if not continuing:
             self.write_row(sim)
@@ -176,9 +177,14 @@ class RunFolder:
             return [row for row in csv.DictReader(f) if int(row["step"]) <= self.sim.step_count]
 
     # -- outputs ------------------------------------------------------------------
-    def write_row(self, sim) -> None:
-        """Append the current diagnostics to diagnostics.csv (on disk at once)."""
-        self._rows.write(sim.diagnostics())
+    def write_row(self, sim, energy: bool | None = None) -> None:
+        """Append the current diagnostics to diagnostics.csv (on disk at once); the
+        energy where ``energy``, by default at multiples of ``output.energy_every`` and
+        at the end time."""
+        if energy is None:
+            every = sim.scene.get("output.energy_every") or 1
+            energy = sim.step_count % every == 0 or sim.time >= sim.end_time
+        self._rows.write(sim.diagnostics(energy))
         self._last_row = sim.step_count
 
     def write_fields(self, sim) -> None:
@@ -254,7 +260,7 @@ class RunFolder:
     def _final_outputs(self) -> None:
         sim = self.sim
         if self._last_row != sim.step_count:
-            self.write_row(sim)
+            self.write_row(sim, energy=True)
         if self._last_fields != sim.step_count:
             self.write_fields(sim)
         if self._last_checkpoint != sim.step_count:
@@ -265,7 +271,7 @@ class RunFolder:
     def _stop_outputs(self, stop: Interrupted) -> None:
         sim = self.sim
         if self._last_row != sim.step_count:
-            self.write_row(sim)
+            self.write_row(sim, energy=True)
         if self._last_checkpoint != sim.step_count:
             self.write_checkpoint(sim)
         stop.checkpoint = self.path / CHECKPOINT

@@ -8,8 +8,9 @@ nodes per axis) inside which its support grows and shrinks; a periodic level is 
 whole box, every block active.
 
 Per node the level stores the vorticity ``omega`` (circulation over h^2), the
-particle displacement from its node in units of h, the Runge-Kutta stage velocities,
-the PSE stage rates and an activity mask (a remesh goes through a dense box, see
+particle displacement from its node in units of h, the Runge-Kutta stage velocities
+(as many as the scheme has stages), the PSE stage rates (as many again, none when the
+flow is inviscid) and an activity mask (a remesh goes through a dense box, see
 :func:`taichi_mr.lattice.support.replace_from_box`). Per block it keeps a flag
 ``block_refined``: in a hierarchy of nested levels, 1 where a finer level owns the
 block's area. The storage is taken from a pool (see :mod:`taichi_mr.backend`).
@@ -25,6 +26,18 @@ from ..backend import ensure_initialized, real_dtype, tree_pool
 from ..errors import SceneError
 
 MAX_STAGES = 4
+
+
+def node_storage(stages: int, viscous: bool) -> dict:
+    """The ``stages`` and ``rates`` a level of a ``stages``-stage scheme keeps per node:
+    no PSE rates for an inviscid flow."""
+    return {"stages": stages, "rates": stages if viscous else 0}
+
+
+def four(fields: list) -> tuple:
+    """Stage fields as the kernels take them, always four: ``fields`` padded with its
+    first (the coefficients of the padding are zero)."""
+    return tuple(fields) + (fields[0],) * (MAX_STAGES - len(fields))
 
 
 @ti.kernel
@@ -64,18 +77,20 @@ class LatticeStorage:
     ``group`` blocks), so that listing the active blocks costs in proportion to the
     support, not to the capacity of the index range. Within a block each node field
     is its own dense array (structure of arrays): a kernel that reads the vorticity
-    streams 8 bytes a node, not the 121 bytes of a node's whole state.
+    streams 8 bytes a node, not the 41 to 121 bytes of a node's whole state.
+
+    ``stages`` stage velocities (1 to 4) and ``rates`` PSE stage rates (0 to 4) per node.
     """
 
-    def __init__(self, blocks: tuple, block: int):
+    def __init__(self, blocks: tuple, block: int, stages: int, rates: int):
         real = real_dtype()
         builder = ti.FieldsBuilder()
         group = _group(blocks)
         coarse = (blocks[0] // group, blocks[1] // group)
         self.omega = ti.field(real)
         self.displacement = ti.Vector.field(2, real)
-        self.stage_velocity = [ti.Vector.field(2, real) for _ in range(MAX_STAGES)]
-        self.stage_rate = [ti.field(real) for _ in range(MAX_STAGES)]
+        self.stage_velocity = [ti.Vector.field(2, real) for _ in range(stages)]
+        self.stage_rate = [ti.field(real) for _ in range(rates)]
         self.mask = ti.field(ti.u8)
         self.coarse_pointer = builder.pointer(ti.ij, coarse)
         self.pointer = self.coarse_pointer.pointer(ti.ij, (group, group))
@@ -110,7 +125,9 @@ class Level:
     """One particle lattice: spacing, origin, index in a hierarchy, extent, storage.
 
     ``shape`` is the number of nodes per axis of the index range. For a periodic level
-    it is the box divided by h; for an unbounded level it is the capacity.
+    it is the box divided by h; for an unbounded level it is the capacity. ``stages``
+    and ``rates``: the stage velocities and PSE stage rates a node keeps (the stages
+    of the scheme; the rates 0 for an inviscid flow).
     """
 
     h: float
@@ -120,6 +137,8 @@ class Level:
     index: int = 0
     block: int = 16
     mapping: object = None   # identity; mapped levels arrive with the mapping issue
+    stages: int = MAX_STAGES
+    rates: int = MAX_STAGES
 
     def __post_init__(self):
         if not (self.h > 0 and np.isfinite(self.h)):
@@ -129,9 +148,14 @@ class Level:
                 f"lattice shape {self.shape} is not a multiple of the block size {self.block}.")
         ensure_initialized()
         self.blocks = (self.shape[0] // self.block, self.shape[1] // self.block)
-        self._pool_key = ("level", self.blocks, self.block, real_dtype())
+        if not (1 <= self.stages <= MAX_STAGES and 0 <= self.rates <= MAX_STAGES):
+            raise ValueError(f"a level keeps 1 to {MAX_STAGES} stage velocities and 0 to "
+                             f"{MAX_STAGES} rates, not {self.stages} and {self.rates}.")
+        self._pool_key = ("level", self.blocks, self.block, real_dtype(), self.stages,
+                          self.rates)
         self.storage = tree_pool.acquire(
-            self._pool_key, lambda: LatticeStorage(self.blocks, self.block))
+            self._pool_key,
+            lambda: LatticeStorage(self.blocks, self.block, self.stages, self.rates))
         self.origin = (float(self.origin[0]), float(self.origin[1]))
 
     # -- geometry ---------------------------------------------------------------

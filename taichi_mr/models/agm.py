@@ -68,9 +68,9 @@ class AdaptiveModel(MappedModel):
         scale = np.sqrt(self.solver.map.determinant(self.solver.reference))
         return float(scale.max() / scale.min())
 
-    def diagnostics(self) -> dict:
+    def diagnostics(self, energy: bool = True) -> dict:
         """The mapped mode's diagnostics plus the map's re-initialisations and stretch."""
-        return super().diagnostics() | {"map_reinitialisations": self.solver.reinitialisations,
+        return super().diagnostics(energy) | {"map_reinitialisations": self.solver.reinitialisations,
                                         "map_stretch": self.map_stretch()}
 
     def state(self) -> dict:

@@ -29,6 +29,7 @@ from ..diagnostics import dense_moments
 from ..errors import SceneError
 from ..lattice import support
 from ..lattice.boxes import KeptBox, margin_for
+from ..lattice.level import node_storage
 from ..multiresolution.hierarchy import Hierarchy
 from ..multiresolution.nested_schwarz import NestedSchwarz
 from ..multiresolution.nested_velocity import NestedVelocity
@@ -41,6 +42,7 @@ from ..stepping.stages import push_through_stages
 from ..velocity.freespace import FreeSpaceSolver
 from ..velocity.nbody import biot_savart
 from .uniform import sample_initial_support, support_box
+from .protocol import ExportGrid
 from .vorticity import VorticityModel
 
 
@@ -48,9 +50,6 @@ def check_nested_scene(scene, kernel) -> None:
     """SceneError unless the scene's choices are ones nested levels support."""
     if scene.get("domain.kind") == "periodic":
         raise SceneError("multiresolution.mode 'amr' needs domain.kind = 'unbounded'.")
-    if scene.get("discretization.remesh_scheme") != "tensor":
-        raise SceneError("multiresolution.mode 'amr' remeshes with the tensor-product "
-                         "scheme; set discretization.remesh_scheme = 'tensor'.")
     if scene.get("velocity.solver") not in ("auto", "freespace", "schwarz"):
         raise SceneError("multiresolution.mode 'amr' solves the velocity with 'auto' "
                          "(free space, level by level) or 'schwarz'; set velocity.solver "
@@ -94,7 +93,8 @@ class AmrModel(VorticityModel):
         capacity = int(math.ceil(scene.get("domain.capacity") / block) * block)
         self.hierarchy = Hierarchy(self.h, scene.get("domain.origin"), capacity,
                                    scene.get("multiresolution.levels"), block,
-                                   self.kernel.name, scene.get("multiresolution.buffer"))
+                                   self.kernel.name, scene.get("multiresolution.buffer"),
+                                   **node_storage(self.scheme.stages, self.viscosity > 0))
         try:
             self._assemble(scene)
         except BaseException:
@@ -295,7 +295,9 @@ class AmrModel(VorticityModel):
         """One grid per level (``fields_level_<l>.xdmf``): the composite field on the
         nodes of that level's active blocks, so that ParaView shows the levels."""
         h = self.hierarchy
-        return [(f"_level_{l}", level, lambda box, l=l: h.composite(l, box))
+        return [ExportGrid(f"_level_{l}", level,
+                           lambda level=level: support.active_node_bounds(level),
+                           lambda box, l=l: h.composite(l, box))
                 for l, level in enumerate(h.levels)]
 
     def level_outlines(self) -> list:
@@ -377,8 +379,9 @@ class AmrModel(VorticityModel):
         psi = solver.streamfunction(work, nx, ny)[:nx, :ny]
         return 0.5 * float((psi * values).sum()) * level.h**2
 
-    def diagnostics(self) -> dict:
-        """The vorticity diagnostics (``diffusion_substeps`` the most of any level's PSE),
+    def diagnostics(self, energy: bool = True) -> dict:
+        """The vorticity diagnostics (the energy None unless ``energy``;
+        ``diffusion_substeps`` the most of any level's PSE),
         particles per level; with the Schwarz solver, the last step's most iterations
         and largest final residual over its velocity solves (one per Runge-Kutta
         stage), and the mean iterations per solve of the run."""
@@ -387,7 +390,8 @@ class AmrModel(VorticityModel):
             extra["schwarz_iterations"], extra["schwarz_residual"] = self.velocity.last
             extra["schwarz_iterations_mean"] = (self.velocity.iteration_total
                                                 / max(self.velocity.solves, 1))
-        return self._diagnostics(self.moments(), self.streamfunction_energy(),
+        return self._diagnostics(self.moments(),
+                                 self.streamfunction_energy() if energy else None,
                                  self.released["circulation"],
                                  max((d.last_substeps for d in self.diffusions), default=0),
                                  extra)

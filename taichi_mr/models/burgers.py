@@ -9,7 +9,8 @@ the ``[initial.velocity]`` profile, by the remeshed Lagrangian particles of
   flow and relax towards equidistribution of the ``[multiresolution.agm]`` monitor; the
   guard's ``max_stretch`` and ``max_grading`` bound the map (``max_aspect`` is a 2D
   bound); a map that would cross them is re-initialised;
-- ``multiresolution.mode = "uniform"``: the same particles on the identity map.
+- ``multiresolution.mode = "uniform"``: the same particles on the identity map (of
+  IDENTITY_MAP_CELLS cells, which any cubic B-spline lattice reproduces exactly).
 
 The particles live in NumPy arrays; the map is evaluated by the Taichi kernel of
 :mod:`taichi_mr.kernels.bspline` on the CPU in f64 (the scene must keep
@@ -44,6 +45,7 @@ from ..timing import StageTimers
 from .agm import map_adaptation
 
 WALL_TOLERANCE = 1e-9
+IDENTITY_MAP_CELLS = 4
 
 
 def initial_velocity(scene, lo: float, hi: float):
@@ -77,17 +79,17 @@ class BurgersModel:
                 f"discretization.h = {h:g} must divide domain.interval [{lo:g}, {hi:g}] "
                 f"into a whole number of at least 9 cells, not {cells:.6g}.")
         initial = initial_velocity(scene, lo, hi)
-        adaptation = guard = None
+        adaptation, guard, map_cells = None, MapGuard(), IDENTITY_MAP_CELLS
         if get("multiresolution.mode") == "agm":
             adaptation = map_adaptation(scene)
             guard = MapGuard(get("multiresolution.agm.max_stretch"),
                              get("multiresolution.agm.max_grading"))
+            map_cells = get("multiresolution.agm.cells")
         self.viscosity = get("flow.viscosity")
         self.fixed = get("time.dt")
         self.solver = BurgersAGM(
             particles=round(cells) - 1, initial=initial, viscosity=self.viscosity,
-            domain=(lo, hi), map_cells=get("multiresolution.agm.cells"),
-            adaptation=adaptation, guard=guard or MapGuard(),
+            domain=(lo, hi), map_cells=map_cells, adaptation=adaptation, guard=guard,
             remesh_kernel=get("discretization.remesh_kernel"),
             cfl=get("time.lagrangian_cfl"))
         self.initial_circulation = self.solver.circulation()
@@ -133,8 +135,9 @@ class BurgersModel:
         """Largest over smallest physical particle spacing F'(x_hat)."""
         return float(self.solver.jac.max() / self.solver.jac.min())
 
-    def diagnostics(self) -> dict:
-        """The 1D diagnostics of the module docstring."""
+    def diagnostics(self, energy: bool = True) -> dict:
+        """The 1D diagnostics of the module docstring (the energy, a sum over the
+        particles, whatever ``energy`` asks)."""
         solver = self.solver
         return {
             "particles": solver.particles,

@@ -19,25 +19,23 @@ Choices made here:
   the FMM (``velocity.accuracy``) above, re-chosen every step (the crossover measured
   in docs/mappings.md lies between 4096 and 9216 particles);
 - ``energy`` is NaN: the mapped level has no streamfunction solve yet;
-- the vorticity of the reference lattice is mirrored after every step onto a Taichi
-  :class:`MappedLevel`, whose nodes know their physical positions, so that the field
-  exports written for a uniform level write the mapped mesh and its values.
+- the field exports write the whole mapped lattice (:class:`MappedGrid`, its nodes at
+  their physical positions, the vorticity read from the solver's arrays): the model
+  keeps no Taichi lattice beside the solver's.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import SceneError
-from ..lattice import support
-from ..lattice.level import Level
-from ..lattice.mapping import Identity, MappedLattice, Polar, SinhClustering, StretchedCartesian
+from ..lattice.mapping import Identity, Polar, SinhClustering, StretchedCartesian
 from ..multiresolution.mapped import MappedLevelSolver
 from ..scenes.initial import total_vorticity
-from .uniform import support_box
+from ..scenes.schema import FEATURES
+from .protocol import ExportGrid
 from .vorticity import VorticityModel
 
 FMM_CROSSOVER = 6000
@@ -65,22 +63,24 @@ def build_mapping(scene):
     return StretchedCartesian(box, *(SinhClustering(c, s) for c, s in zip(center, strength)))
 
 
-@dataclass
-class MappedLevel(Level):
-    """A Taichi level whose node (i, j) is node (i, j) of a mapped lattice: same index
-    range and reference spacing, with ``node_positions`` the physical positions
-    F(x_hat) and ``to_index_units`` their inverse."""
+class MappedGrid:
+    """The mapped lattice as the field exports see it (see :class:`ExportGrid`): the
+    solver's physical nodes as they are when asked (an XDMF series writes its mesh
+    once, when it starts a file)."""
 
-    lattice: MappedLattice | None = None
+    periodic = False
+
+    def __init__(self, solver):
+        self.solver = solver
+        n0, n1 = solver.lattice.shape
+        self.shape = (n0, n1)
+        self.block = next(b for b in (16, 8, 4, 2, 1) if n0 % b == 0 and n1 % b == 0)
 
     def node_positions(self, i, j):
-        i, j = np.broadcast_arrays(np.asarray(i, dtype=float), np.asarray(j, dtype=float))
-        reference = np.stack([self.origin[0] + i * self.h, self.origin[1] + j * self.h], axis=-1)
-        x = self.lattice.mapping.forward(reference)
-        return x[..., 0], x[..., 1]
-
-    def to_index_units(self, points: np.ndarray) -> np.ndarray:
-        return self.lattice.index_coordinates(self.lattice.mapping.inverse(points))
+        """Physical coordinates of nodes (i, j) (integer arrays broadcast)."""
+        nodes = self.solver.nodes
+        i, j = np.broadcast_arrays(np.asarray(i), np.asarray(j))
+        return nodes[i, j, 0], nodes[i, j, 1]
 
 
 def check_mapped_scene(scene) -> None:
@@ -89,13 +89,25 @@ def check_mapped_scene(scene) -> None:
     if scene.get("domain.kind") == "periodic":
         raise SceneError(f"multiresolution.mode {mode!r} needs domain.kind = "
                          "'unbounded' (a polar map gives a periodic angle).")
-    if scene.get("time.scheme") != "rk2":
-        raise SceneError(f"multiresolution.mode {mode!r} pushes with Heun's RK2; set "
-                         "time.scheme = 'rk2'.")
     if scene.get("velocity.solver") not in ("auto", "direct", "fmm"):
         raise SceneError(f"velocity.solver {scene.get('velocity.solver')!r} solves on a "
                          f"uniform lattice; multiresolution.mode {mode!r} takes 'auto', "
                          "'direct' or 'fmm'.")
+
+
+def check_resolved(entries: list, x: np.ndarray, y: np.ndarray) -> None:
+    """Refuse (SceneError) an initial vortex (``[[initial.vortex]]`` entries) whose
+    smallest length is below the finest physical spacing of the lattice nodes (x, y):
+    the lattice would not resolve it (the bound uniform levels put on h)."""
+    finest = min(float(np.hypot(np.diff(x, axis=a), np.diff(y, axis=a)).min())
+                 for a in (0, 1))
+    for n, entry in enumerate(entries):
+        name, length = FEATURES[entry["kind"]]
+        if length(entry) < finest:
+            raise SceneError(
+                f"initial.vortex[{n}]'s {name} ({length(entry):g}) is below the finest "
+                f"spacing of the mapped lattice ({finest:.3g}); the lattice would not "
+                "resolve it.")
 
 
 class MappedModel(VorticityModel):
@@ -106,25 +118,20 @@ class MappedModel(VorticityModel):
         check_mapped_scene(scene)
         self.velocity_choice = scene.get("velocity.solver")
         vortices = self.vortices
+
+        def initial(x, y):
+            check_resolved(scene.vortices, x, y)
+            return total_vorticity(vortices, x, y)
+
         self.solver = self._build_solver(
-            scene, lambda x, y: total_vorticity(vortices, x, y),
+            scene, initial,
             velocity_method="direct", accuracy=scene.get("velocity.accuracy"),
             threshold=self.threshold,
             core_ratio=scene.get("discretization.pse_core_ratio"),
             remesh_kernel=self.kernel.name, pse_kernel=scene.get("discretization.pse_kernel"))
-        lattice = self.solver.lattice
-        n0, n1 = lattice.shape
-        block = next(b for b in (16, 8, 4, 2, 1) if n0 % b == 0 and n1 % b == 0)
-        origin = tuple(o + shift * self.h for o, shift in zip(lattice.origin, lattice.shift))
-        self.level = MappedLevel(self.h, origin, lattice.shape, block=block,
-                                 mapping=lattice.mapping, lattice=lattice)
-        try:
-            self._check_edges()
-            self._mirror()
-            self.initial = self.solver.moments()
-        except BaseException:
-            self.close()
-            raise
+        self.grid = MappedGrid(self.solver)
+        self._check_edges()
+        self.initial = self.solver.moments()
 
     def _build_solver(self, scene, vorticity, **options) -> MappedLevelSolver:
         """The level's particle solver for the initial ``vorticity`` (options as in
@@ -147,13 +154,6 @@ class MappedModel(VorticityModel):
                 "multiresolution.map.half_widths, or choose a polar annulus that holds "
                 "the vortices (not around their centre).")
 
-    def _mirror(self) -> None:
-        """Copy the nodal vorticity onto the Taichi level (exports read it there)."""
-        self.level.lattice = self.solver.lattice
-        self.level.mapping = self.solver.lattice.mapping
-        self.level.storage.clear()
-        support.write_dense(self.level, self.solver.omega, 0, 0, threshold=0.0)
-
     @property
     def diffusion(self):
         """The solver's anisotropic PSE (None when inviscid)."""
@@ -175,8 +175,6 @@ class MappedModel(VorticityModel):
         self._choose_velocity_method()
         with self.timers("step"):
             self.solver.step(dt)
-        with self.timers("support"):
-            self._mirror()
 
     # -- evaluation ---------------------------------------------------------------------
     def particle_count(self) -> int:
@@ -187,8 +185,9 @@ class MappedModel(VorticityModel):
         """Whether the nodal vorticity is finite."""
         return bool(np.all(np.isfinite(self.solver.omega)))
 
-    def diagnostics(self) -> dict:
-        """The vorticity diagnostics (energy NaN, see the module docstring)."""
+    def diagnostics(self, energy: bool = True) -> dict:
+        """The vorticity diagnostics (energy NaN whatever ``energy`` asks, see the module
+        docstring)."""
         return self._diagnostics(self.solver.moments(), math.nan,
                                  self.solver.lost_circulation,
                                  self.diffusion.last_substeps if self.diffusion else 0)
@@ -222,12 +221,14 @@ class MappedModel(VorticityModel):
                        for j in range(0, nodes.shape[1], every)]
 
     def export_grids(self) -> list:
-        """One grid: the mapped lattice's nodes, at their physical positions."""
-        return [("", self.level, lambda box: support.read_dense(self.level, *box))]
+        """One grid: the whole mapped lattice, its nodes at their physical positions."""
+        return [ExportGrid("", self.grid, lambda: (0, 0, *self.grid.shape),
+                           lambda box: self.solver.omega[box[0]:box[0] + box[2],
+                                                         box[1]:box[1] + box[3]])]
 
     def support_box(self):
-        """(i0, j0, nx, ny) of the mirror level's nodes around its support."""
-        return support_box(self.level, 0)
+        """(0, 0, n0, n1): the whole mapped lattice."""
+        return (0, 0, *self.grid.shape)
 
     # -- state ----------------------------------------------------------------------------
     def state(self) -> dict:
@@ -253,10 +254,6 @@ class MappedModel(VorticityModel):
         if self.diffusion is not None:
             self.diffusion.last_substeps = int(state["diffusion_substeps"])
         self.initial = dict(state["initial"])
-        self._mirror()
 
     def close(self) -> None:
-        """Give the mirror level's storage back."""
-        if self.level is not None:
-            self.level.close()
-            self.level = None
+        """Nothing to give back: the particles live in the solver's NumPy arrays."""

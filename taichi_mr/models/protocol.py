@@ -18,7 +18,7 @@ methods call its parts'.
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import Callable, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -49,8 +49,9 @@ class Model(Protocol):
     def is_finite(self) -> bool:
         """Whether every value of the field is finite."""
 
-    def diagnostics(self) -> dict:
-        """The mode's diagnostics now (the driver adds time, step and dt)."""
+    def diagnostics(self, energy: bool = True) -> dict:
+        """The mode's diagnostics now (the driver adds time, step and dt); with
+        ``energy`` false, those that cost a velocity solve may be None."""
 
     def velocity_at(self, points) -> np.ndarray:
         """Velocity at physical points of the model's space."""
@@ -64,6 +65,19 @@ class Model(Protocol):
 
     def close(self) -> None:
         """Give back what the model holds; it is unusable afterwards."""
+
+
+class ExportGrid(NamedTuple):
+    """A lattice the field exports write (``export_grids()`` lists them): a file-name
+    ``suffix``; the ``grid`` (its ``shape``, ``block`` and ``periodic``, and
+    ``node_positions(i, j)``, the physical nodes); ``bounds()``, the (i0, j0, i1, j1)
+    of the nodes holding particles (None when none does); ``vorticity(box)``, the
+    vorticity on the nodes of box (i0, j0, nx, ny)."""
+
+    suffix: str
+    grid: object
+    bounds: Callable
+    vorticity: Callable
 
 
 #: The views a 2D vorticity model gives the writers besides the protocol.

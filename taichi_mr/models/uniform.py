@@ -26,7 +26,7 @@ from ..diagnostics import level_moments
 from ..errors import CapacityError, SceneError
 from ..lattice import support
 from ..lattice.boxes import KeptBox, check_capacity, margin_for
-from ..lattice.level import Level
+from ..lattice.level import Level, node_storage
 from ..operators.advection import displace_level, velocity_bounds
 from ..operators.diffusion import IsotropicPSE
 from ..operators.transfer import interpolate_vorticity, remesh_through_box, transfer_kernels
@@ -36,6 +36,7 @@ from ..stepping.stages import push_through_stages
 from ..velocity.freespace import FreeSpaceSolver, box_size
 from ..velocity.nbody import biot_savart
 from ..velocity.periodic import PeriodicSolver
+from .protocol import ExportGrid
 from .vorticity import VorticityModel
 
 MARGIN_BLOCKS = 1
@@ -63,8 +64,9 @@ def lattice_solver(scene, h: float, periodic: bool, workers: int):
     return FreeSpaceSolver(h, workers, cache_size=8)
 
 
-def periodic_level(scene, h: float) -> Level:
-    """The level that fills the periodic box of ``domain.origin`` and ``domain.size``."""
+def periodic_level(scene, h: float, **storage) -> Level:
+    """The level that fills the periodic box of ``domain.origin`` and ``domain.size``
+    (``storage``: its ``stages`` and ``rates``, see :class:`Level`)."""
     shape = []
     for length in scene.get("domain.size"):
         n = length / h
@@ -75,17 +77,17 @@ def periodic_level(scene, h: float) -> Level:
         shape.append(int(round(n)))
     block = next(b for b in (16, 8, 4, 2, 1) if shape[0] % b == 0 and shape[1] % b == 0)
     return Level(h, tuple(scene.get("domain.origin")), tuple(shape), periodic=True,
-                 block=block)
+                 block=block, **storage)
 
 
-def unbounded_level(scene, h: float) -> Level:
+def unbounded_level(scene, h: float, **storage) -> Level:
     """The square level of ``domain.capacity`` nodes per axis centred on
-    ``domain.origin``."""
+    ``domain.origin`` (``storage`` as for :func:`periodic_level`)."""
     block = scene.get("discretization.block")
     capacity = int(math.ceil(scene.get("domain.capacity") / block) * block)
     center = scene.get("domain.origin")
     origin = (center[0] - capacity // 2 * h, center[1] - capacity // 2 * h)
-    return Level(h, origin, (capacity, capacity), periodic=False, block=block)
+    return Level(h, origin, (capacity, capacity), periodic=False, block=block, **storage)
 
 
 def sample_initial_support(level, vortices, margin: int) -> None:
@@ -173,7 +175,8 @@ class UniformModel(VorticityModel):
         self.scheme = get_runge_kutta(scene.get("time.scheme"))
         self.split = scene.get("discretization.remesh_scheme") == "split"
         self.periodic = scene.get("domain.kind") == "periodic"
-        self.level = (periodic_level if self.periodic else unbounded_level)(scene, self.h)
+        self.level = (periodic_level if self.periodic else unbounded_level)(
+            scene, self.h, **node_storage(self.scheme.stages, self.viscosity > 0))
         try:
             self._assemble(scene)
         except BaseException:
@@ -343,10 +346,11 @@ class UniformModel(VorticityModel):
         """Moments of the vorticity (see :func:`taichi_mr.diagnostics.level_moments`)."""
         return level_moments(self.level)
 
-    def diagnostics(self) -> dict:
-        """The vorticity diagnostics (with the energy), the elliptical vortex's where the
-        scene has one."""
-        return self._diagnostics(self.moments(), self.streamfunction_energy(),
+    def diagnostics(self, energy: bool = True) -> dict:
+        """The vorticity diagnostics (the energy None unless ``energy``), the elliptical
+        vortex's where the scene has one."""
+        return self._diagnostics(self.moments(),
+                                 self.streamfunction_energy() if energy else None,
                                  self.released["circulation"],
                                  self.diffusion.last_substeps if self.diffusion else 0)
 
@@ -396,9 +400,10 @@ class UniformModel(VorticityModel):
         return np.broadcast_to(x, values.shape), np.broadcast_to(y, values.shape), values
 
     def export_grids(self) -> list:
-        """The grids field exports write: (file-name suffix, level, vorticity on a box
-        (i0, j0, nx, ny) of that level's nodes)."""
-        return [("", self.level, lambda box: support.read_dense(self.level, *box))]
+        """The grid field exports write: the level (:class:`ExportGrid`)."""
+        level = self.level
+        return [ExportGrid("", level, lambda: support.active_node_bounds(level),
+                           lambda box: support.read_dense(level, *box))]
 
     def particles(self):
         """(positions (n, 2), circulations (n,)) of the particles with nonzero strength."""

@@ -194,7 +194,7 @@ class AdaptiveLevelSolver(MappedLevelSolver):
             raise SceneError(f"a step needs dt >= 0, not {dt!r}.")
         velocity = self._guarded_node_velocity(dt)
         moved = self.map.moved(velocity, dt)
-        active = self.omega != 0
+        active = self.active()
         if active.any():
             xh0 = self.reference[active]
             x0, gamma, cores = self._blobs()

@@ -94,10 +94,11 @@ def block_max(values: np.ndarray, block: int) -> np.ndarray:
 
 
 class Hierarchy:
-    """``count`` nested levels of spacing h / 2^l around ``center``."""
+    """``count`` nested levels of spacing h / 2^l around ``center`` (``storage``: the
+    ``stages`` and ``rates`` each keeps, see :class:`~taichi_mr.lattice.level.Level`)."""
 
     def __init__(self, h: float, center, capacity: int, count: int, block: int,
-                 kernel_name: str, buffer: int):
+                 kernel_name: str, buffer: int, **storage):
         fine_nodes = capacity * 2 ** (count - 1)
         if fine_nodes > MAX_FINE_NODES:
             raise SceneError(
@@ -117,7 +118,8 @@ class Hierarchy:
         try:
             for l in range(count):
                 n = capacity * 2**l
-                self.levels.append(Level(h / 2**l, origin, (n, n), index=l, block=block))
+                self.levels.append(Level(h / 2**l, origin, (n, n), index=l, block=block,
+                                         **storage))
         except BaseException:
             self.close()
             raise

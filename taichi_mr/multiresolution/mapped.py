@@ -110,11 +110,16 @@ class MappedLevelSolver:
                                          self.core_ratio) if self.viscosity > 0 else None)
 
     # -- particles ----------------------------------------------------------------
+    def active(self) -> np.ndarray:
+        """Mask of the nodes whose particle has nonzero circulation (a vorticity so
+        small that omega times the volume is 0 carries none)."""
+        return self.omega * self.volumes != 0
+
     def _blobs(self):
         """Positions, circulations and cores of the particles with nonzero circulation."""
-        gamma = self.omega * self.volumes
-        active = gamma != 0
-        return (self.nodes[active], gamma[active],
+        active = self.active()
+        gamma = self.omega[active] * self.volumes[active]
+        return (self.nodes[active], gamma,
                 self.blob_ratio * np.sqrt(self.volumes[active]))
 
     def particles(self):

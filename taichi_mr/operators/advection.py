@@ -12,6 +12,7 @@ import taichi as ti
 
 from ..errors import NumericalError
 from ..kernels.finite import is_finite
+from ..lattice.level import four
 
 # Runge-Kutta coefficients as kernels take them: a float64 array (a vector argument
 # costs a kernel launch three times as much)
@@ -84,7 +85,7 @@ def displace_level(level, coefficients, limit: float, where: str) -> float:
     s = level.storage
     c = np.zeros(4)
     c[:len(coefficients)] = coefficients
-    largest = displace(s.omega, s.displacement, *s.stage_velocity, c)
+    largest = displace(s.omega, s.displacement, *four(s.stage_velocity), c)
     if not largest <= limit:
         if not math.isfinite(largest):
             raise NumericalError(f"non-finite particle displacement at {where}: the "

@@ -22,6 +22,7 @@ from ..backend import real_dtype
 from ..kernels.pse import get_pse_kernel, lattice_stencil
 from ..lattice import support
 from ..lattice.boxes import KeptBox
+from ..lattice.level import four
 from ..stepping.runge_kutta import RungeKutta
 from ..stepping.timestep import diffusion_substeps
 from .advection import COEFFICIENTS
@@ -157,6 +158,10 @@ class IsotropicPSE:
 
     def __init__(self, level, viscosity: float, kernel: str, core_ratio: float,
                  stepper: RungeKutta, safety: float = 0.9):
+        if len(level.storage.stage_rate) < stepper.stages:
+            raise ValueError(f"the level keeps {len(level.storage.stage_rate)} PSE stage "
+                             f"rates; the {stepper.stages}-stage scheme needs "
+                             f"{stepper.stages}.")
         self.level = level
         self.kernel = get_pse_kernel(kernel)
         self.stepper = stepper
@@ -177,7 +182,7 @@ class IsotropicPSE:
     def _substeps(self, n: int, h: float, box) -> None:
         """n sub-steps of length h, the rates read from dense copies over ``box``."""
         s = self.level.storage
-        rates = s.stage_rate
+        rates = four(s.stage_rate)
         a, b = self.stepper.a, self.stepper.b
         i0, j0, nx, ny = box
         values, mask, connected, rows = self._dense_boxes(nx, ny)

@@ -27,6 +27,16 @@ keys by their index: `--set initial.vortex.0.peak=10`. A misspelt key, a value o
 the wrong type or out of its range stops the run with a one-line message naming the
 key.
 
+A scene holds only the keys it reads. Each key below says when it is read (column
+"read when": conditions on the equation, domain, mode, map, velocity solver and
+viscosity, all of which must hold; "always" otherwise). A key given where it is not
+read (`multiresolution.levels` in a uniform scene, `discretization.pse_kernel` in an
+inviscid one) is refused with a sentence naming what reads it. Two cases leave such
+keys out instead, naming them once on stderr: an override that switches the scene
+(`--set multiresolution.mode=uniform` on an AMR scene file: the AMR keys of the file
+are dropped), and a checkpoint written before scenes kept only the keys they read.
+The `scene.toml` of a run folder holds the keys its run reads, defaults included.
+
 Bounds every scene obeys besides each key's range (refused with one sentence, exit 2):
 
 - every number lies within +-1e12 (beyond it, squares and products of scene values
@@ -36,7 +46,9 @@ Bounds every scene obeys besides each key's range (refused with one sentence, ex
   the smallest length of every initial vortex: a Gaussian's or Lamb-Oseen's `core`, a
   Perlman patch's `radius`, an ellipse's shorter semi-axis, half the wavelength pi / k
   of a Taylor-Green cell (the built-in studies' coarsest spacings are 1/3 of that or
-  less: h = 0.1 for a core of 0.3, 0.16 for a semi-axis of 0.8, 2 pi / 16 for pi);
+  less: h = 0.1 for a core of 0.3, 0.16 for a semi-axis of 0.8, 2 pi / 16 for pi); on
+  mapped and adaptive levels the same lengths are at least the finest physical spacing
+  of the initial lattice (checked when the lattice is built);
 - a lattice has at most 32768 nodes per axis (`domain.capacity`, a periodic box of
   `domain.size / h`, a mapped box of `2 half_widths / h`, which must also be at least 4
   cells) and a 1D Burgers run at most 2^20 cells;
@@ -73,12 +85,20 @@ def _allowed(key: Key) -> str:
     return ", ".join(parts)
 
 
-def _table(rows, first: str) -> list:
-    lines = [f"| {first} | type | default | allowed | meaning |",
-             "|---|---|---|---|---|"]
+def _read_when(key: Key) -> str:
+    if not key.reads:
+        return "always"
+    return ", ".join(f"`{when}`" for when in key.reads)
+
+
+def _table(rows, first: str, read_when: bool = False) -> list:
+    extra = " read when |" if read_when else ""
+    lines = [f"| {first} | type | default | allowed | meaning |{extra}",
+             "|---|---|---|---|---|" + ("---|" if read_when else "")]
     for name, key in rows:
         lines.append(f"| `{name}` | {_type(key)} | {_default(key)} | {_allowed(key)} "
-                     f"| {key.doc.replace('|', chr(92) + '|')} |")
+                     f"| {key.doc.replace('|', chr(92) + '|')} |"
+                     + (f" {_read_when(key)} |" if read_when else ""))
     return lines
 
 
@@ -99,7 +119,7 @@ def render() -> str:
         tables.setdefault(table, []).append(key)
     for table, keys in tables.items():
         lines.append(f"## `[{table}]`\n" if table else "## Top level\n")
-        lines += _table([(k.path, k) for k in keys], "key") + [""]
+        lines += _table([(k.path, k) for k in keys], "key", read_when=True) + [""]
     lines += _kinds("[[initial.vortex]]",
                     "Each entry adds one vortex; the vorticity of all entries is summed. "
                     "The keys a vortex takes depend on its `kind`:", VORTEX_KINDS, VORTEX_KEYS)

@@ -14,7 +14,7 @@ import tomllib
 from pathlib import Path
 
 from ..errors import SceneError
-from .schema import BY_PATH, VORTEX_KEYS, Scene, set_dotted, show, suggest
+from .schema import BY_PATH, VORTEX_KEYS, Scene, show, suggest
 
 LIBRARY = Path(__file__).parent / "library"
 _POSITION = re.compile(r"^(?P<what>.*) \(at (?:line (?P<line>\d+), column (?P<col>\d+)"
@@ -87,10 +87,8 @@ def load_scene(name_or_path, overrides=None) -> Scene:
         raise SceneError(f"unknown scene {show(text)}.{suggest(text, known, cutoff=0.5)} "
                          f"Built-in scenes: {', '.join(known)}.")
     data = read_toml(path)
-    for key, value in (overrides or {}).items():
-        set_dotted(data, key, value)
     try:
-        return Scene.from_dict(data, name=name, source=str(path))
+        return Scene.from_dict(data, name=name, source=str(path), overrides=overrides)
     except SceneError as err:
         raise SceneError(f"{label}: {err}") from None
 

@@ -1,9 +1,13 @@
-"""The one schema of a scene: every key, its type, default, allowed range and meaning.
+"""The one schema of a scene: every key, its type, default, allowed range, meaning,
+and the scenes that read it.
 
 A scene is a nested table (TOML or a dict). :func:`resolve` checks a scene against the
 schema and fills in defaults; every problem is reported as a :class:`SceneError` of one
 sentence naming the key, what is allowed, and, for a misspelt key, the likely
-intended one. ``docs/scenes.md`` is generated from this module.
+intended one. A resolved scene holds only the keys it reads: each key names the
+conditions on the scene's equation, mode, domain, map, velocity solver and viscosity
+under which a model reads it (:class:`When`), and a key given where it is not read is
+refused, naming what reads it. ``docs/scenes.md`` is generated from this module.
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ from __future__ import annotations
 import copy
 import difflib
 import math
+import sys
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -27,6 +32,40 @@ MAX_NODES = 32768
 MAX_PARTICLES_1D = 2**20
 
 
+POSITIVE = "> 0"
+
+
+@dataclass(frozen=True)
+class When:
+    """A condition on a selector key (``flow.equation``, ``multiresolution.mode``...)
+    under which another key is read: the selector's value is one of ``values`` (or,
+    for POSITIVE, above zero)."""
+
+    path: str
+    values: tuple | str
+
+    def holds(self, value) -> bool:
+        return value > 0 if self.values == POSITIVE else value in self.values
+
+    def __str__(self) -> str:
+        if self.values == POSITIVE:
+            return f"{self.path} > 0"
+        return f"{self.path} " + " or ".join(repr(v) for v in self.values)
+
+
+def _on(path: str, *values) -> When:
+    return When(path, values)
+
+
+VORTICITY = _on("flow.equation", "vorticity")
+VISCOUS = When("flow.viscosity", POSITIVE)
+UNBOUNDED = _on("domain.kind", "unbounded")
+LATTICE_MODES = _on("multiresolution.mode", "uniform", "amr")
+AMR = _on("multiresolution.mode", "amr")
+MAPPED = _on("multiresolution.mode", "mapped")
+AGM = _on("multiresolution.mode", "agm")
+
+
 @dataclass(frozen=True)
 class Key:
     """One scene key."""
@@ -40,6 +79,7 @@ class Key:
     exclusive_minimum: bool = False
     choices: tuple = ()
     optional: bool = False    # may be absent (default None)
+    reads: tuple = ()         # the Whens, all holding, under which the key is read
 
 
 def _k(path, kind, default, doc, **kw):
@@ -55,7 +95,8 @@ SCENE_KEYS = [
        "C in dt = C / ||grad u||_inf (seed Eq. 22); above 1 the step is refused.",
        minimum=0.0, exclusive_minimum=True, maximum=1.0),
     _k("time.scheme", "str", "rk2", "Runge-Kutta scheme for the particle push.",
-       choices=("rk2", "rk3", "rk4")),
+       choices=("rk2", "rk3", "rk4"),
+       reads=(VORTICITY, LATTICE_MODES)),
     _k("flow.equation", "str", "vorticity",
        "The equations: 2D incompressible flow in vorticity form, or 1D viscous Burgers "
        "u_t + u u_x = nu u_xx on an interval with walls (docs/agm.md).",
@@ -65,126 +106,171 @@ SCENE_KEYS = [
        "Unbounded plane, periodic box, or (Burgers) an interval with walls.",
        choices=("unbounded", "periodic", "interval")),
     _k("domain.origin", "vector2", [0.0, 0.0],
-       "Lower-left corner of a periodic box; centre of an unbounded lattice."),
+       "Lower-left corner of a periodic box; centre of an unbounded lattice.",
+       reads=(VORTICITY, _on("multiresolution.map.kind", "identity", "stretched"))),
     _k("domain.size", "vector2", [6.283185307179586, 6.283185307179586],
-       "Side lengths of a periodic box."),
+       "Side lengths of a periodic box.",
+       reads=(_on("domain.kind", "periodic"),)),
     _k("domain.interval", "vector2", [-1.0, 1.0],
-       "Burgers: the interval [lo, hi]; walls at both ends hold u = 0."),
+       "Burgers: the interval [lo, hi]; walls at both ends hold u = 0.",
+       reads=(_on("flow.equation", "burgers"),)),
     _k("domain.capacity", "int", 4096,
        "Unbounded lattices: nodes per axis of the index range the support may use.",
-       minimum=32, maximum=MAX_NODES),
+       minimum=32, maximum=MAX_NODES,
+       reads=(UNBOUNDED, LATTICE_MODES)),
     _k("discretization.h", "float", REQUIRED, "Lattice spacing (particle distance).",
        minimum=0.0, exclusive_minimum=True),
     _k("discretization.remesh_kernel", "str", "mp4", "Remeshing kernel.",
        choices=("mp4", "lambda22", "mp6")),
     _k("discretization.remesh_scheme", "str", "tensor",
        "Remeshing: tensor product after the 2D push, or split (1D push and remesh per "
-       "axis, Strang-ordered x, y, x; docs/numerics.md).", choices=("tensor", "split")),
+       "axis, Strang-ordered x, y, x; docs/numerics.md).", choices=("tensor", "split"),
+       reads=(VORTICITY, _on("multiresolution.mode", "uniform"))),
     _k("discretization.block", "int", 16, "Nodes per side of a sparse leaf block.",
-       choices=(4, 8, 16, 32)),
+       choices=(4, 8, 16, 32),
+       reads=(UNBOUNDED, LATTICE_MODES)),
     _k("discretization.support_threshold", "float", 1e-12,
        "Blocks whose max |omega| falls below this fraction of max |omega| are released.",
-       minimum=0.0, maximum=1.0),
+       minimum=0.0, maximum=1.0,
+       reads=(UNBOUNDED,)),
     _k("discretization.pse_kernel", "str", "gaussian2", "PSE kernel for diffusion.",
-       choices=("gaussian2", "gaussian4")),
+       choices=("gaussian2", "gaussian4"),
+       reads=(VORTICITY, VISCOUS)),
     _k("discretization.pse_core_ratio", "float", 1.0, "PSE core eps / h.",
-       minimum=0.5, maximum=4.0),
+       minimum=0.5, maximum=4.0,
+       reads=(VORTICITY, VISCOUS)),
     _k("multiresolution.mode", "str", "uniform", "How resolution varies.",
        choices=("uniform", "amr", "mapped", "agm")),
     _k("multiresolution.levels", "int", 3,
-       "AMR: number of nested levels; level l has spacing h / 2^l.", minimum=1, maximum=6),
+       "AMR: number of nested levels; level l has spacing h / 2^l.", minimum=1, maximum=6,
+       reads=(AMR,)),
     _k("multiresolution.refine_tolerance", "float", 1e-3,
        "AMR: refine a block where the detail exceeds this fraction of max |omega|.",
-       minimum=0.0, exclusive_minimum=True, maximum=1.0),
+       minimum=0.0, exclusive_minimum=True, maximum=1.0,
+       reads=(AMR,)),
     _k("multiresolution.coarsen_tolerance", "float", 2.5e-4,
        "AMR: coarsen a block where the detail stays below this fraction of max |omega|.",
-       minimum=0.0, maximum=1.0),
+       minimum=0.0, maximum=1.0,
+       reads=(AMR,)),
     _k("multiresolution.adapt_every", "int", 4, "AMR: steps between adaptations.",
-       minimum=1, maximum=10**6),
+       minimum=1, maximum=10**6,
+       reads=(AMR,)),
     _k("multiresolution.indicator", "str", "detail",
        "AMR refinement indicator: multiresolution detail or vorticity gradient.",
-       choices=("detail", "gradient")),
+       choices=("detail", "gradient"),
+       reads=(AMR,)),
     _k("multiresolution.buffer", "int", 1,
        "AMR: blocks of buffer around each refined region (and nesting margin).",
-       minimum=1, maximum=4),
+       minimum=1, maximum=4,
+       reads=(AMR,)),
     _k("multiresolution.map.kind", "str", "identity",
        "Mapped: the map x = F(x_hat) of the reference box (docs/mappings.md).",
-       choices=("identity", "stretched", "polar")),
+       choices=("identity", "stretched", "polar"),
+       reads=(MAPPED,)),
     _k("multiresolution.map.half_widths", "vector2", [3.0, 3.0],
        "Mapped identity/stretched: half-widths of the box about domain.origin (reference "
-       "and physical).", minimum=0.0, exclusive_minimum=True),
+       "and physical).", minimum=0.0, exclusive_minimum=True,
+       reads=(VORTICITY, _on("multiresolution.mode", "mapped", "agm"),
+              _on("multiresolution.map.kind", "identity", "stretched"))),
     _k("multiresolution.map.center", "vector2", [0.0, 0.0],
-       "Mapped: where a stretched map clusters its nodes; the pole of a polar map."),
+       "Mapped: where a stretched map clusters its nodes; the pole of a polar map.",
+       reads=(MAPPED, _on("multiresolution.map.kind", "stretched", "polar"))),
     _k("multiresolution.map.strength", "vector2", [2.0, 2.0],
        "Mapped stretched: sinh clustering strength per axis (0: uniform on that axis).",
-       minimum=0.0, maximum=20.0),
+       minimum=0.0, maximum=20.0,
+       reads=(MAPPED, _on("multiresolution.map.kind", "stretched"))),
     _k("multiresolution.map.inner_radius", "float", 0.1,
        "Mapped polar: inner radius of the annulus (the pole itself is singular).",
-       minimum=0.0, exclusive_minimum=True),
+       minimum=0.0, exclusive_minimum=True,
+       reads=(MAPPED, _on("multiresolution.map.kind", "polar"))),
     _k("multiresolution.map.outer_radius", "float", 3.0,
-       "Mapped polar: outer radius of the annulus.", minimum=0.0, exclusive_minimum=True),
+       "Mapped polar: outer radius of the annulus.", minimum=0.0, exclusive_minimum=True,
+       reads=(MAPPED, _on("multiresolution.map.kind", "polar"))),
     _k("multiresolution.map.logarithmic", "bool", False,
-       "Mapped polar: log-polar (rho = ln r, conformal) instead of rho = r."),
+       "Mapped polar: log-polar (rho = ln r, conformal) instead of rho = r.",
+       reads=(MAPPED, _on("multiresolution.map.kind", "polar"))),
     _k("multiresolution.agm.cells", "int", 16,
        "AGM: map cells per axis of the B-spline map lattice (at least 4, at most half "
-       "the particle cells).", minimum=4, maximum=4096),
+       "the particle cells).", minimum=4, maximum=4096,
+       reads=(AGM,)),
     _k("multiresolution.agm.monitor", "str", "arc-length",
        "AGM: the monitor the map equidistributes, of |grad omega| / max |omega| "
        "(arc-length) or |lap omega| / max |omega| (curvature).",
-       choices=("arc-length", "curvature")),
+       choices=("arc-length", "curvature"),
+       reads=(AGM,)),
     _k("multiresolution.agm.alpha", "float", 0.1,
        "AGM: monitor scale (a length for arc-length, a squared length for curvature).",
-       minimum=0.0, maximum=1e6),
+       minimum=0.0, maximum=1e6,
+       reads=(AGM,)),
     _k("multiresolution.agm.relaxation_time", "float", 0.1,
        "AGM: time scale tau on which the map relaxes to the equidistributing map.",
-       minimum=0.0, exclusive_minimum=True),
+       minimum=0.0, exclusive_minimum=True,
+       reads=(AGM,)),
     _k("multiresolution.agm.flow_fraction", "float", 0.0,
        "AGM: fraction beta of the flow velocity the map nodes follow (Eq. 33).",
-       minimum=0.0, maximum=1.0),
+       minimum=0.0, maximum=1.0,
+       reads=(AGM,)),
     _k("multiresolution.agm.smoothing", "int", 4,
        "AGM: (1, 2, 1) / 4 filter passes on the monitor along and the targets across "
-       "map lines.", minimum=0, maximum=64),
+       "map lines.", minimum=0, maximum=64,
+       reads=(AGM,)),
     _k("multiresolution.agm.max_ratio", "float", 6.0,
        "AGM: cap of the monitor's interval averages over their minimum per line.",
-       minimum=1.0),
+       minimum=1.0,
+       reads=(AGM,)),
     _k("multiresolution.agm.max_stretch", "float", 20.0,
        "AGM guard: largest over smallest local map scale (det DF)^(1/2).",
-       minimum=1.0, exclusive_minimum=True),
+       minimum=1.0, exclusive_minimum=True,
+       reads=(AGM,)),
     _k("multiresolution.agm.max_grading", "float", 0.35,
        "AGM guard: relative change of the local scale between neighbouring particles.",
-       minimum=0.0, exclusive_minimum=True),
+       minimum=0.0, exclusive_minimum=True,
+       reads=(AGM,)),
     _k("multiresolution.agm.max_aspect", "float", 30.0,
        "AGM guard: largest aspect ratio of a particle (singular values of DF).",
-       minimum=1.0),
+       minimum=1.0,
+       reads=(VORTICITY, AGM)),
     _k("velocity.solver", "str", "auto",
        "Velocity solver: auto picks freespace (unbounded) or periodic; mapped: direct "
        "below a crossover particle count, fmm above; schwarz (amr mode): the Schwarz "
        "iteration over the level patches (docs/schwarz.md).",
-       choices=("auto", "freespace", "periodic", "direct", "fmm", "schwarz")),
+       choices=("auto", "freespace", "periodic", "direct", "fmm", "schwarz"),
+       reads=(VORTICITY,)),
     _k("velocity.accuracy", "float", 1e-10,
-       "Relative accuracy asked of the FMM (mapped mode).", minimum=5e-15, maximum=0.5),
+       "Relative accuracy asked of the FMM (mapped mode).", minimum=5e-15, maximum=0.5,
+       reads=(VORTICITY, _on("multiresolution.mode", "mapped", "agm"),
+              _on("velocity.solver", "auto", "fmm"))),
     _k("velocity.schwarz_tolerance", "float", 1e-8,
        "Schwarz: stop when psi at the exchanged overlap nodes changes by at most this, "
-       "relative to max |psi|.", minimum=0.0, exclusive_minimum=True, maximum=0.1),
+       "relative to max |psi|.", minimum=0.0, exclusive_minimum=True, maximum=0.1,
+       reads=(AMR, _on("velocity.solver", "schwarz"))),
     _k("velocity.schwarz_max_iterations", "int", 20,
        "Schwarz: iteration cap per velocity solve (not converged by then: the run stops).",
-       minimum=2, maximum=10**4),
+       minimum=2, maximum=10**4,
+       reads=(AMR, _on("velocity.solver", "schwarz"))),
     _k("velocity.schwarz_overlap", "int", 48,
        "Schwarz: nodes of a level beyond its patch, inside its parent, over which its own "
        "vorticity tapers off (its overlap with the parent); wider than the remeshing "
-       "kernel's support.", minimum=1, maximum=1024),
+       "kernel's support.", minimum=1, maximum=1024,
+       reads=(AMR, _on("velocity.solver", "schwarz"))),
     _k("velocity.schwarz_variant", "str", "multiplicative",
        "Schwarz: multiplicative (levels in turn, newest data) or additive (all from the "
-       "previous iterate, the parallel form).", choices=("multiplicative", "additive")),
+       "previous iterate, the parallel form).", choices=("multiplicative", "additive"),
+       reads=(AMR, _on("velocity.solver", "schwarz"))),
     _k("output.diagnostics_every", "int", 1, "Steps between diagnostics rows.", minimum=1,
        maximum=10**9),
+    _k("output.energy_every", "int", 10,
+       "Steps between the diagnostics rows that hold the energy (each costs a velocity "
+       "solve): rows of steps that are multiples of it, and the final row; the others "
+       "leave it empty.", minimum=1, maximum=10**9, reads=(VORTICITY, LATTICE_MODES)),
     _k("output.check_every", "int", 10, "Steps between NaN/Inf checks.", minimum=1,
        maximum=10**9),
     _k("output.fields_every", "float", 0.0,
        "Simulated time between field exports; 0: initial and final only.", minimum=0.0),
     _k("output.checkpoint_every", "float", 0.0,
        "Simulated time between checkpoints; 0: final only.", minimum=0.0),
-    _k("output.particles", "bool", False, "Also export particle snapshots (VTU)."),
+    _k("output.particles", "bool", False, "Also export particle snapshots (VTU).",
+       reads=(VORTICITY,)),
     _k("backend.arch", "str", "cpu", "Taichi architecture.", choices=("cpu", "gpu")),
     _k("backend.precision", "str", "f64", "Floating-point precision.",
        choices=("f64", "f32")),
@@ -230,6 +316,8 @@ PROFILE_KEYS = {
 
 TABLES = sorted({k.path.split(".")[0] for k in SCENE_KEYS if "." in k.path} | {"initial"})
 BY_PATH = {k.path: k for k in SCENE_KEYS}
+#: The keys whose values decide which other keys a scene reads.
+SELECTORS = tuple(dict.fromkeys(w.path for k in SCENE_KEYS for w in k.reads))
 
 
 def suggest(name: str, candidates, cutoff: float = 0.6) -> str:
@@ -444,8 +532,90 @@ def _check_keys(table: dict, prefix: str, known: list | None = None) -> None:
             _check_keys(value, f"{prefix}.{sub}")
 
 
-def resolve(data: dict) -> dict:
-    """Check ``data`` against the schema and return the fully resolved scene table."""
+def _defaults_under(data: dict) -> dict:
+    """The selector values of the raw table ``data``: its own where given, else the
+    defaults (the scene the table would be without the overrides made since)."""
+    values = {}
+    for when in SELECTORS:
+        node = data
+        for part in when.split("."):
+            node = node.get(part, {}) if isinstance(node, dict) else {}
+        values[when] = node if not isinstance(node, dict) else BY_PATH[when].default
+    return values
+
+
+def failing(key: Key, selectors: dict) -> When | None:
+    """The first condition under which ``key`` is read that ``selectors`` (path to
+    value) do not meet; None when the key is read."""
+    return next((w for w in key.reads if not w.holds(selectors[w.path])), None)
+
+
+def _given(data: dict, path: str):
+    """(True, value) when the raw table ``data`` holds the dotted ``path``."""
+    node = data
+    for part in path.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return False, None
+        node = node[part]
+    return True, node
+
+
+def _drop_unread(out: dict, data: dict, before: dict | None, lenient: bool) -> list:
+    """Remove from the resolved ``out`` every key its selectors do not read. A key that
+    ``data`` gives is refused (SceneError naming what reads it), unless ``lenient``, or
+    it is a key of ``before`` (the table before overrides) left unchanged and read there:
+    those are returned as (path, the failing condition) to be named and left out."""
+    selectors = {path: _given(out, path)[1] for path in SELECTORS}
+    earlier = _defaults_under(before) if before is not None else None
+    left_out = []
+    for key in SCENE_KEYS:
+        condition = failing(key, selectors)
+        if condition is None:
+            continue
+        *parents, leaf = key.path.split(".")
+        table = out
+        for part in parents:
+            table = table.get(part, {})
+        table.pop(leaf, None)
+        given, value = _given(data, key.path)
+        if not given:
+            continue
+        kept = before is not None and _given(before, key.path) == (True, value) \
+            and failing(key, earlier) is None
+        if not (lenient or kept):
+            now = selectors[condition.path]
+            raise SceneError(
+                f"{key.path} is read only with {condition}, and this scene has "
+                f"{condition.path} = {show(now)}; remove the key.")
+        left_out.append((key.path, condition))
+    for table in [t for t, value in out.items() if value == {}]:
+        del out[table]
+    for table in out.values():
+        if isinstance(table, dict):
+            for sub in [t for t, value in table.items() if value == {}]:
+                del table[sub]
+    return left_out
+
+
+def left_out_note(left_out: list, why: str) -> str:
+    """One line naming the keys left out of a scene and what would read them."""
+    groups: dict = {}
+    for path, condition in left_out:
+        groups.setdefault(str(condition), []).append(path)
+    return f"note: {why}; left out as not read here: " + "; ".join(
+        f"{', '.join(paths)} (read only with {condition})"
+        for condition, paths in groups.items()) + "."
+
+
+def resolve(data: dict, before: dict | None = None, lenient: bool = False) -> tuple:
+    """Check ``data`` against the schema; return (the resolved scene table, holding
+    the keys it reads, defaults filled in; the keys left out as (path, When)).
+
+    A key that ``data`` gives and the scene does not read is refused, except where
+    ``lenient`` (a checkpoint written before scenes were lean) or where it was already
+    in ``before`` (``data`` before overrides) and read there (an override switched
+    the mode): those are left out.
+    """
     if not isinstance(data, dict):
         raise SceneError(f"a scene must be a table of tables, not {type(data).__name__}.")
     out: dict = {}
@@ -478,8 +648,9 @@ def resolve(data: dict) -> dict:
             target[leaf] = value
     out["initial"] = _resolve_initial(data.get("initial", {}), out["flow"]["equation"])
     _check_equation(out)
+    left_out = _drop_unread(out, data, before, lenient)
     _check_scales(out)
-    return out
+    return out, left_out
 
 
 @dataclass
@@ -491,8 +662,21 @@ class Scene:
     source: str | None = field(default=None)
 
     @classmethod
-    def from_dict(cls, data: dict, name: str = "scene", source: str | None = None) -> "Scene":
-        return cls(resolve(copy.deepcopy(data)), name, source)
+    def from_dict(cls, data: dict, name: str = "scene", source: str | None = None,
+                  overrides: dict | None = None, lenient: bool = False) -> "Scene":
+        """The scene of the table ``data`` with dotted-key ``overrides`` applied; the
+        keys an override leaves unread (a switch of mode), or with ``lenient`` every
+        unread key, are named on stderr in one line and left out (:func:`resolve`)."""
+        before = copy.deepcopy(data)
+        changed = copy.deepcopy(data)
+        for path, value in (overrides or {}).items():
+            set_dotted(changed, path, value)
+        resolved, left_out = resolve(changed, before if overrides else None, lenient)
+        if left_out:
+            why = ("the checkpoint's scene holds keys its run does not read" if lenient
+                   else "the scene was switched by an override")
+            print(left_out_note(left_out, why), file=sys.stderr)
+        return cls(resolved, name, source)
 
     def get(self, path: str, default=None):
         """The value at a dotted ``path`` (``default`` when absent)."""
@@ -509,11 +693,9 @@ class Scene:
         return self.data["initial"].get("vortex", [])
 
     def with_overrides(self, overrides: dict) -> "Scene":
-        """A new scene with dotted-key overrides applied, re-validated."""
-        data = copy.deepcopy(self.data)
-        for path, value in overrides.items():
-            set_dotted(data, path, value)
-        return Scene.from_dict(data, self.name, self.source)
+        """A new scene with dotted-key overrides applied, re-validated (keys a switch
+        of mode leaves unread named on stderr and left out)."""
+        return Scene.from_dict(self.data, self.name, self.source, overrides)
 
 
 def set_dotted(data: dict, path: str, value) -> None:

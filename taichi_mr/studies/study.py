@@ -63,7 +63,7 @@ def method_scene(study: Study, method: Method, h: float, end: float | None) -> S
     overrides = {"discretization.h": h, **method.overrides}
     if end is not None:
         overrides["time.end"] = end
-    return Scene.from_dict(study.scene, study.name).with_overrides(overrides)
+    return Scene.from_dict(study.scene, study.name, overrides=overrides)
 
 
 def _self_errors(sim: Simulation, reference: Simulation) -> dict:
@@ -92,7 +92,7 @@ def _run(scene: Scene, history: str | None):
     series = []
 
     def record(s):
-        series.append((s.time, s.diagnostics()[history]))
+        series.append((s.time, s.diagnostics(energy=history == "energy")[history]))
 
     if history:
         record(sim)

@@ -138,7 +138,8 @@ def test_a_polar_annulus_runs_and_conserves_circulation():
     ({"velocity.accuracy": 1e-20}, "velocity.accuracy must be >= 5e-15"),
     ({"velocity.accuracy": 0.9}, "velocity.accuracy must be <= 0.5"),
     ({"velocity.solver": "freespace"}, "takes 'auto', 'direct' or 'fmm'"),
-    ({"time.scheme": "rk4"}, "set time.scheme = 'rk2'"),
+    ({"time.scheme": "rk4"}, "time.scheme is read only with multiresolution.mode 'uniform' "
+                             "or 'amr'"),
     ({"domain.kind": "periodic"}, "needs domain.kind = 'unbounded'"),
     ({"multiresolution.map.strenght": [1.0, 1.0]}, "Did you mean 'strength'?"),
     ({"multiresolution.map": 3}, r"\[multiresolution.map\] must be a table"),

@@ -10,7 +10,6 @@ from taichi_mr.diagnostics import level_moments
 from taichi_mr.kernels.remeshing import get_remesh_kernel
 from taichi_mr.lattice import support
 from taichi_mr.multiresolution.hierarchy import upsample
-from taichi_mr.scenes.schema import set_dotted
 
 TWO_VORTICES = {
     "description": "a sharp vortex beside a broad one: refinement is local",
@@ -27,11 +26,9 @@ TWO_VORTICES = {
 
 
 def scene(**overrides):
-    """The two-vortex scene with dotted-key overrides."""
-    data = copy.deepcopy(TWO_VORTICES)
-    for key, value in overrides.items():
-        set_dotted(data, key, value)
-    return tm.Scene.from_dict(data)
+    """The two-vortex scene with dotted-key overrides (a switch of mode leaves the AMR
+    keys out)."""
+    return tm.Scene.from_dict(TWO_VORTICES, overrides=overrides)
 
 
 @pytest.fixture(scope="module")

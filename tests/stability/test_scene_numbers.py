@@ -20,7 +20,8 @@ from hypothesis import strategies as st
 import taichi_mr as tm
 from taichi_mr.cli import main
 from taichi_mr.errors import NumericalError, SceneError
-from taichi_mr.scenes.schema import PROFILE_KEYS, PROFILE_KINDS, SCENE_KEYS, VORTEX_KEYS, VORTEX_KINDS
+from taichi_mr.scenes.schema import (BY_PATH, PROFILE_KEYS, PROFILE_KINDS, SCENE_KEYS, SELECTORS,
+                                     VORTEX_KEYS, VORTEX_KINDS, failing)
 
 # A small scene of each mode (the built-in scene and overrides), with its vortex kind.
 BASES = {
@@ -40,10 +41,13 @@ INTEGERS = [0, -1, 1, 2, 3, 7, 64, 10**12, 10**400, 2.5]
 
 
 def numeric_keys(base: str) -> list:
-    """(dotted path, kind) of every numeric key a scene of ``base`` can set."""
-    keys = [(k.path, k.kind) for k in SCENE_KEYS if k.kind in ("float", "int", "vector2")]
-    name = BASES[base][0]
-    scene = tm.load_scene(name)
+    """(dotted path, kind) of every numeric key a scene of ``base`` reads (a key it
+    does not read is refused whatever its value)."""
+    name, overrides = BASES[base]
+    scene = tm.load_scene(name, overrides)
+    selectors = {path: scene.get(path, BY_PATH[path].default) for path in SELECTORS}
+    keys = [(k.path, k.kind) for k in SCENE_KEYS if k.kind in ("float", "int", "vector2")
+            and failing(k, selectors) is None]
     if base == "burgers":
         kind = scene.data["initial"]["velocity"]["kind"]
         keys += [(f"initial.velocity.{n}", PROFILE_KEYS[n].kind) for n in PROFILE_KINDS[kind]]
