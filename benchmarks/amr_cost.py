@@ -1,7 +1,10 @@
 """Cost per particle-step of nested levels against one uniform level, whole runs.
 
 Two cases, each run uniform at the hierarchy's finest spacing and on the hierarchy, in
-one process, one after the other (a compiling run of each first, a few steps):
+one process, one after the other, each after a compiling run to ``--warm`` of its end
+time (a hierarchy compiles the kernels of a level when the level first holds
+particles: in ``elliptical-vortex-amr`` the third one at step 60; the pooled lattices
+of the warm run serve the timed one):
 
 - ``pair``: a Gaussian vortex of core 0.05 and circulation 1 at the origin beside one
   of core 0.5 and circulation 2 at (1.2, 0), inviscid, M'6, Lagrangian CFL 0.1, to
@@ -17,7 +20,7 @@ composite field from the uniform one (relative to the uniform peak; the hierarch
 field read on the finest level's nodes), and the share of the step of each stage
 timer.
 
-    python benchmarks/amr_cost.py                 # both cases, about 5 minutes
+    python benchmarks/amr_cost.py                 # both cases, about 7 minutes
     python benchmarks/amr_cost.py --cases pair --end 0.1
 """
 
@@ -95,11 +98,12 @@ def difference(a, b) -> float:
     return float(np.abs(grown).max() / np.abs(bv).max())
 
 
-def run(scene, sample: int) -> dict:
-    """Step ``scene`` to its end; the figures printed (see the module docstring)."""
-    with tm.Simulation(scene.with_overrides({"time.end": 1e-9})) as warm:
-        warm.run()
-        warm.step()
+def run(scene, sample: int, warm: float) -> dict:
+    """Step ``scene`` to its end after a compiling run to ``warm`` of it; the figures
+    printed (see the module docstring)."""
+    with tm.Simulation(scene.with_overrides({"time.end": warm * scene.get("time.end")})) as w:
+        w.run()
+        w.step()
     sim = tm.Simulation(scene)
     counts = []
     while sim.time < sim.end_time:
@@ -119,13 +123,15 @@ def main() -> None:
     parser.add_argument("--cases", nargs="+", default=["pair", "elliptical"])
     parser.add_argument("--end", type=float, default=None, help="end time of every run")
     parser.add_argument("--sample", type=int, default=10)
+    parser.add_argument("--warm", type=float, default=0.5,
+                        help="the compiling run's end, a fraction of the timed run's")
     args = parser.parse_args()
     for name in args.cases:
         uniform_scene, amr_scene = cases(args.end)[name]
         load = os.getloadavg()[0]
         began = time.perf_counter()
-        uniform = run(uniform_scene, args.sample)
-        amr = run(amr_scene, args.sample)
+        uniform = run(uniform_scene, args.sample, args.warm)
+        amr = run(amr_scene, args.sample, args.warm)
         print(f"\n{name} to t = {uniform_scene.get('time.end'):g} (load {load:.1f}-"
               f"{os.getloadavg()[0]:.1f}, {time.perf_counter() - began:.0f} s in all)")
         print("| run | steps | wall s | mean particles | us / particle-step | ratio | "
