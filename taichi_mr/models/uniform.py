@@ -8,7 +8,8 @@ One step (seed Sec. 2):
    particles sit on the nodes, and both transfers are copies (no stencils);
 2. the push: displacement = dt * sum_s b_s k_s;
 3. remeshing of the circulation onto the lattice (activating the blocks it reaches);
-4. PSE diffusion (only when the viscosity is positive);
+4. diffusion (only when the viscosity is positive): PSE, or the exact heat kernel
+   (``discretization.diffusion``);
 5. release of blocks whose vorticity fell below the support threshold, with a ledger
    of what they carried.
 
@@ -29,6 +30,7 @@ from ..lattice.boxes import KeptBox, check_capacity, margin_for
 from ..lattice.level import Level, node_storage
 from ..operators.advection import displace_level, velocity_bounds
 from ..operators.diffusion import IsotropicPSE
+from ..operators.heat_kernel import HeatKernelDiffusion
 from ..operators.transfer import interpolate_vorticity, remesh_through_box, transfer_kernels
 from ..scenes.initial import total_vorticity
 from ..stepping.runge_kutta import get_runge_kutta
@@ -175,8 +177,10 @@ class UniformModel(VorticityModel):
         self.scheme = get_runge_kutta(scene.get("time.scheme"))
         self.split = scene.get("discretization.remesh_scheme") == "split"
         self.periodic = scene.get("domain.kind") == "periodic"
+        self.heat_kernel = scene.get("discretization.diffusion") == "heat-kernel"
+        pse = self.viscosity > 0 and not self.heat_kernel
         self.level = (periodic_level if self.periodic else unbounded_level)(
-            scene, self.h, **node_storage(self.scheme.stages, self.viscosity > 0))
+            scene, self.h, **node_storage(self.scheme.stages, pse))
         try:
             self._assemble(scene)
         except BaseException:
@@ -189,7 +193,10 @@ class UniformModel(VorticityModel):
         self._remesh_box = KeptBox(real_dtype())
         self.solver = lattice_solver(scene, self.h, self.periodic, default_threads())
         self.diffusion = None
-        if self.viscosity > 0:
+        if self.heat_kernel:
+            self.diffusion = HeatKernelDiffusion(self.level, self.viscosity,
+                                                 self.threshold or 0.0, default_threads())
+        elif self.viscosity > 0:
             self.diffusion = IsotropicPSE(
                 self.level, self.viscosity, scene.get("discretization.pse_kernel"),
                 scene.get("discretization.pse_core_ratio"), self.scheme)

@@ -64,6 +64,7 @@ LATTICE_MODES = _on("multiresolution.mode", "uniform", "amr")
 AMR = _on("multiresolution.mode", "amr")
 MAPPED = _on("multiresolution.mode", "mapped")
 AGM = _on("multiresolution.mode", "agm")
+PSE = _on("discretization.diffusion", "pse")
 
 
 @dataclass(frozen=True)
@@ -133,12 +134,17 @@ SCENE_KEYS = [
        "Blocks whose max |omega| falls below this fraction of max |omega| are released.",
        minimum=0.0, maximum=1.0,
        reads=(UNBOUNDED,)),
+    _k("discretization.diffusion", "str", "pse",
+       "Diffusion of a uniform level: explicit PSE, sub-stepped as its stability needs, "
+       "or the exact heat kernel by FFT, one transform pair a step whatever nu dt / h^2 "
+       "(docs/numerics.md).", choices=("pse", "heat-kernel"),
+       reads=(VORTICITY, VISCOUS, _on("multiresolution.mode", "uniform"))),
     _k("discretization.pse_kernel", "str", "gaussian2", "PSE kernel for diffusion.",
        choices=("gaussian2", "gaussian4"),
-       reads=(VORTICITY, VISCOUS)),
+       reads=(VORTICITY, VISCOUS, PSE)),
     _k("discretization.pse_core_ratio", "float", 1.0, "PSE core eps / h.",
        minimum=0.5, maximum=4.0,
-       reads=(VORTICITY, VISCOUS)),
+       reads=(VORTICITY, VISCOUS, PSE)),
     _k("multiresolution.mode", "str", "uniform", "How resolution varies.",
        choices=("uniform", "amr", "mapped", "agm")),
     _k("multiresolution.levels", "int", 3,
