@@ -295,6 +295,8 @@ class RunFolder:
             "particle_steps_per_second": sim.particle_steps / sim.wall_time
             if sim.wall_time > 0 else None,
             "peak_particles": sim.peak_particles,
+            "diffusion": (sim.scene.get("discretization.diffusion") or "pse")
+            if sim.scene.get("flow.viscosity") else None,
             "final": final,
             "backend": {"arch": settings.arch, "precision": settings.precision,
                         "threads": settings.threads},

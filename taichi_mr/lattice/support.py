@@ -62,6 +62,14 @@ def _count_blocks(pointer: ti.template()) -> ti.i32:
     return n
 
 
+def held_nodes(level):
+    """(i0, j0, i1, j1) of the nodes that may hold vorticity: a periodic level's whole
+    lattice, an unbounded level's active blocks (None when none is active)."""
+    if level.periodic:
+        return (0, 0, *level.shape)
+    return active_node_bounds(level)
+
+
 def active_block_count(level) -> int:
     """Number of active leaf blocks of the level."""
     return int(_count_blocks(level.storage.pointer))

@@ -216,12 +216,10 @@ class IsotropicPSE:
         """(i0, j0, nx, ny): the nodes the stencils of the active nodes reach, within
         the index range (the whole lattice when periodic); None when none is active."""
         level = self.level
-        if level.periodic:
-            return (0, 0, *level.shape)
-        bounds = support.active_node_bounds(level)
+        bounds = support.held_nodes(level)
         if bounds is None:
             return None
-        r = self.stencil.radius
+        r = 0 if level.periodic else self.stencil.radius
         i0, j0 = max(bounds[0] - r, 0), max(bounds[1] - r, 0)
         i1, j1 = min(bounds[2] + r, level.shape[0]), min(bounds[3] + r, level.shape[1])
         return i0, j0, i1 - i0, j1 - j0

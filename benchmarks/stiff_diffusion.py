@@ -1,0 +1,103 @@
+"""Stiff diffusion: explicit PSE against the exact heat kernel, and against no diffusion.
+
+Two cases, every run in one process after a compiling run of the same scene:
+
+- ``lamb-oseen``: a Lamb-Oseen vortex (Gamma = 1, core 0.2) at nu = 1, h = 0.02, to
+  t = 1 (and to t = 0.02), with ``discretization.diffusion`` = pse and heat-kernel, and
+  the same vortex inviscid over the same interval. Printed per run: steps, wall seconds
+  of stepping, mean particles (counted after each step), microseconds per
+  particle-step and its ratio to the inviscid run's, and the largest difference from
+  the exact field at the end, relative to its peak;
+- ``taylor-green``: viscous Taylor-Green (nu = 0.01) at 512^2 for ``--steps`` steps with
+  both diffusions: milliseconds per step, PSE sub-steps, and the largest difference from
+  the exact decaying cell, relative to its peak.
+
+    python benchmarks/stiff_diffusion.py                  # about 2 minutes
+"""
+
+import argparse
+import math
+import os
+
+import numpy as np
+
+import taichi_mr as tm
+from taichi_mr.scenes.initial import build_vortices
+
+STIFF = {"flow.viscosity": 1.0, "discretization.h": 0.02, "initial.vortex.0.core": 0.2,
+         "initial.vortex.0.circulation": 1.0, "initial.vortex.0.center": [0.0, 0.0],
+         "domain.capacity": 2048}
+
+
+def lamb_oseen_error(sim) -> float:
+    """max |omega - exact| / max exact of a centred Lamb-Oseen vortex (core 0.2)."""
+    x, y, omega = sim.model.lattice_vorticity()
+    s2 = 0.2**2 + 4 * sim.scene.get("flow.viscosity") * sim.time
+    exact = np.exp(-(x**2 + y**2) / s2) / (math.pi * s2)
+    return float(np.abs(omega - exact).max() / exact.max())
+
+
+def taylor_green_error(sim) -> float:
+    """max |omega - exact| / max |exact| of the decaying Taylor-Green cell."""
+    x, y, omega = sim.model.lattice_vorticity()
+    cell = build_vortices(sim.scene.vortices)[0]
+    exact = cell.vorticity(x, y, sim.time, sim.scene.get("flow.viscosity"))
+    return float(np.abs(omega - exact).max() / np.abs(exact).max())
+
+
+def timed(scene, steps=None, error=None) -> dict:
+    """Run ``scene`` (to its end, or ``steps`` steps) after a compiling step."""
+    with tm.Simulation(scene) as warm:
+        warm.step()
+    sim = tm.Simulation(scene)
+    counts = []
+    while sim.time < sim.end_time and (steps is None or sim.step_count < steps):
+        sim.step(until=sim.end_time)
+        counts.append(sim.model.particle_count())
+    out = {"steps": sim.step_count, "wall": sim.wall_time, "particles": float(np.mean(counts)),
+           "substeps": sim.diagnostics(energy=False)["diffusion_substeps"],
+           "error": error(sim) if error else math.nan}
+    out["us"] = 1e6 * out["wall"] / (out["particles"] * out["steps"])
+    sim.close()
+    return out
+
+
+def lamb_oseen(end: float) -> None:
+    runs = {"inviscid": {**STIFF, "flow.viscosity": 0.0},
+            "pse": STIFF, "heat-kernel": {**STIFF, "discretization.diffusion": "heat-kernel"}}
+    results = {name: timed(tm.load_scene("lamb-oseen", {**o, "time.end": end}),
+                           error=lamb_oseen_error if name != "inviscid" else None)
+               for name, o in runs.items()}
+    print(f"\nLamb-Oseen, nu = 1, h = 0.02, to t = {end:g}")
+    print("| run | steps | wall s | mean particles | us / particle-step | ratio | error |")
+    print("|---|---|---|---|---|---|---|")
+    for name, r in results.items():
+        print(f"| {name} | {r['steps']} | {r['wall']:.2f} | {r['particles']:,.0f} | "
+              f"{r['us']:.2f} | {r['us'] / results['inviscid']['us']:.1f} | {r['error']:.1e} |")
+
+
+def taylor_green(steps: int) -> None:
+    base = {"discretization.h": 2 * math.pi / 512, "flow.viscosity": 0.01}
+    print(f"\nTaylor-Green 512^2, nu = 0.01, {steps} steps")
+    print("| diffusion | ms / step | PSE sub-steps | error |")
+    print("|---|---|---|---|")
+    for name in ("pse", "heat-kernel"):
+        r = timed(tm.load_scene("taylor-green", {**base, "discretization.diffusion": name}),
+                  steps=steps, error=taylor_green_error)
+        print(f"| {name} | {1e3 * r['wall'] / r['steps']:.1f} | {r['substeps']} | "
+              f"{r['error']:.2e} |")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=5)
+    args = parser.parse_args()
+    print(f"load {os.getloadavg()[0]:.1f}")
+    lamb_oseen(1.0)
+    lamb_oseen(0.02)
+    taylor_green(args.steps)
+    print(f"load {os.getloadavg()[0]:.1f}")
+
+
+if __name__ == "__main__":
+    main()
