@@ -8,6 +8,12 @@ Two cases, every run in one process after a compiling run of the same scene:
   of stepping, mean particles (counted after each step), microseconds per
   particle-step and its ratio to the inviscid run's, and the largest difference from
   the exact field at the end, relative to its peak;
+- ``pair``: two Lamb-Oseen vortices (Gamma = 1, core 0.2) at (-0.3, 0) and (0.3, 0),
+  nu = 0.05, to t = 1, where advection and diffusion do not commute: both diffusions at
+  h = 0.02 and the Lagrangian step (nu dt / h^2 about 14), and the heat kernel with fixed
+  steps of half and a quarter of it, against a reference (heat kernel, h = 0.01,
+  dt = 0.002); the difference is taken on the reference's even nodes, which are the
+  h = 0.02 nodes;
 - ``taylor-green``: viscous Taylor-Green (nu = 0.01) at 512^2 for ``--steps`` steps with
   both diffusions: milliseconds per step, PSE sub-steps, and the largest difference from
   the exact decaying cell, relative to its peak.
@@ -76,6 +82,50 @@ def lamb_oseen(end: float) -> None:
               f"{r['us']:.2f} | {r['us'] / results['inviscid']['us']:.1f} | {r['error']:.1e} |")
 
 
+PAIR = {"flow.viscosity": 0.05, "discretization.h": 0.02, "time.end": 1.0,
+        "domain.capacity": 1024,
+        "initial.vortex": [{"kind": "lamb-oseen", "center": [-0.3, 0.0], "core": 0.2,
+                            "circulation": 1.0},
+                           {"kind": "lamb-oseen", "center": [0.3, 0.0], "core": 0.2,
+                            "circulation": 1.0}]}
+
+
+def pair_field(overrides: dict):
+    """(wall s, steps, the final field on the h = 0.02 nodes of [-2.5, 2.5]^2)."""
+    scene = tm.load_scene("lamb-oseen", {**PAIR, **overrides})
+    with tm.Simulation(scene) as warm:
+        warm.step()
+    with tm.Simulation(scene) as sim:
+        sim.run()
+        x, y, omega = sim.model.lattice_vorticity()
+        stride = int(round(0.02 / sim.model.h))
+        i = int(round((-2.5 - x[0, 0]) / sim.model.h))
+        j = int(round((-2.5 - y[0, 0]) / sim.model.h))
+        field = omega[i:i + 250 * stride + 1:stride, j:j + 250 * stride + 1:stride]
+        return sim.wall_time, sim.step_count, field
+
+
+def pair() -> None:
+    _, _, reference = pair_field({"discretization.h": 0.01, "domain.capacity": 2048,
+                                  "discretization.diffusion": "heat-kernel",
+                                  "time.dt": 0.002})
+    print("\nLamb-Oseen pair, nu = 0.05, to t = 1, against heat kernel h = 0.01, dt = 0.002")
+    print("| run (h = 0.02) | steps | wall s | max difference of the peak |")
+    print("|---|---|---|---|")
+    wall, steps, field = pair_field({"discretization.diffusion": "pse"})
+    lagrangian = 1.0 / steps
+    runs = [("PSE, Lagrangian step", wall, steps, field)]
+    runs.append(("heat kernel, Lagrangian step",
+                 *pair_field({"discretization.diffusion": "heat-kernel"})))
+    for fraction in (2, 4):
+        runs.append((f"heat kernel, dt = 1 / {fraction * steps}", *pair_field(
+            {"discretization.diffusion": "heat-kernel",
+             "time.dt": lagrangian / fraction})))
+    for name, wall, steps, field in runs:
+        error = np.abs(field - reference).max() / np.abs(reference).max()
+        print(f"| {name} | {steps} | {wall:.2f} | {error:.2e} |")
+
+
 def taylor_green(steps: int) -> None:
     base = {"discretization.h": 2 * math.pi / 512, "flow.viscosity": 0.01}
     print(f"\nTaylor-Green 512^2, nu = 0.01, {steps} steps")
@@ -95,6 +145,7 @@ def main() -> None:
     print(f"load {os.getloadavg()[0]:.1f}")
     lamb_oseen(1.0)
     lamb_oseen(0.02)
+    pair()
     taylor_green(args.steps)
     print(f"load {os.getloadavg()[0]:.1f}")
 
