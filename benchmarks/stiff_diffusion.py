@@ -1,6 +1,8 @@
-"""Stiff diffusion: explicit PSE against the exact heat kernel, and against no diffusion.
+"""Stiff diffusion: explicit PSE against the heat kernel, and against no diffusion.
 
-Two cases, every run in one process after a compiling run of the same scene:
+The heat kernel is ``discretization.diffusion = "heat-kernel"``, the exact exponential
+of the fourth-order lattice Laplacian (docs/numerics.md). Three cases, every run in
+one process after a compiling run of the same scene:
 
 - ``lamb-oseen``: a Lamb-Oseen vortex (Gamma = 1, core 0.2) at nu = 1, h = 0.02, to
   t = 1 (and to t = 0.02), with ``discretization.diffusion`` = pse and heat-kernel, and
@@ -18,7 +20,7 @@ Two cases, every run in one process after a compiling run of the same scene:
   both diffusions: milliseconds per step, PSE sub-steps, and the largest difference from
   the exact decaying cell, relative to its peak.
 
-    python benchmarks/stiff_diffusion.py                  # about 2 minutes
+    python benchmarks/stiff_diffusion.py                  # about 3 minutes
 """
 
 import argparse
@@ -70,7 +72,8 @@ def timed(scene, steps=None, error=None) -> dict:
 
 def lamb_oseen(end: float) -> None:
     runs = {"inviscid": {**STIFF, "flow.viscosity": 0.0},
-            "pse": STIFF, "heat-kernel": {**STIFF, "discretization.diffusion": "heat-kernel"}}
+            "pse": {**STIFF, "discretization.diffusion": "pse"},
+            "heat-kernel": {**STIFF, "discretization.diffusion": "heat-kernel"}}
     results = {name: timed(tm.load_scene("lamb-oseen", {**o, "time.end": end}),
                            error=lamb_oseen_error if name != "inviscid" else None)
                for name, o in runs.items()}

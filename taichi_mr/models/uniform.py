@@ -8,8 +8,8 @@ One step (seed Sec. 2):
    particles sit on the nodes, and both transfers are copies (no stencils);
 2. the push: displacement = dt * sum_s b_s k_s;
 3. remeshing of the circulation onto the lattice (activating the blocks it reaches);
-4. diffusion (only when the viscosity is positive): PSE, or the exact heat kernel
-   (``discretization.diffusion``);
+4. diffusion (only when the viscosity is positive): the exact exponential of the
+   lattice Laplacian, or PSE (``discretization.diffusion``);
 5. release of blocks whose vorticity fell below the support threshold, with a ledger
    of what they carried.
 

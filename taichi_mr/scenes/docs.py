@@ -88,7 +88,7 @@ def _allowed(key: Key) -> str:
 def _read_when(key: Key) -> str:
     if not key.reads:
         return "always"
-    return ", ".join(f"`{when}`" for when in key.reads)
+    return " and ".join(f"`{when}`" for when in key.reads)
 
 
 def _table(rows, first: str, read_when: bool = False) -> list:

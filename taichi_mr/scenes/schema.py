@@ -44,13 +44,43 @@ class When:
     path: str
     values: tuple | str
 
-    def holds(self, value) -> bool:
+    @property
+    def paths(self) -> tuple:
+        return (self.path,)
+
+    def holds(self, selectors: dict) -> bool:
+        """Whether the selectors (path to value) meet the condition."""
+        value = selectors[self.path]
         return value > 0 if self.values == POSITIVE else value in self.values
+
+    def now(self, selectors: dict) -> str:
+        """What the scene has instead, for messages."""
+        return f"{self.path} = {show(selectors[self.path])}"
 
     def __str__(self) -> str:
         if self.values == POSITIVE:
             return f"{self.path} > 0"
         return f"{self.path} " + " or ".join(repr(v) for v in self.values)
+
+
+@dataclass(frozen=True)
+class EitherOf:
+    """A condition met where any of ``whens`` is."""
+
+    whens: tuple
+
+    @property
+    def paths(self) -> tuple:
+        return tuple(w.path for w in self.whens)
+
+    def holds(self, selectors: dict) -> bool:
+        return any(w.holds(selectors) for w in self.whens)
+
+    def now(self, selectors: dict) -> str:
+        return " and ".join(w.now(selectors) for w in self.whens)
+
+    def __str__(self) -> str:
+        return ", or ".join(str(w) for w in self.whens)
 
 
 def _on(path: str, *values) -> When:
@@ -64,7 +94,9 @@ LATTICE_MODES = _on("multiresolution.mode", "uniform", "amr")
 AMR = _on("multiresolution.mode", "amr")
 MAPPED = _on("multiresolution.mode", "mapped")
 AGM = _on("multiresolution.mode", "agm")
-PSE = _on("discretization.diffusion", "pse")
+# PSE diffuses the nested, mapped and adaptive levels, and a uniform one that asks for it
+PSE = EitherOf((_on("multiresolution.mode", "amr", "mapped", "agm"),
+                _on("discretization.diffusion", "pse")))
 
 
 @dataclass(frozen=True)
@@ -134,10 +166,12 @@ SCENE_KEYS = [
        "Blocks whose max |omega| falls below this fraction of max |omega| are released.",
        minimum=0.0, maximum=1.0,
        reads=(UNBOUNDED,)),
-    _k("discretization.diffusion", "str", "pse",
-       "Diffusion of a uniform level: explicit PSE, sub-stepped as its stability needs, "
-       "or the exact heat kernel by FFT, one transform pair a step whatever nu dt / h^2 "
-       "(docs/numerics.md).", choices=("pse", "heat-kernel"),
+    _k("discretization.diffusion", "str", "heat-kernel",
+       "Diffusion of a uniform level: heat-kernel, the exact exponential of the "
+       "fourth-order lattice Laplacian by FFT, one transform pair a step whatever "
+       "nu dt / h^2; or pse, explicit PSE, sub-stepped as its stability needs "
+       "(docs/numerics.md). Other levels diffuse by PSE.",
+       choices=("heat-kernel", "pse"),
        reads=(VORTICITY, VISCOUS, _on("multiresolution.mode", "uniform"))),
     _k("discretization.pse_kernel", "str", "gaussian2", "PSE kernel for diffusion.",
        choices=("gaussian2", "gaussian4"),
@@ -323,7 +357,7 @@ PROFILE_KEYS = {
 TABLES = sorted({k.path.split(".")[0] for k in SCENE_KEYS if "." in k.path} | {"initial"})
 BY_PATH = {k.path: k for k in SCENE_KEYS}
 #: The keys whose values decide which other keys a scene reads.
-SELECTORS = tuple(dict.fromkeys(w.path for k in SCENE_KEYS for w in k.reads))
+SELECTORS = tuple(dict.fromkeys(p for k in SCENE_KEYS for w in k.reads for p in w.paths))
 
 
 def suggest(name: str, candidates, cutoff: float = 0.6) -> str:
@@ -553,7 +587,7 @@ def _defaults_under(data: dict) -> dict:
 def failing(key: Key, selectors: dict) -> When | None:
     """The first condition under which ``key`` is read that ``selectors`` (path to
     value) do not meet; None when the key is read."""
-    return next((w for w in key.reads if not w.holds(selectors[w.path])), None)
+    return next((w for w in key.reads if not w.holds(selectors)), None)
 
 
 def _given(data: dict, path: str):
@@ -589,10 +623,9 @@ def _drop_unread(out: dict, data: dict, before: dict | None, lenient: bool) -> l
         kept = before is not None and _given(before, key.path) == (True, value) \
             and failing(key, earlier) is None
         if not (lenient or kept):
-            now = selectors[condition.path]
             raise SceneError(
                 f"{key.path} is read only with {condition}, and this scene has "
-                f"{condition.path} = {show(now)}; remove the key.")
+                f"{condition.now(selectors)}; remove the key.")
         left_out.append((key.path, condition))
     for table in [t for t, value in out.items() if value == {}]:
         del out[table]

@@ -18,8 +18,9 @@ STUDIES.register(Study(
      for k, order in (("mp4", 2.0), ("mp6", 4.0)) for s in ("rk2", "rk4")],
     spacings=[0.1, 0.05, 0.025, 0.0125], quick_spacings=[0.1, 0.05, 0.025]))
 
+# the PSE kernels' study: a uniform level diffuses by PSE only when asked
 _LAMB = {"time": {"end": 1.0, "dt": 0.1}, "flow": {"viscosity": 0.01},
-         "discretization": {"h": 0.1},
+         "discretization": {"h": 0.1, "diffusion": "pse"},
          "initial": {"vortex": [{"kind": "lamb-oseen", "core": 0.3}]}}
 STUDIES.register(Study(
     "lamb-oseen", "Viscous Lamb-Oseen vortex (nu = 0.01) at t = 1 against the exact vorticity.",

@@ -49,7 +49,7 @@ def stiff_diffusion(number: float):
         steps, dt = (1 if quick else 4), 0.05
         n = lattice_for_stiffness(number, steps)
         h = 2 * math.pi / n
-        scene = {"discretization": {"h": h}, "domain": {"kind": "periodic"},
+        scene = {"discretization": {"h": h, "diffusion": "pse"}, "domain": {"kind": "periodic"},
                  "flow": {"viscosity": number * h * h / dt},
                  "time": {"dt": dt, "end": steps * dt},
                  "initial": {"vortex": [{"kind": "taylor-green"}]}}

@@ -1,11 +1,14 @@
-"""Diffusion by the exact heat kernel (``discretization.diffusion = "heat-kernel"``).
+"""Diffusion by the exact exponential of the lattice Laplacian
+(``discretization.diffusion = "heat-kernel"``, the default of a uniform level).
 
 Against closed forms: a Lamb-Oseen vortex, omega = Gamma / (pi s^2) exp(-r^2 / s^2)
-with s^2 = core^2 + 4 nu t, whose diffusion is the heat equation's Gaussian; a
-Taylor-Green cell, whose every mode decays as exp(-2 nu k^2 t). One diffusion step
-(no advection) must match them to round-off whatever nu dt / h^2; a whole stiff run
-(the Lamb-Oseen vortex is a steady Euler flow, so only the diffusion moves it) must
-stay within the remeshing error of the exact field and keep the circulation.
+with s^2 = core^2 + 4 nu t, whose diffusion is the heat equation's Gaussian (one step,
+no advection, matches it at the fourth order in h whatever nu dt / h^2); a Taylor-Green
+cell, a sine mode and so an eigenvector of the lattice Laplacian, which one step
+multiplies by exp(2 nu dt lambda(k)), lambda written here from the stencil's
+coefficients. A whole stiff run (the Lamb-Oseen vortex is a steady Euler flow, so only
+the diffusion moves it) stays within the remeshing error of the exact field and keeps
+the circulation; a step keeps the support local.
 """
 
 import json
@@ -17,6 +20,7 @@ import pytest
 import taichi_mr as tm
 from taichi_mr import SceneError
 from taichi_mr.cli import main
+from taichi_mr.lattice import support
 
 STIFF = {"flow.viscosity": 1.0, "discretization.h": 0.02, "initial.vortex.0.core": 0.2,
          "initial.vortex.0.circulation": 1.0, "initial.vortex.0.center": [0.0, 0.0],
@@ -28,27 +32,50 @@ def lamb_oseen(x, y, t, nu, core=0.2, circulation=1.0):
     return circulation / (math.pi * s2) * np.exp(-(x**2 + y**2) / s2)
 
 
-@pytest.mark.parametrize("dt", [1e-4, 0.5])   # nu dt / h^2 = 0.25 and 1250
-def test_one_step_of_a_lamb_oseen_vortex_is_the_exact_gaussian(dt):
-    with tm.Simulation(tm.load_scene("lamb-oseen", STIFF)) as sim:
+def one_step_error(h: float, dt: float) -> float:
+    """max |omega - exact| / max exact after one diffusion step of dt at spacing h."""
+    with tm.Simulation(tm.load_scene("lamb-oseen", {**STIFF, "discretization.h": h})) as sim:
         sim.model.diffusion.step(dt)
         x, y, omega = sim.model.lattice_vorticity()
         exact = lamb_oseen(x, y, dt, 1.0)
-        assert np.abs(omega - exact).max() < 1e-12 * exact.max()
-        h = sim.model.h
         assert omega.sum() * h**2 == pytest.approx(1.0, rel=1e-12)
+        return float(np.abs(omega - exact).max() / exact.max())
 
 
-def test_one_step_of_taylor_green_decays_every_mode_exactly():
-    overrides = {"discretization.h": 2 * math.pi / 32, "flow.viscosity": 0.1,
-                 "discretization.diffusion": "heat-kernel"}
+@pytest.mark.parametrize("dt", [1e-4, 0.5])   # nu dt / h^2 = 0.25 and 1250 at h = 0.02
+def test_one_step_of_a_lamb_oseen_vortex_is_the_gaussian_at_fourth_order(dt):
+    coarse, fine = one_step_error(0.04, dt), one_step_error(0.02, dt)
+    assert math.log2(coarse / fine) > 3.8, (coarse, fine)
+    assert fine < 1e-6
+
+
+def test_one_step_of_taylor_green_is_the_lattice_laplacians_exponential():
+    h = 2 * math.pi / 32
+    overrides = {"discretization.h": h, "flow.viscosity": 0.1}
     with tm.Simulation(tm.load_scene("taylor-green", overrides)) as sim:
         _, _, before = sim.model.lattice_vorticity()
         k = sim.scene.vortices[0]["wavenumber"]
         sim.model.diffusion.step(2.0)
         _, _, after = sim.model.lattice_vorticity()
-        decay = math.exp(-2 * 0.1 * k**2 * 2.0)
-        assert np.abs(after - decay * before).max() < 1e-13 * np.abs(before).max()
+    # (-f[i-2] + 16 f[i-1] - 30 f[i] + 16 f[i+1] - f[i+2]) / (12 h^2) on sin(k x)
+    symbol = (-2 * math.cos(2 * k * h) + 32 * math.cos(k * h) - 30) / (12 * h * h)
+    decay = math.exp(2 * 0.1 * 2.0 * symbol)
+    assert np.abs(after - decay * before).max() < 1e-13 * np.abs(before).max()
+    assert decay == pytest.approx(math.exp(-2 * 0.1 * k**2 * 2.0), rel=1e-4)
+
+
+def test_a_mild_step_keeps_the_support_local():
+    """nu dt / h^2 = 0.04: the kernel reaches a few nodes, and the blocks beyond the
+    vortex's stay free (the exact heat symbol, cut at the Nyquist wavenumber, would
+    ring over the whole box)."""
+    scene = {"discretization": {"h": 0.05}, "domain": {"capacity": 128},
+             "flow": {"viscosity": 0.01}, "time": {"dt": 0.01},
+             "initial": {"vortex": [{"kind": "lamb-oseen", "core": 0.3}]}}
+    with tm.Simulation(scene) as sim:
+        first = support.active_node_bounds(sim.model.level)
+        for _ in range(3):
+            sim.step()
+        assert support.active_node_bounds(sim.model.level) == first
 
 
 def test_a_stiff_run_stays_on_the_exact_field_and_keeps_the_circulation():
