@@ -5,9 +5,9 @@ A scene is a nested table (TOML or a dict). :func:`resolve` checks a scene again
 schema and fills in defaults; every problem is reported as a :class:`SceneError` of one
 sentence naming the key, what is allowed, and, for a misspelt key, the likely
 intended one. A resolved scene holds only the keys it reads: each key names the
-conditions on the scene's equation, mode, domain, map, velocity solver and viscosity
-under which a model reads it (:class:`When`), and a key given where it is not read is
-refused, naming what reads it. ``docs/scenes.md`` is generated from this module.
+conditions on the scene's equation, mode, domain, map, velocity solver, viscosity and
+diffusion under which a model reads it (:class:`When`, :class:`EitherOf`), and a key
+given where it is not read is refused, naming what reads it. ``docs/scenes.md`` is generated from this module.
 """
 
 from __future__ import annotations
@@ -112,7 +112,7 @@ class Key:
     exclusive_minimum: bool = False
     choices: tuple = ()
     optional: bool = False    # may be absent (default None)
-    reads: tuple = ()         # the Whens, all holding, under which the key is read
+    reads: tuple = ()         # the conditions (When, EitherOf), all holding, where it is read
 
 
 def _k(path, kind, default, doc, **kw):
