@@ -87,7 +87,7 @@ def test_a_stiff_run_stays_on_the_exact_field_and_keeps_the_circulation():
         diagnostics = sim.diagnostics()
         circulation = diagnostics["circulation"] + sim.model.released["circulation"]
     assert diagnostics["diffusion_substeps"] == 1
-    assert error < 1e-5, error       # 6.4e-6 measured: the remeshing of the first steps
+    assert error < 1e-5, error       # 6.3e-6 measured: the remeshing of the first steps
     assert circulation == pytest.approx(1.0, rel=1e-12)
 
 
