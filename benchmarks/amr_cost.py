@@ -46,6 +46,7 @@ PAIR_AMR = {"discretization.h": 0.02, "domain.capacity": 512, "multiresolution.m
             "multiresolution.levels": 3, "multiresolution.refine_tolerance": 1e-3,
             "multiresolution.buffer": 2}
 ELLIPTICAL_UNIFORM = {"discretization.h": 0.01, "discretization.remesh_kernel": "mp6",
+                      "discretization.remesh_scheme": "tensor",
                       "time.lagrangian_cfl": 0.1, "domain.capacity": 1024}
 
 

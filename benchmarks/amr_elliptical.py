@@ -32,6 +32,10 @@ def run(overrides: dict, end: float):
     runs of the same scene that compile the kernels (for a hierarchy, one as given and
     one refined everywhere, so that the levels the run starts on and the finest one
     have their kernels compiled before the timed run)."""
+    if "multiresolution.mode" not in overrides:
+        # like with like: the tensor-product remeshing of the nested and mapped levels
+        # (the scene's own is the split scheme)
+        overrides = {"discretization.remesh_scheme": "tensor", **overrides}
     warms = [{**overrides, "time.end": 0.02}]
     if overrides.get("multiresolution.mode") == "amr":
         warms.append({**warms[0], "multiresolution.refine_tolerance": 1e-12,

@@ -19,21 +19,26 @@ import taichi as ti
 
 
 @ti.kernel
-def _moments(omega: ti.template(), ic: ti.i32, jc: ti.i32, out: ti.types.ndarray()):
-    for i, j in omega:
-        w = ti.cast(omega[i, j], ti.f64)
-        a = ti.cast(i - ic, ti.f64)
-        b = ti.cast(j - jc, ti.f64)
-        out[0] += w
-        out[1] += w * a
-        out[2] += w * b
-        out[3] += w * a * a
-        out[4] += w * a * b
-        out[5] += w * b * b
-        out[6] += w * w
-        ti.atomic_max(out[7], w)
-        ti.atomic_min(out[8], w)
-        out[9] += 1.0
+def _moments(pointer: ti.template(), omega: ti.template(), block: ti.template(),
+             ic: ti.i32, jc: ti.i32, out: ti.types.ndarray()):
+    # each block sums its nodes serially and adds its sums once: per node, atomic adds
+    # from both threads to the same ten numbers cost 40 ms a call at 1.6e5 nodes
+    for bi, bj in pointer:
+        sums = ti.Vector([0.0] * 7, ti.f64)
+        largest = -ti.math.inf
+        smallest = ti.math.inf
+        for a, b in ti.ndrange(block, block):
+            w = ti.cast(omega[bi * block + a, bj * block + b], ti.f64)
+            x = ti.cast(bi * block + a - ic, ti.f64)
+            y = ti.cast(bj * block + b - jc, ti.f64)
+            sums += ti.Vector([w, w * x, w * y, w * x * x, w * x * y, w * y * y, w * w])
+            largest = ti.max(largest, w)
+            smallest = ti.min(smallest, w)
+        for k in ti.static(range(7)):
+            out[k] += sums[k]
+        ti.atomic_max(out[7], largest)
+        ti.atomic_min(out[8], smallest)
+        out[9] += block * block
 
 
 def level_moments(level) -> dict:
@@ -41,7 +46,7 @@ def level_moments(level) -> dict:
     ic, jc = level.shape[0] // 2, level.shape[1] // 2
     out = np.zeros(10)
     out[7], out[8] = -np.inf, np.inf
-    _moments(level.omega, ic, jc, out)
+    _moments(level.storage.pointer, level.omega, level.block, ic, jc, out)
     m0, ma, mb, maa, mab, mbb, ens, wmax, wmin, count = (float(x) for x in out)
     h = level.h
     area = h * h

@@ -51,6 +51,10 @@ def test_elliptical_vortex_is_the_koumoutsakos_case():
     assert vortex["kind"] == "elliptical" and vortex["profile"] == "mmz"
     assert vortex["semi_axes"] == [0.8, 1.6] and vortex["peak"] == 20.0
     assert scene.get("flow.viscosity") == 0.0 and scene.get("time.end") == 1.5
+    # the settings that meet the benchmark's targets to t = 8 (docs/benchmarks)
+    assert (scene.get("discretization.remesh_kernel"), scene.get("discretization.remesh_scheme"),
+            scene.get("time.scheme"), scene.get("time.lagrangian_cfl")) == (
+        "lambda64", "split", "rk2", 0.15)
 
 
 def test_taylor_green_is_a_viscous_periodic_box_of_two_pi():

@@ -19,10 +19,13 @@ from dataclasses import dataclass, field
 
 SPLIT_TIME = 1.5          # the time of the error against the reference
 
-# What the uniform runs share: M'6 remeshing and a Lagrangian CFL of 0.1. With the
-# scene defaults (M'4, CFL 0.25) the maximum vorticity overshoots by 2% within
-# t = 0.4, whatever h (see docs/benchmarks/elliptical-vortex.md, "Maximum vorticity").
-UNIFORM = {"discretization.remesh_kernel": "mp6", "time.lagrangian_cfl": 0.1}
+# What the uniform runs of the tables share: M'6 tensor-product remeshing and a
+# Lagrangian CFL of 0.1. With M'4 at CFL 0.25 the maximum vorticity overshoots by 2%
+# within t = 0.4, whatever h (docs/benchmarks/elliptical-vortex.md, "Maximum
+# vorticity"). The scene's own defaults (Lambda_6,4, split, CFL 0.25) are the case
+# uniform-defaults-h0.005.
+UNIFORM = {"discretization.remesh_kernel": "mp6", "discretization.remesh_scheme": "tensor",
+           "time.lagrangian_cfl": 0.1}
 
 
 @dataclass(frozen=True)
@@ -63,7 +66,10 @@ CASES = [
     Case("uniform-mp6-cfl0.025-h0.02", "uniform", "elliptical-vortex",
          _uniform(0.02, **{"time.lagrangian_cfl": 0.025})),
     Case("uniform-mp4-cfl0.25-h0.005", "uniform", "elliptical-vortex",
-         {"discretization.h": 0.005}),
+         {"discretization.h": 0.005, "discretization.remesh_kernel": "mp4",
+          "discretization.remesh_scheme": "tensor"}),
+    # the scene as it is, at the benchmark's spacing
+    Case("uniform-defaults-h0.005", "uniform", "elliptical-vortex", {"discretization.h": 0.005}),
     Case("uniform-mp6-h0.01-quartic", "uniform", "elliptical-vortex-quartic", _uniform(0.01),
          reference=True),
     # the finest spacing at the smaller steps of the CFL scan (docs, "The time step

@@ -182,7 +182,8 @@ def run_metrics(run: dict) -> dict:
     out = {
         "case": record["case"], "method": record["method"], "profile": record["profile"],
         "h": run["h"], "levels": run["levels"],
-        "kernel": scene["discretization"]["remesh_kernel"],
+        "kernel": scene["discretization"]["remesh_kernel"]
+        + (" split" if scene["discretization"].get("remesh_scheme") == "split" else ""),
         "cfl": scene["time"]["lagrangian_cfl"],
         "end": end, "steps": summary["steps"],
         "peak_particles": summary["peak_particles"],

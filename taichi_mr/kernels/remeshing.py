@@ -1,10 +1,10 @@
-"""Remeshing (interpolation) kernels: M'4, Lambda_{2,2} and M'6.
+"""Remeshing (interpolation) kernels: M'4, Lambda_{2,2}, M'6 and Lambda_{6,4}.
 
 Each kernel is a 1D weight W(x) (x in units of the lattice spacing) used as a tensor
 product in 2D. It is registered with its half-support (W = 0 for |x| >= support), the
 highest moment it conserves and a citation, together with its polynomial pieces
 (Taichi functions of a = |x| on [k, k + 1), k = 0 .. support - 1) and a NumPy twin of
-the same formula. All three are interpolating (W(0) = 1, W(k) = 0 for nonzero integers
+the same formula. All four are interpolating (W(0) = 1, W(k) = 0 for nonzero integers
 k), so remeshing particles that sit on nodes is the identity.
 
 From the pieces the kernel builds two Taichi functions: ``weight(x)``, W at any x
@@ -18,6 +18,7 @@ faster than 2 support calls of ``weight`` in a P2M).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from fractions import Fraction
 from typing import Callable
 
 import numpy as np
@@ -158,6 +159,60 @@ REMESH_KERNELS.register(RemeshKernel(
 REMESH_KERNELS.register(RemeshKernel(
     "mp6", 3, 4, "Bergdorf & Koumoutsakos 2006, M'6 (Lambda_{4,2})",
     (_mp6_inner, _mp6_middle, _mp6_outer), _mp6_numpy))
+
+
+# Lambda_{6,4} (Cottet, Etancelin, Perignon & Picard 2014): the even, interpolating
+# piecewise polynomial of degree 9 on [-4, 4], C4, conserving moments 0 .. 6 (unique with
+# these properties; the same conditions give M'4, Lambda_{2,2} and M'6 above). Its
+# zeros are factored out, so that it is exact at the nodes: piece 0 is
+# (1 - a) (1 + a + a^2 Q_0), piece k >= 1 is (a - k) (a - k - 1) Q_k, each Q_k given by
+# its coefficients of t^0, t^1, ... in t = a - k - 1/2. Centred, the sums of |c_i t^i|
+# stay below 5, where the monomials of a reach 4e6 on the third piece.
+_LAMBDA64 = tuple(tuple(float(Fraction(c)) for c in piece.split()) for piece in (
+    "-311/256 -479/256 4147/1152 1639/288 -91/8 -1015/144 1015/72",
+    "245/512 -8741/7680 -37/320 7409/1920 1/160 -4291/480 0 203/24",
+    "-49/512 797/2560 29/576 -2459/1920 -1/288 4291/1440 0 -203/72",
+    "5/512 -107/2560 -17/2880 349/1920 1/1440 -613/1440 0 29/72"))
+
+
+def _factored_piece(k: int, coefficients: tuple) -> Callable:
+    """The Taichi function of piece k of a kernel given as :data:`_LAMBDA64` is (its
+    factor Q_k by Horner)."""
+
+    @ti.func
+    def piece(a):
+        t = a - (k + 0.5)
+        q = 0.0 * a + coefficients[-1]
+        for i in ti.static(range(len(coefficients) - 2, -1, -1)):
+            q = q * t + coefficients[i]
+        value = 0.0 * a
+        if ti.static(k == 0):
+            value = (1 - a) * (1 + a + a * a * q)
+        else:
+            value = (a - k) * (a - (k + 1)) * q
+        return value
+
+    return piece
+
+
+def _factored_numpy(pieces: tuple) -> Callable:
+    """The NumPy twin of a kernel whose pieces are :func:`_factored_piece`'s."""
+
+    def weight(x):
+        a = np.abs(x)
+        values = []
+        for k, c in enumerate(pieces):
+            q = np.polynomial.polynomial.polyval(a - (k + 0.5), c)
+            values.append((1 - a) * (1 + a + a * a * q) if k == 0 else (a - k) * (a - (k + 1)) * q)
+        k = np.minimum(np.floor(a), len(pieces) - 1).astype(int)
+        return np.where(a < len(pieces), np.choose(k, values), 0.0)
+
+    return weight
+
+
+REMESH_KERNELS.register(RemeshKernel(
+    "lambda64", 4, 6, "Cottet, Etancelin, Perignon & Picard 2014, Lambda_{6,4} (C4)",
+    tuple(_factored_piece(k, c) for k, c in enumerate(_LAMBDA64)), _factored_numpy(_LAMBDA64)))
 
 
 def get_remesh_kernel(name: str) -> RemeshKernel:

@@ -154,7 +154,7 @@ SCENE_KEYS = [
     _k("discretization.h", "float", REQUIRED, "Lattice spacing (particle distance).",
        minimum=0.0, exclusive_minimum=True),
     _k("discretization.remesh_kernel", "str", "mp4", "Remeshing kernel.",
-       choices=("mp4", "lambda22", "mp6")),
+       choices=("mp4", "lambda22", "mp6", "lambda64")),
     _k("discretization.remesh_scheme", "str", "tensor",
        "Remeshing: tensor product after the 2D push, or split (1D push and remesh per "
        "axis, Strang-ordered x, y, x; docs/numerics.md).", choices=("tensor", "split"),

@@ -8,7 +8,6 @@ is added. The discrete moment conditions (seed Eq. 26-27) are
 for every offset x; the next moment must fail, which shows the declared count is tight.
 """
 
-import math
 
 import numpy as np
 import pytest
@@ -20,8 +19,8 @@ from taichi_mr.kernels.remeshing import REMESH_KERNELS
 KERNELS = sorted(REMESH_KERNELS)
 
 # Known smoothness of the registered kernels: W is C^r and W^(r+1) jumps somewhere.
-# (M'4 is C1; Lambda_{2,2} and M'6 = Lambda_{4,2} are C2.)
-REGULARITY = {"mp4": 1, "lambda22": 2, "mp6": 2}
+# (M'4 is C1; Lambda_{2,2} and M'6 = Lambda_{4,2} are C2; Lambda_{6,4} is C4.)
+REGULARITY = {"mp4": 1, "lambda22": 2, "mp6": 2, "lambda64": 4}
 
 
 def _moments(kernel, x, m):
@@ -56,12 +55,14 @@ def test_next_moment_is_not_conserved(name, offsets):
 
 
 def test_known_moment_counts():
-    """The registry declares what the literature says (M'4, Lambda22: 0-2; M'6: 0-4)."""
+    """The registry declares what the literature says (M'4, Lambda22: 0-2; M'6: 0-4;
+    Lambda64: 0-6)."""
     assert REMESH_KERNELS["mp4"].moments == 2
     assert REMESH_KERNELS["lambda22"].moments == 2
     assert REMESH_KERNELS["mp6"].moments == 4
+    assert REMESH_KERNELS["lambda64"].moments == 6
     assert (REMESH_KERNELS["mp4"].support, REMESH_KERNELS["lambda22"].support,
-            REMESH_KERNELS["mp6"].support) == (2, 2, 3)
+            REMESH_KERNELS["mp6"].support, REMESH_KERNELS["lambda64"].support) == (2, 2, 3, 4)
 
 
 @pytest.mark.parametrize("name", KERNELS)
@@ -93,12 +94,12 @@ def test_even(name):
 def _one_sided_derivatives(kernel, b, side, count):
     """Derivatives 0..count-1 of W at b from the polynomial piece on one side.
 
-    Each piece is a polynomial of degree <= 5, so a degree-5 fit on one side is exact
-    to round-off.
+    Each piece is a polynomial of degree <= 9, so a degree-9 fit on one side (over the
+    whole piece) is exact to round-off.
     """
-    t = np.linspace(0.0, 0.25, 11)
-    c = P.polyfit(t, kernel.weight_numpy(b + side * t), 5)
-    return np.array([c[d] * math.factorial(d) * side**d for d in range(count)])
+    t = np.linspace(0.0, 0.9, 31)
+    fit = np.polynomial.Polynomial.fit(t, kernel.weight_numpy(b + side * t), 9)
+    return np.array([fit.deriv(d)(0.0) * side**d for d in range(count)])
 
 
 @pytest.mark.parametrize("name", KERNELS)

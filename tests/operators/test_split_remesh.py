@@ -118,11 +118,13 @@ def test_line_remesh_refuses_an_unknown_axis():
 
 
 def test_split_scheme_is_opt_in_and_conserves_circulation_and_impulse():
-    """Default 'tensor'; a split run of the elliptical vortex keeps circulation and
-    linear impulse to round-off and a zero step is the identity."""
-    assert load_scene("elliptical-vortex").get("discretization.remesh_scheme") == "tensor"
+    """Default 'tensor' (the elliptical vortex's scene asks for 'split'); a split run of
+    the elliptical vortex keeps circulation and linear impulse to round-off and a zero
+    step is the identity."""
+    assert load_scene("perlman").get("discretization.remesh_scheme") == "tensor"
     scene = load_scene("elliptical-vortex", overrides={
-        "discretization.h": 0.08, "discretization.remesh_scheme": "split"})
+        "discretization.h": 0.08, "discretization.remesh_kernel": "mp4"})
+    assert scene.get("discretization.remesh_scheme") == "split"
     with Simulation(scene) as sim:
         start = sim.diagnostics()
         _, _, before = sim.model.lattice_vorticity()

@@ -117,7 +117,7 @@ def scenes(draw):
         center = side = None
     scene["discretization"]["h"] = pick("h", st.just(h), BAD_NUMBERS)
     scene["discretization"]["remesh_kernel"] = pick(
-        "remesh_kernel", st.sampled_from(["mp4", "lambda22", "mp6"]), BAD_NAMES)
+        "remesh_kernel", st.sampled_from(["mp4", "lambda22", "mp6", "lambda64"]), BAD_NAMES)
     scene["time"]["scheme"] = pick("scheme", st.sampled_from(["rk2", "rk3", "rk4"]), BAD_NAMES)
     scene["flow"]["viscosity"] = pick("viscosity", st.one_of(st.just(0.0), st.floats(0.0, 0.02)),
                                       BAD_NUMBERS)
