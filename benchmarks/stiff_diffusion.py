@@ -5,7 +5,8 @@ of the fourth-order lattice Laplacian (docs/numerics.md). Three cases, every run
 one process after a compiling run of the same scene:
 
 - ``lamb-oseen``: a Lamb-Oseen vortex (Gamma = 1, core 0.2) at nu = 1, h = 0.02, to
-  t = 1 (and to t = 0.02), with ``discretization.diffusion`` = pse and heat-kernel, and
+  t = 1 (and to t = 0.02), with ``discretization.diffusion`` = pse (explicit sub-steps,
+  and ``pse_integrator = "rkl2"``) and heat-kernel, and
   the same vortex inviscid over the same interval. Printed per run: steps, wall seconds
   of stepping, mean particles (counted after each step), microseconds per
   particle-step and its ratio to the inviscid run's, and the largest difference from
@@ -16,11 +17,14 @@ one process after a compiling run of the same scene:
   steps of half and a quarter of it, against a reference (heat kernel, h = 0.01,
   dt = 0.002); the difference is taken on the reference's even nodes, which are the
   h = 0.02 nodes;
+- ``nested``: the same vortex at nu = 0.1 on two nested levels (h = 0.04 and 0.02)
+  to t = 0.5, PSE by explicit sub-steps and by RKL2, and inviscid, on the error of the
+  field sampled at random points within 0.6 of the centre;
 - ``taylor-green``: viscous Taylor-Green (nu = 0.01) at 512^2 for ``--steps`` steps with
   both diffusions: milliseconds per step, PSE sub-steps, and the largest difference from
   the exact decaying cell, relative to its peak.
 
-    python benchmarks/stiff_diffusion.py                  # about 3 minutes
+    python benchmarks/stiff_diffusion.py                  # about 4 minutes
 """
 
 import argparse
@@ -37,12 +41,26 @@ STIFF = {"flow.viscosity": 1.0, "discretization.h": 0.02, "initial.vortex.0.core
          "domain.capacity": 2048}
 
 
-def lamb_oseen_error(sim) -> float:
-    """max |omega - exact| / max exact of a centred Lamb-Oseen vortex (core 0.2)."""
-    x, y, omega = sim.model.lattice_vorticity()
+def lamb_oseen_exact(sim, x, y):
+    """The centred Lamb-Oseen vortex (Gamma = 1, core 0.2) at the simulation's time."""
     s2 = 0.2**2 + 4 * sim.scene.get("flow.viscosity") * sim.time
-    exact = np.exp(-(x**2 + y**2) / s2) / (math.pi * s2)
+    return np.exp(-(x**2 + y**2) / s2) / (math.pi * s2)
+
+
+def lamb_oseen_error(sim) -> float:
+    """max |omega - exact| / max exact on the lattice's nodes."""
+    x, y, omega = sim.model.lattice_vorticity()
+    exact = lamb_oseen_exact(sim, x, y)
     return float(np.abs(omega - exact).max() / exact.max())
+
+
+SAMPLES = np.random.default_rng(0).uniform(-0.6, 0.6, (20000, 2))
+
+
+def sampled_lamb_oseen_error(sim) -> float:
+    """The same at random points within 0.6 of the centre (any level kind)."""
+    exact = lamb_oseen_exact(sim, SAMPLES[:, 0], SAMPLES[:, 1])
+    return float(np.abs(sim.vorticity_at(SAMPLES) - exact).max() / exact.max())
 
 
 def taylor_green_error(sim) -> float:
@@ -70,19 +88,39 @@ def timed(scene, steps=None, error=None) -> dict:
     return out
 
 
+def print_runs(title: str, results: dict) -> None:
+    """One row per run: cost per particle-step against the first (inviscid) run's."""
+    print(f"\n{title}")
+    print("| run | steps | wall s | mean particles | us / particle-step | ratio | "
+          "PSE sub-steps or RKL2 stages (last step) | error |")
+    print("|---|---|---|---|---|---|---|---|")
+    base = next(iter(results.values()))["us"]
+    for name, r in results.items():
+        print(f"| {name} | {r['steps']} | {r['wall']:.2f} | {r['particles']:,.0f} | "
+              f"{r['us']:.2f} | {r['us'] / base:.1f} | {r['substeps']} | {r['error']:.1e} |")
+
+
 def lamb_oseen(end: float) -> None:
+    pse = {**STIFF, "discretization.diffusion": "pse"}
     runs = {"inviscid": {**STIFF, "flow.viscosity": 0.0},
-            "pse": {**STIFF, "discretization.diffusion": "pse"},
+            "pse": pse, "pse, rkl2": {**pse, "discretization.pse_integrator": "rkl2"},
             "heat-kernel": {**STIFF, "discretization.diffusion": "heat-kernel"}}
     results = {name: timed(tm.load_scene("lamb-oseen", {**o, "time.end": end}),
                            error=lamb_oseen_error if name != "inviscid" else None)
                for name, o in runs.items()}
-    print(f"\nLamb-Oseen, nu = 1, h = 0.02, to t = {end:g}")
-    print("| run | steps | wall s | mean particles | us / particle-step | ratio | error |")
-    print("|---|---|---|---|---|---|---|")
-    for name, r in results.items():
-        print(f"| {name} | {r['steps']} | {r['wall']:.2f} | {r['particles']:,.0f} | "
-              f"{r['us']:.2f} | {r['us'] / results['inviscid']['us']:.1f} | {r['error']:.1e} |")
+    print_runs(f"Lamb-Oseen, nu = 1, h = 0.02, to t = {end:g}", results)
+
+
+def nested() -> None:
+    amr = {**STIFF, "flow.viscosity": 0.1, "discretization.h": 0.04, "time.end": 0.5,
+           "domain.capacity": 512, "multiresolution.mode": "amr", "multiresolution.levels": 2}
+    runs = {"inviscid": {**amr, "flow.viscosity": 0.0}, "pse": amr,
+            "pse, rkl2": {**amr, "discretization.pse_integrator": "rkl2"}}
+    results = {name: timed(tm.load_scene("lamb-oseen", o),
+                           error=sampled_lamb_oseen_error if name != "inviscid" else None)
+               for name, o in runs.items()}
+    print_runs("Lamb-Oseen, nu = 0.1, two nested levels (h = 0.04, 0.02), to t = 0.5",
+               results)
 
 
 PAIR = {"flow.viscosity": 0.05, "discretization.h": 0.02, "time.end": 1.0,
@@ -148,6 +186,7 @@ def main() -> None:
     print(f"load {os.getloadavg()[0]:.1f}")
     lamb_oseen(1.0)
     lamb_oseen(0.02)
+    nested()
     pair()
     taylor_green(args.steps)
     print(f"load {os.getloadavg()[0]:.1f}")

@@ -17,37 +17,60 @@ import math
 import numpy as np
 import taichi as ti
 
+from .lattice.support import active_node_bounds
+
 
 @ti.kernel
-def _moments(pointer: ti.template(), omega: ti.template(), block: ti.template(),
-             ic: ti.i32, jc: ti.i32, out: ti.types.ndarray()):
-    # each block sums its nodes serially and adds its sums once: per node, atomic adds
-    # from both threads to the same ten numbers cost 40 ms a call at 1.6e5 nodes
-    for bi, bj in pointer:
+def _moment_rows(pointer: ti.template(), omega: ti.template(), block: ti.template(),
+                 ic: ti.i32, jc: ti.i32, b0: ti.i32, c0: ti.i32, c1: ti.i32,
+                 rows: ti.types.ndarray()):
+    # one row of blocks per iteration, its blocks and nodes summed serially in index
+    # order: no atomics (per node, adds from both threads into the same numbers cost
+    # 40 ms a call at 1.6e5 nodes) and the same sums whatever the threads
+    for r in range(rows.shape[0]):
         sums = ti.Vector([0.0] * 7, ti.f64)
         largest = -ti.math.inf
         smallest = ti.math.inf
-        for a, b in ti.ndrange(block, block):
-            w = ti.cast(omega[bi * block + a, bj * block + b], ti.f64)
-            x = ti.cast(bi * block + a - ic, ti.f64)
-            y = ti.cast(bj * block + b - jc, ti.f64)
-            sums += ti.Vector([w, w * x, w * y, w * x * x, w * x * y, w * y * y, w * w])
-            largest = ti.max(largest, w)
-            smallest = ti.min(smallest, w)
+        count = 0.0
+        for bj in range(c0, c1):
+            if ti.is_active(pointer, [b0 + r, bj]):
+                count += block * block
+                for a, b in ti.ndrange(block, block):
+                    i = (b0 + r) * block + a
+                    j = bj * block + b
+                    w = ti.cast(omega[i, j], ti.f64)
+                    x = ti.cast(i - ic, ti.f64)
+                    y = ti.cast(j - jc, ti.f64)
+                    sums += ti.Vector([w, w * x, w * y, w * x * x, w * x * y, w * y * y,
+                                       w * w])
+                    largest = ti.max(largest, w)
+                    smallest = ti.min(smallest, w)
         for k in ti.static(range(7)):
-            out[k] += sums[k]
-        ti.atomic_max(out[7], largest)
-        ti.atomic_min(out[8], smallest)
-        out[9] += block * block
+            rows[r, k] = sums[k]
+        rows[r, 7] = largest
+        rows[r, 8] = smallest
+        rows[r, 9] = count
+
+
+def _index_moments(level) -> np.ndarray:
+    """(sum w, w i, w j, w i^2, w i j, w j^2, w^2, max w, min w, nodes) in index
+    units about the lattice centre, summed in a fixed order."""
+    bounds = active_node_bounds(level)
+    if bounds is None:
+        return np.array([0.0] * 7 + [-np.inf, np.inf, 0.0])
+    b0, c0, b1, c1 = (x // level.block for x in bounds)
+    rows = np.zeros((b1 - b0, 10))
+    _moment_rows(level.storage.pointer, level.omega, level.block, level.shape[0] // 2,
+                 level.shape[1] // 2, b0, c0, c1, rows)
+    return np.concatenate([rows[:, :7].sum(axis=0), [rows[:, 7].max(), rows[:, 8].min(),
+                                                      rows[:, 9].sum()]])
 
 
 def level_moments(level) -> dict:
     """Physical moments of the level's vorticity (see the module docstring)."""
     ic, jc = level.shape[0] // 2, level.shape[1] // 2
-    out = np.zeros(10)
-    out[7], out[8] = -np.inf, np.inf
-    _moments(level.storage.pointer, level.omega, level.block, ic, jc, out)
-    m0, ma, mb, maa, mab, mbb, ens, wmax, wmin, count = (float(x) for x in out)
+    m0, ma, mb, maa, mab, mbb, ens, wmax, wmin, count = (
+        float(x) for x in _index_moments(level))
     h = level.h
     area = h * h
     xc0 = level.origin[0] + ic * h

@@ -49,8 +49,8 @@ def test_checkpoint_restores_the_state_exactly(tmp_path, name, half):
     assert np.array_equal(active_blocks(restored.model.level), active_blocks(sim.model.level))
     (o1, v1), (o2, v2) = vorticity(sim), vorticity(restored)
     assert o1 == o2 and np.array_equal(v1, v2)
-    # the diagnostics sum with parallel atomics: equal to round-off, not bit for bit
-    assert restored.diagnostics() == pytest.approx(sim.diagnostics(), rel=1e-12, abs=1e-12)
+    # the diagnostics sum the nodes in a fixed order: bit for bit
+    assert restored.diagnostics() == sim.diagnostics()
     sim.close()
     restored.close()
 

@@ -109,7 +109,9 @@ class AmrModel(VorticityModel):
             self.diffusions = [IsotropicPSE(level, self.viscosity,
                                             scene.get("discretization.pse_kernel"),
                                             scene.get("discretization.pse_core_ratio"),
-                                            self.scheme)
+                                            self.scheme,
+                                            integrator=scene.get(
+                                                "discretization.pse_integrator"))
                                for level in levels]
         self.velocity = nested_velocity(scene, self.hierarchy, self.transfer, self.timers)
         self.velocity.margins = [self._margin_for(0.0, 0.0, levels[0].h)] * len(levels)

@@ -199,7 +199,8 @@ class UniformModel(VorticityModel):
         elif self.viscosity > 0:
             self.diffusion = IsotropicPSE(
                 self.level, self.viscosity, scene.get("discretization.pse_kernel"),
-                scene.get("discretization.pse_core_ratio"), self.scheme)
+                scene.get("discretization.pse_core_ratio"), self.scheme,
+                integrator=scene.get("discretization.pse_integrator"))
         self.margin = MARGIN_BLOCKS * self.level.block
         self._largest_displacement = 0.0
         self._step_box = None

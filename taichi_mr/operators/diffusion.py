@@ -11,7 +11,9 @@ pointer lookups, and apply the stencil as its separable factors
 then along x at the active nodes (the node's exchange with itself, in both sums,
 cancels). Before diffusing, the support is dilated by one block so that vorticity can
 spread. Each step is split into as many sub-steps of the chosen Runge-Kutta scheme as
-its real stability interval requires.
+its real stability interval requires, or (integrator ``"rkl2"``) taken as one
+Runge-Kutta-Legendre super-step whose stages grow with the square root of the
+stiffness (:mod:`taichi_mr.stepping.legendre`), its stages combined on dense copies.
 """
 
 
@@ -23,6 +25,7 @@ from ..kernels.pse import get_pse_kernel, lattice_stencil
 from ..lattice import support
 from ..lattice.boxes import KeptBox
 from ..lattice.level import four
+from ..stepping.legendre import rkl2_integrate
 from ..stepping.runge_kutta import RungeKutta
 from ..stepping.timestep import diffusion_substeps
 from .advection import COEFFICIENTS
@@ -34,6 +37,13 @@ def _copy_to_box(omega: ti.template(), source: ti.template(), box: ti.types.ndar
     """box[i - i0, j - j0] = source[i, j] at the level's active nodes."""
     for i, j in omega:
         box[i - i0, j - j0] = source[i, j]
+
+
+@ti.kernel
+def _copy_from_box(omega: ti.template(), box: ti.types.ndarray(), i0: ti.i32, j0: ti.i32):
+    """omega[i, j] = box[i - i0, j - j0] at the level's active nodes."""
+    for i, j in omega:
+        omega[i, j] = box[i - i0, j - j0]
 
 
 @ti.func
@@ -153,11 +163,17 @@ def _combine_to_box(omega: ti.template(), r0: ti.template(), r1: ti.template(),
         box[i - i0, j - j0] = _combination(omega, r0, r1, r2, r3, c, i, j)
 
 
+INTEGRATORS = ("substeps", "rkl2")
+
+
 class IsotropicPSE:
-    """Explicit PSE diffusion of a level's vorticity with viscosity ``viscosity``."""
+    """Explicit PSE diffusion of a level's vorticity with viscosity ``viscosity``: in
+    sub-steps of ``stepper`` or (``integrator = "rkl2"``) one RKL2 super-step a step."""
 
     def __init__(self, level, viscosity: float, kernel: str, core_ratio: float,
-                 stepper: RungeKutta, safety: float = 0.9):
+                 stepper: RungeKutta, safety: float = 0.9, integrator: str = "substeps"):
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"unknown PSE integrator {integrator!r}")
         if len(level.storage.stage_rate) < stepper.stages:
             raise ValueError(f"the level keeps {len(level.storage.stage_rate)} PSE stage "
                              f"rates; the {stepper.stages}-stage scheme needs "
@@ -171,25 +187,55 @@ class IsotropicPSE:
         self.max_rate = self.stencil.max_rate()
         self.bound = stepper.stability_bound()
         self.safety = safety
+        self.integrator = integrator
         self.last_substeps = 0
         self._boxes = (KeptBox(real_dtype()), KeptBox(ti.u8), KeptBox(ti.f64),
                        KeptBox(ti.f64))
 
     def substeps(self, dt: float) -> int:
-        """Sub-steps needed for a diffusion step of length dt."""
+        """Explicit sub-steps of a diffusion step of dt."""
         return diffusion_substeps(dt, self.max_rate, self.bound, self.safety)
 
-    def _substeps(self, n: int, h: float, box) -> None:
-        """n sub-steps of length h, the rates read from dense copies over ``box``."""
+    def _prepare(self, box) -> tuple:
+        """The dense boxes over ``box`` with the mask and the connectivity filled in,
+        and the stencil's static arguments."""
         s = self.level.storage
-        rates = four(s.stage_rate)
-        a, b = self.stepper.a, self.stepper.b
         i0, j0, nx, ny = box
         values, mask, connected, rows = self._dense_boxes(nx, ny)
         shape = (self.stencil.radius, len(self.filters), self.level.periodic)
         _copy_to_box(s.omega, s.mask, mask, i0, j0)
         _filter_rows(mask, rows, self.filters, self.coupling, *shape)
         _pse_connectivity(s.omega, rows, connected, self.filters, i0, j0, *shape)
+        return values, connected, rows, shape
+
+    def _rkl2(self, dt: float, box) -> int:
+        """RKL2 super-steps over dt on dense copies over ``box``; the rate evaluations."""
+        s = self.level.storage
+        i0, j0, nx, ny = box
+        _, connected, rows, shape = self._prepare(box)
+        rate_field = s.stage_rate[0]
+
+        def rate(source):
+            _filter_rows(source, rows, self.filters, self.coupling, *shape)
+            _pse_rate(s.omega, source, rows, connected, rate_field, self.filters, i0, j0,
+                      *shape)
+            out = np.zeros_like(source)
+            _copy_to_box(s.omega, rate_field, out, i0, j0)
+            return out
+
+        start = np.zeros((nx, ny))
+        _copy_to_box(s.omega, s.omega, start, i0, j0)
+        end, evaluations = rkl2_integrate(start, rate, dt, self.max_rate, self.safety)
+        _copy_from_box(s.omega, end, i0, j0)
+        return evaluations
+
+    def _substeps(self, n: int, h: float, box) -> None:
+        """n sub-steps of length h, the rates read from dense copies over ``box``."""
+        s = self.level.storage
+        rates = four(s.stage_rate)
+        a, b = self.stepper.a, self.stepper.b
+        i0, j0 = box[:2]
+        values, connected, rows, shape = self._prepare(box)
         for _ in range(n):
             for k in range(self.stepper.stages):
                 coefficients = np.zeros(4)
@@ -225,14 +271,18 @@ class IsotropicPSE:
         return i0, j0, i1 - i0, j1 - j0
 
     def step(self, dt: float) -> int:
-        """Diffuse the level's vorticity over dt; returns the number of sub-steps."""
+        """Diffuse the level's vorticity over dt; returns the number of sub-steps (for
+        RKL2, of rate evaluations)."""
         level = self.level
         if not level.periodic:
             support.dilate_support(level)
         support.mark_active_nodes(level)
-        n = self.substeps(dt)
         box = self._box()
-        if box is not None:
-            self._substeps(n, dt / n, box)
+        if self.integrator == "rkl2":
+            n = self._rkl2(dt, box) if box is not None and dt > 0 else 0
+        else:
+            n = self.substeps(dt)
+            if box is not None:
+                self._substeps(n, dt / n, box)
         self.last_substeps = n
         return n

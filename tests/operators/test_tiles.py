@@ -57,7 +57,10 @@ def test_tiled_deposit_equals_the_atomic_one(name, periodic, largest):
         layout = ops.scatter_tiles(level, largest)
         assert layout is not None
         assert layout.width[0] >= ops.tile_width(BLOCK, largest)
-        assert (layout.width[0] > 1) == (largest > 1)
+        # one block wide exactly when a block holds twice the reach of the writes
+        # (Lambda_6,4's support of 4 needs two blocks of 8 even for small moves)
+        reach = math.ceil(largest) + REMESH_KERNELS[name].support
+        assert (layout.width[0] > 1) == (2 * reach > BLOCK)
         i0, j0, nx, ny = (0, 0, N, N) if periodic else (8, 4, N - 8, N - 4)
         boxes = []
         for tiled in (True, False):

@@ -247,7 +247,8 @@ def test_periodic_deposit_wraps(periodic_level, name):
     # the periodic moments about the box: linear moments hold with wrapped coordinates
     x, y = _node_coordinates(level)
     unwrapped_x = np.where(x > 0.5 * L, x - L, x)        # first and third particles
-    near_x = (np.abs(unwrapped_x - 0.0) < 4 * H) & (np.abs(y - 0.5 * L) < 4 * H)
+    reach = (kernel.support + 1) * H
+    near_x = (np.abs(unwrapped_x - 0.0) < reach) & (np.abs(y - 0.5 * L) < reach)
     assert (unwrapped_x * q)[near_x].sum() * H**2 == pytest.approx(
         positions[0, 0] * circulations[0], rel=1e-12)
 

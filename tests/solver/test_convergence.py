@@ -18,7 +18,7 @@ def run_error(scene):
         return exact_vorticity_errors(sim)
 
 
-@pytest.mark.parametrize("kernel, expected", [("mp4", 2.0), ("mp6", 4.0)])
+@pytest.mark.parametrize("kernel, expected", [("mp4", 2.0), ("mp6", 4.0), ("lambda64", 6.0)])
 def test_perlman_patch_order(kernel, expected):
     """The Perlman patch is a steady Euler solution: the error is the method's alone."""
     spacings = [0.1, 0.05, 0.025]

@@ -27,13 +27,16 @@ from taichi_mr.diagnostics import effective_reynolds_number, local_maximum  # no
 
 @pytest.fixture(scope="module")
 def coarse_runs(tmp_path_factory):
-    """Two coarse runs to t = 1.5 (M'6, the default CFL 0.25 to keep them short), the
+    """Two coarse runs to t = 1.5 (M'6 tensor-product remeshing at CFL 0.25, the
+    settings of the benchmark's tables with a larger step to keep them short), the
     finer one the reference of the pair."""
     root = tmp_path_factory.mktemp("elliptical")
     made = []
     for h, reference in ((0.08, False), (0.04, True)):
         case = cases.Case(f"test-h{h:g}", "uniform", "elliptical-vortex",
-                          {"discretization.h": h, "discretization.remesh_kernel": "mp6"}, end=cases.SPLIT_TIME,
+                          {"discretization.h": h, "discretization.remesh_kernel": "mp6",
+                           "discretization.remesh_scheme": "tensor",
+                           "time.lagrangian_cfl": 0.25}, end=cases.SPLIT_TIME,
                           reference=reference)
         made.append(report.load_run(run.run_case(case, root)))
     return made
@@ -105,3 +108,25 @@ def test_cases_select_by_name_and_method():
     assert next(c for c in cases.CASES if c.reference and c.profile == "mmz")
     with pytest.raises(SystemExit):
         cases.cases_of(["no-such-case"])
+
+
+@pytest.mark.slow
+def test_the_scene_defaults_meet_koumoutsakos_targets_to_t8(tmp_path):
+    """``taichi-mr run elliptical-vortex --set time.end=8 --set discretization.h=0.005``
+    with the scene's defaults meets every target of Koumoutsakos 1997 (4.4 minutes on
+    2 idle cores; docs/benchmarks/elliptical-vortex.md, "The scene's defaults")."""
+    from taichi_mr.cli import main
+
+    out = tmp_path / "run"
+    assert main(["run", "elliptical-vortex", "--set", "time.end=8", "--set",
+                 "discretization.h=0.005", "--out", str(out), "--quiet"]) == 0
+    d = report.read_rows(out / "diagnostics.csv")
+    t, lam = d["time"], d["aspect_ratio"]
+    assert t[-1] == pytest.approx(8.0)
+    assert 1.0 <= np.interp(1.5, t, lam) <= 1.25
+    bump = local_maximum(t, lam, 3.0, 4.5)
+    assert bump is not None and 1.25 <= bump[1] <= 1.45
+    assert np.interp(7.0, t, lam) <= 1.1
+    assert np.abs(d["max_vorticity"] / d["max_vorticity"][0] - 1).max() < 2.5e-3
+    assert 0 < 1 - d["enstrophy"][-1] / d["enstrophy"][0] < 0.02
+    assert np.abs(d["circulation"] / d["circulation"][0] - 1).max() < 1e-12
