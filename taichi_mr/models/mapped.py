@@ -128,7 +128,8 @@ class MappedModel(VorticityModel):
             velocity_method="direct", accuracy=scene.get("velocity.accuracy"),
             threshold=self.threshold,
             core_ratio=scene.get("discretization.pse_core_ratio"),
-            remesh_kernel=self.kernel.name, pse_kernel=scene.get("discretization.pse_kernel"))
+            remesh_kernel=self.kernel.name, pse_kernel=scene.get("discretization.pse_kernel"),
+            pse_integrator=scene.get("discretization.pse_integrator"))
         self.grid = MappedGrid(self.solver)
         self._check_edges()
         self.initial = self.solver.moments()

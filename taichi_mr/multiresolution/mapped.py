@@ -75,7 +75,8 @@ class MappedLevelSolver:
     def __init__(self, mapping: Mapping, h: float, viscosity: float, vorticity,
                  velocity_method: str = "fmm", accuracy: float = 1e-10,
                  threshold: float = 0.0, blob_ratio: float = 1.5, core_ratio: float = 1.0,
-                 remesh_kernel: str = "mp4", pse_kernel: str = "gaussian2"):
+                 remesh_kernel: str = "mp4", pse_kernel: str = "gaussian2",
+                 pse_integrator: str = "substeps"):
         if velocity_method not in VELOCITY_METHODS:
             raise SceneError(f"unknown velocity method {velocity_method!r}; known: "
                              f"{', '.join(VELOCITY_METHODS)}.")
@@ -93,6 +94,7 @@ class MappedLevelSolver:
         self.threshold = float(threshold)
         self.kernel = get_remesh_kernel(remesh_kernel)
         self.pse_kernel, self.core_ratio = pse_kernel, core_ratio
+        self.pse_integrator = pse_integrator
         self._set_mapping(mapping)
         x, y = self.nodes[..., 0], self.nodes[..., 1]
         self.omega = np.array(np.broadcast_to(vorticity(x, y), self.lattice.shape), dtype=float)
@@ -107,7 +109,8 @@ class MappedLevelSolver:
         self.nodes = self.lattice.physical_nodes()
         self.volumes = self.lattice.volumes()
         self.diffusion = (AnisotropicPSE(self.lattice, self.viscosity, self.pse_kernel,
-                                         self.core_ratio) if self.viscosity > 0 else None)
+                                         self.core_ratio, integrator=self.pse_integrator)
+                          if self.viscosity > 0 else None)
 
     # -- particles ----------------------------------------------------------------
     def active(self) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""Anisotropic PSE diffusion on a mapped lattice (seed Eqs. 30-31), with explicit sub-steps.
+"""Anisotropic PSE diffusion on a mapped lattice (seed Eqs. 30-31), with explicit sub-steps
+or Runge-Kutta-Legendre super-steps.
 
 On a :class:`~taichi_mr.lattice.mapping.MappedLattice` (uniform spacing h in x_hat,
 particles at x = F(x_hat)) the Laplacian is J div_hat(B grad_hat omega) (Eq. 30),
@@ -24,6 +25,7 @@ import taichi as ti
 
 from ..kernels.anisotropic_pse import get_anisotropic_pse_kernel, lattice_theta
 from ..lattice.mapping import MappedLattice
+from ..stepping.legendre import rkl2_integrate
 from ..stepping.runge_kutta import RungeKutta, get_runge_kutta
 from ..stepping.timestep import diffusion_substeps
 
@@ -73,12 +75,13 @@ class AnisotropicPSE:
 
     def __init__(self, lattice: MappedLattice, viscosity: float, kernel: str = "gaussian2",
                  core_ratio: float = 2.0, stepper: RungeKutta | None = None,
-                 safety: float = 0.9):
+                 safety: float = 0.9, integrator: str = "substeps"):
         self.lattice = lattice
         self.viscosity = float(viscosity)
         self.kernel = get_anisotropic_pse_kernel(kernel)
         self.stepper = stepper or get_runge_kutta("rk4")
         self.safety = safety
+        self.integrator = integrator
         self.epsilon = core_ratio * lattice.h
         self.scale = self.viscosity / self.epsilon**2
         stencil = lattice_theta(self.kernel, core_ratio)
@@ -134,7 +137,12 @@ class AnisotropicPSE:
         return diffusion_substeps(dt, self.max_rate, self.bound, self.safety)
 
     def step(self, omega, dt: float):
-        """The nodal vorticity diffused over dt (a new array)."""
+        """The nodal vorticity diffused over dt (a new array); ``last_substeps`` the
+        sub-steps taken (for RKL2, the rate evaluations)."""
+        if self.integrator == "rkl2":
+            omega, self.last_substeps = rkl2_integrate(
+                np.asarray(omega, dtype=np.float64), self.rate, dt, self.max_rate, self.safety)
+            return omega
         n = self.substeps(dt)
         self.last_substeps = n
         return self.stepper.integrate(lambda t, w: self.rate(w), omega, 0.0, dt, n)

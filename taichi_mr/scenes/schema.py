@@ -97,8 +97,6 @@ AGM = _on("multiresolution.mode", "agm")
 # PSE diffuses the nested, mapped and adaptive levels, and a uniform one that asks for it
 PSE = EitherOf((_on("multiresolution.mode", "amr", "mapped", "agm"),
                 _on("discretization.diffusion", "pse")))
-# ... isotropically on the nested levels and on a uniform one that asks for it
-ISOTROPIC_PSE = EitherOf((AMR, _on("discretization.diffusion", "pse")))
 
 
 @dataclass(frozen=True)
@@ -182,12 +180,12 @@ SCENE_KEYS = [
        minimum=0.5, maximum=4.0,
        reads=(VORTICITY, VISCOUS, PSE)),
     _k("discretization.pse_integrator", "str", "substeps",
-       "Time integration of isotropic PSE: substeps, explicit sub-steps of time.scheme "
-       "(their number grows with nu dt / h^2); or rkl2, one second-order "
-       "Runge-Kutta-Legendre super-step a step, its stages growing with the square "
-       "root of nu dt / h^2 (docs/numerics.md).",
+       "Time integration of PSE: substeps, explicit sub-steps (of time.scheme; RK4 on "
+       "mapped levels), their number growing with nu dt / h^2; or rkl2, second-order "
+       "Runge-Kutta-Legendre super-steps, their stages growing with the square root of "
+       "nu dt / h^2 (docs/numerics.md).",
        choices=("substeps", "rkl2"),
-       reads=(VORTICITY, VISCOUS, ISOTROPIC_PSE)),
+       reads=(VORTICITY, VISCOUS, PSE)),
     _k("multiresolution.mode", "str", "uniform", "How resolution varies.",
        choices=("uniform", "amr", "mapped", "agm")),
     _k("multiresolution.levels", "int", 3,

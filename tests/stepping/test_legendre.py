@@ -1,14 +1,14 @@
 """Runge-Kutta-Legendre super-steps (taichi_mr.stepping.legendre) against their
 published properties (Meyer, Balsara & Aslam 2014): |R(z)| <= 1 on
 [-(s^2 + s - 2) / 2, 0], second order, conservation of a conservative operator; and
-PSE by RKL2 against the exact Lamb-Oseen vortex, on a uniform and on nested levels."""
+PSE by RKL2 against the exact Lamb-Oseen vortex, on uniform, nested and mapped levels."""
 
 import math
 
 import numpy as np
 import pytest
 
-from taichi_mr import Simulation
+from taichi_mr import Simulation, load_scene
 from taichi_mr.studies.errors import exact_vorticity_errors
 from taichi_mr.stepping.legendre import rkl2_integrate, rkl2_stages, rkl2_step
 
@@ -86,3 +86,18 @@ def test_pse_by_rkl2_is_as_accurate_as_substeps_against_lamb_oseen(mode):
             assert sim.diagnostics()["circulation"] == pytest.approx(start, rel=1e-12)
     assert results["rkl2"] <= 1.1 * results["substeps"], results
     assert results["substeps"] < 5e-3
+
+
+def test_anisotropic_pse_by_rkl2_on_a_mapped_level():
+    """The scene lamb-oseen-mapped at nu = 0.05 (nine RK4 sub-steps a step): RKL2's
+    error against the exact vortex within 10% of the sub-steps' (measured 5.31e-3
+    against 5.11e-3 of the peak)."""
+    errors = {}
+    for integrator in ("substeps", "rkl2"):
+        scene = load_scene("lamb-oseen-mapped", {"flow.viscosity": 0.05,
+                                                 "discretization.pse_integrator": integrator})
+        with Simulation(scene) as sim:
+            sim.run()
+            errors[integrator] = exact_vorticity_errors(sim)["relative_max"]
+    assert errors["rkl2"] <= 1.1 * errors["substeps"], errors
+    assert errors["substeps"] < 1e-2
