@@ -176,8 +176,8 @@ _LAMBDA64 = tuple(tuple(float(Fraction(c)) for c in piece.split()) for piece in 
 
 
 def _factored_piece(k: int, coefficients: tuple) -> Callable:
-    """The Taichi function of piece k of a kernel given as :data:`_LAMBDA64` is (its
-    factor Q_k by Horner)."""
+    """The Taichi function of piece k of a kernel stored as :data:`_LAMBDA64` is: its
+    factor Q_k by Horner, times the piece's zeros."""
 
     @ti.func
     def piece(a):

@@ -11,9 +11,9 @@ pointer lookups, and apply the stencil as its separable factors
 then along x at the active nodes (the node's exchange with itself, in both sums,
 cancels). Before diffusing, the support is dilated by one block so that vorticity can
 spread. Each step is split into as many sub-steps of the chosen Runge-Kutta scheme as
-its real stability interval requires, or (integrator ``"rkl2"``) taken as one
-Runge-Kutta-Legendre super-step whose stages grow with the square root of the
-stiffness (:mod:`taichi_mr.stepping.legendre`), its stages combined on dense copies.
+its real stability interval requires, or (integrator ``"rkl2"``) in
+Runge-Kutta-Legendre super-steps whose stages grow with the square root of the
+stiffness (:mod:`taichi_mr.stepping.legendre`), their stages combined on dense copies.
 """
 
 
@@ -163,17 +163,12 @@ def _combine_to_box(omega: ti.template(), r0: ti.template(), r1: ti.template(),
         box[i - i0, j - j0] = _combination(omega, r0, r1, r2, r3, c, i, j)
 
 
-INTEGRATORS = ("substeps", "rkl2")
-
-
 class IsotropicPSE:
     """Explicit PSE diffusion of a level's vorticity with viscosity ``viscosity``: in
-    sub-steps of ``stepper`` or (``integrator = "rkl2"``) one RKL2 super-step a step."""
+    sub-steps of ``stepper`` or (``integrator = "rkl2"``) in RKL2 super-steps."""
 
     def __init__(self, level, viscosity: float, kernel: str, core_ratio: float,
                  stepper: RungeKutta, safety: float = 0.9, integrator: str = "substeps"):
-        if integrator not in INTEGRATORS:
-            raise ValueError(f"unknown PSE integrator {integrator!r}")
         if len(level.storage.stage_rate) < stepper.stages:
             raise ValueError(f"the level keeps {len(level.storage.stage_rate)} PSE stage "
                              f"rates; the {stepper.stages}-stage scheme needs "

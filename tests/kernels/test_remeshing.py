@@ -149,8 +149,8 @@ def _condition(kernel, x):
     a = np.abs(x)
     out = np.zeros_like(a)
     for j in range(kernel.support):
-        t = np.linspace(j, j + 1, 12)[:-1]
-        c = P.polyfit(t, kernel.weight_numpy(t), 5)
+        t = np.linspace(j, j + 1, 22)[:-1]
+        c = P.polyfit(t, kernel.weight_numpy(t), 9)
         piece = (a >= j) & (a < j + 1)
         out[piece] = P.polyval(a[piece], np.abs(c))
     return out
