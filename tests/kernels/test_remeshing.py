@@ -179,6 +179,8 @@ def test_taichi_function_matches_numpy_twin(name):
     # and to 1e-15 wherever the formula does not cancel
     calm = _condition(kernel, x) <= 4.0
     assert difference[calm].max() <= 1e-15
+    if name == "lambda64":     # stored centred and factored: it cancels nowhere
+        assert difference.max() <= 1e-15
 
 
 def _taichi_stencil_weights(kernel, f):

@@ -113,8 +113,8 @@ def test_cases_select_by_name_and_method():
 @pytest.mark.slow
 def test_the_scene_defaults_meet_koumoutsakos_targets_to_t8(tmp_path):
     """``taichi-mr run elliptical-vortex --set time.end=8 --set discretization.h=0.005``
-    with the scene's defaults meets every target of Koumoutsakos 1997 (4.4 minutes on
-    2 idle cores; docs/benchmarks/elliptical-vortex.md, "The scene's defaults")."""
+    with the scene's defaults meets every target of Koumoutsakos 1997 (3-4.5 minutes
+    on 2 idle cores; docs/benchmarks/elliptical-vortex.md, "The scene's defaults")."""
     from taichi_mr.cli import main
 
     out = tmp_path / "run"
