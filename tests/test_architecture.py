@@ -25,6 +25,7 @@ LAYERS = [
     ["scenes"],
     ["operators", "stepping", "diagnostics"],
     ["velocity"],
+    ["bodies"],
     ["multiresolution"],
     ["models"],
     ["io.files", "io.checkpoint"],
@@ -177,6 +178,7 @@ def test_classes_and_functions_are_of_readable_size():
 # every new lattice shape is a Taichi tree the process keeps (see taichi_mr.backend).
 SMALL = {
     "burgers-agm": {},
+    "cylinder-re550": {"discretization.h": 0.0625},
     "elliptical-vortex": {"discretization.h": 0.1},
     "elliptical-vortex-quartic": {"discretization.h": 0.1},
     "elliptical-vortex-amr": {"discretization.h": 0.04, "multiresolution.levels": 2,

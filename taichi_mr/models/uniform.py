@@ -13,7 +13,13 @@ One step (seed Sec. 2):
 5. release of blocks whose vorticity fell below the support threshold, with a ledger
    of what they carried.
 
-Only the pieces a scene needs are built: no diffusion operator when nu = 0.
+With a free stream, it is added to every stage's velocity. With bodies
+(:class:`~taichi_mr.bodies.forcing.BodyForcing`) the first stage's velocity is
+penalized before the push, the curl of the change joins the vorticity, and the
+penalized velocity pushes the particles' first stage (no further solve).
+
+Only the pieces a scene needs are built: no diffusion operator when nu = 0, no body
+term without bodies.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ import math
 import numpy as np
 
 from ..backend import default_threads, real_dtype, scatter_by_tiles
+from ..bodies.forcing import BodyForcing
 from ..diagnostics import level_moments
 from ..errors import CapacityError, SceneError
 from ..lattice import support
@@ -206,9 +213,12 @@ class UniformModel(VorticityModel):
         self._step_box = None
         self._speed = 0.0
         self.released = support.empty_ledger()
+        self.free_stream = scene.get("flow.free_stream")
+        self.bodies = BodyForcing(scene, self.level) if scene.bodies else None
+        self._step_velocity = None
         if self.periodic:
             sample_periodic(self.level, self.vortices)
-        else:
+        elif self.vortices:
             sample_initial_support(self.level, self.vortices, self.margin)
             self._release()
             self.released = support.empty_ledger()
@@ -221,6 +231,11 @@ class UniformModel(VorticityModel):
         periodic level."""
         if self.periodic:
             return 0, 0, self.level.shape[0], self.level.shape[1]
+        if self.bodies is not None:
+            window = self.bodies.window(self.level.block)
+            extra = window if extra is None else (
+                min(extra[0], window[0]), min(extra[1], window[1]),
+                max(extra[2], window[2]), max(extra[3], window[3]))
         return support_box(self.level, self.margin, extra)
 
     def _max_displacement(self) -> float:
@@ -246,6 +261,9 @@ class UniformModel(VorticityModel):
             self.solver.prepare(nx, ny)
         with timers("fft"):
             u, v = self.solver.velocity(work, nx, ny)
+        if self.free_stream is not None:
+            u += self.free_stream[0]
+            v += self.free_stream[1]
         with timers("m2p"):
             self.transfer.interpolate_box_to_level(self.level, s.stage_velocity[stage], u, v,
                                                    i0, j0, nx, ny, self._largest_displacement)
@@ -265,7 +283,7 @@ class UniformModel(VorticityModel):
 
     def rate(self) -> float:
         """||grad u||_inf of the current field (the first stage's velocity, which the
-        step keeps)."""
+        step keeps), or the larger gradient the bodies' penalization makes."""
         with self.timers("support"):
             box = self.support_box()
         # the remesh put the particles on their nodes, where the first stage's transfers
@@ -275,7 +293,10 @@ class UniformModel(VorticityModel):
         with self.timers("cfl"):
             gradient, self._speed = velocity_bounds(u, v, box[2], box[3], self.h,
                                                     self.periodic)
+            if self.bodies is not None:
+                gradient = max(gradient, self.bodies.rate(u, v, box))
         self._step_box = box
+        self._step_velocity = u, v
         return gradient
 
     def advance(self, dt: float) -> None:
@@ -290,7 +311,9 @@ class UniformModel(VorticityModel):
                 self.margin = margin
                 with self.timers("support"):
                     box = self.support_box()
-                self._stage_velocity(box, 0)
+                self._step_velocity = self._stage_velocity(box, 0)
+        if self.bodies is not None:
+            self._penalize(box, dt)
         scale = dt / self.h
         if self.split:
             self._split_push_and_remesh(box, scale)
@@ -304,6 +327,27 @@ class UniformModel(VorticityModel):
                 self.diffusion.step(dt)
         with self.timers("support"):
             self._release()
+        if self.bodies is not None:
+            with self.timers("bodies"):
+                self.bodies.record_impulse(self._total_impulse())
+
+    def _penalize(self, box, dt: float) -> None:
+        """Penalize the first stage's velocity on the bodies (adding the curl of the
+        change to the vorticity) and make it the velocity of the particles' first
+        stage, the new ones' included."""
+        u, v = self._step_velocity
+        with self.timers("bodies"):
+            self.bodies.apply(self.level, u, v, box, dt)
+        with self.timers("m2p"):
+            self.transfer.interpolate_box_to_level(
+                self.level, self.level.storage.stage_velocity[0], u, v, *box, 0.0)
+
+    def _total_impulse(self):
+        """(Ix, Iy) = (int y omega, -int x omega) of the lattice and the released
+        vorticity."""
+        m = self.moments()
+        return (m["linear_impulse_x"] + self.released["moment_y"],
+                m["linear_impulse_y"] - self.released["moment_x"])
 
     def _split_push_and_remesh(self, box, scale: float) -> None:
         """Dimension-split transport (Magni & Cottet 2012; Cottet et al. 2014): Strang
@@ -360,7 +404,8 @@ class UniformModel(VorticityModel):
         return self._diagnostics(self.moments(),
                                  self.streamfunction_energy() if energy else None,
                                  self.released["circulation"],
-                                 self.diffusion.last_substeps if self.diffusion else 0)
+                                 self.diffusion.last_substeps if self.diffusion else 0,
+                                 self.bodies.diagnostics() if self.bodies else None)
 
     def vorticity_at(self, points) -> np.ndarray:
         """Vorticity interpolated (with the remeshing kernel) at physical points (n, 2)."""
@@ -387,7 +432,8 @@ class UniformModel(VorticityModel):
                 span = max(high[0] - low[0], high[1] - low[1])
                 if span > 4 * max(bounds[2] - bounds[0], bounds[3] - bounds[1], 256):
                     positions, gamma = self.particles()
-                    return biot_savart(positions, gamma, points, core=self.h)
+                    return self._with_stream(
+                        biot_savart(positions, gamma, points, core=self.h))
         box = self.support_box(extra)
         self._displace([])
         i0, j0, nx, ny = box
@@ -397,7 +443,13 @@ class UniformModel(VorticityModel):
         out = np.zeros((len(p), 2))
         self.transfer.interpolate_box_to_points(np.ascontiguousarray(p), out, u, v,
                                                 i0, j0, nx, ny)
-        return out
+        return self._with_stream(out)
+
+    def _with_stream(self, velocity):
+        """The vortices' velocity (n, 2) plus the free stream."""
+        if self.free_stream is not None:
+            velocity += self.free_stream
+        return velocity
 
     def lattice_vorticity(self):
         """(x, y, omega): node coordinates and vorticity on the dense box of the support."""
@@ -434,12 +486,16 @@ class UniformModel(VorticityModel):
     # -- state ----------------------------------------------------------------------------
     def state(self) -> dict:
         """What persists between steps: the box margin (it grows with the flow speed and
-        never shrinks), the ledger, the initial moments, the PSE's last sub-steps and
-        the lattice (displacements and stage values are recomputed every step)."""
-        return {"margin": self.margin, "released": dict(self.released),
-                "initial": dict(self.initial),
-                "diffusion_substeps": self.diffusion.last_substeps if self.diffusion else 0,
-                "level": support.level_state(self.level)}
+        never shrinks), the ledger, the initial moments, the PSE's last sub-steps, the
+        bodies' force history and the lattice (displacements and stage values are
+        recomputed every step)."""
+        state = {"margin": self.margin, "released": dict(self.released),
+                 "initial": dict(self.initial),
+                 "diffusion_substeps": self.diffusion.last_substeps if self.diffusion else 0,
+                 "level": support.level_state(self.level)}
+        if self.bodies is not None:
+            state["bodies"] = self.bodies.state()
+        return state
 
     def restore(self, state: dict) -> None:
         """Take the state :meth:`state` gave (SceneError when its lattice differs)."""
@@ -449,6 +505,8 @@ class UniformModel(VorticityModel):
         self.initial = dict(state["initial"])
         if self.diffusion is not None:
             self.diffusion.last_substeps = int(state["diffusion_substeps"])
+        if self.bodies is not None:
+            self.bodies.restore(state["bodies"])
 
     def close(self) -> None:
         """Give the lattice storage back; the model is unusable afterwards."""

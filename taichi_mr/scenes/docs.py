@@ -10,8 +10,8 @@ file equals what this module prints.
 from __future__ import annotations
 
 from .loader import list_scenes
-from .schema import (PROFILE_KEYS, PROFILE_KINDS, REQUIRED, SCENE_KEYS, VORTEX_KEYS,
-                     VORTEX_KINDS, Key)
+from .schema import (BODY_KEYS, BODY_KINDS, BODY_SPACINGS, PROFILE_KEYS, PROFILE_KINDS,
+                     REQUIRED, SCENE_KEYS, VORTEX_KEYS, VORTEX_KINDS, Key)
 
 HEADER = """\
 # Scene reference
@@ -20,10 +20,11 @@ HEADER = """\
 
 A scene is a TOML file (or a built-in name, see `taichi-mr scenes`) describing one
 flow. Every key but `discretization.h` and the initial condition (at least one
-`[[initial.vortex]]` entry, or for a 1D Burgers scene `[initial.velocity]`) has a
-default. Any key can be overridden on the command line with
-`--set dotted.key=value` (values are read as TOML: `0.05`, `true`, `[0, 1]`), vortex
-keys by their index: `--set initial.vortex.0.peak=10`. A misspelt key, a value of
+`[[initial.vortex]]` entry, or for a 1D Burgers scene `[initial.velocity]`; a scene
+with `[[body]]` entries may start from rest) has a default. Any key can be overridden
+on the command line with `--set dotted.key=value` (values are read as TOML: `0.05`,
+`true`, `[0, 1]`), vortex and body keys by their index: `--set
+initial.vortex.0.peak=10`, `--set body.0.radius=0.25`. A misspelt key, a value of
 the wrong type or out of its range stops the run with a one-line message naming the
 key.
 
@@ -127,6 +128,13 @@ def render() -> str:
                     "The initial condition of a Burgers scene (`flow.equation = "
                     "\"burgers\"`, `domain.kind = \"interval\"`), which must vanish at "
                     "both walls:", PROFILE_KINDS, PROFILE_KEYS)
+    lines += _kinds("[[body]]",
+                    "Each entry adds one solid body at rest, made no-slip by Brinkman "
+                    "penalization (docs/bodies.md) on one uniform level of an unbounded "
+                    "viscous scene; the `[bodies]` table is read only where there are "
+                    f"bodies. A body spans at least {BODY_SPACINGS} spacings across and "
+                    "lies, with its mollified band, inside the lattice's index range. "
+                    "The keys a body takes depend on its `kind`:", BODY_KINDS, BODY_KEYS)
     lines.append("## Built-in scenes\n")
     lines += ["| name | description |", "|---|---|"]
     lines += [f"| `{name}` | {description} |" for name, description in list_scenes()]

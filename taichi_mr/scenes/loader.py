@@ -14,7 +14,7 @@ import tomllib
 from pathlib import Path
 
 from ..errors import SceneError
-from .schema import BY_PATH, VORTEX_KEYS, Scene, show, suggest
+from .schema import BODY_KEYS, BY_PATH, VORTEX_KEYS, Scene, show, suggest
 
 LIBRARY = Path(__file__).parent / "library"
 _POSITION = re.compile(r"^(?P<what>.*) \(at (?:line (?P<line>\d+), column (?P<col>\d+)"
@@ -114,10 +114,13 @@ def parse_override(text: str) -> tuple:
 
 
 def _key_kind(path: str):
-    """The schema type of a dotted key (vortex keys as initial.vortex.N.name), or None."""
+    """The schema type of a dotted key (vortex keys as initial.vortex.N.name, body keys
+    as body.N.name), or None."""
     if path in BY_PATH:
         return BY_PATH[path].kind
     parts = path.split(".")
     if len(parts) == 4 and parts[:2] == ["initial", "vortex"] and parts[3] in VORTEX_KEYS:
         return VORTEX_KEYS[parts[3]].kind
+    if len(parts) == 3 and parts[0] == "body" and parts[2] in BODY_KEYS:
+        return BODY_KEYS[parts[2]].kind
     return None

@@ -94,6 +94,7 @@ LATTICE_MODES = _on("multiresolution.mode", "uniform", "amr")
 AMR = _on("multiresolution.mode", "amr")
 MAPPED = _on("multiresolution.mode", "mapped")
 AGM = _on("multiresolution.mode", "agm")
+UNIFORM = _on("multiresolution.mode", "uniform")
 # PSE diffuses the nested, mapped and adaptive levels, and a uniform one that asks for it
 PSE = EitherOf((_on("multiresolution.mode", "amr", "mapped", "agm"),
                 _on("discretization.diffusion", "pse")))
@@ -135,6 +136,10 @@ SCENE_KEYS = [
        "u_t + u u_x = nu u_xx on an interval with walls (docs/agm.md).",
        choices=("vorticity", "burgers")),
     _k("flow.viscosity", "float", 0.0, "Kinematic viscosity nu.", minimum=0.0),
+    _k("flow.free_stream", "vector2", None,
+       "Velocity U of a uniform stream added to the vortices' (absent: none); bodies at "
+       "rest in it start impulsively at t = 0.", optional=True,
+       reads=(VORTICITY, UNBOUNDED, UNIFORM)),
     _k("domain.kind", "str", "unbounded",
        "Unbounded plane, periodic box, or (Burgers) an interval with walls.",
        choices=("unbounded", "periodic", "interval")),
@@ -304,6 +309,20 @@ SCENE_KEYS = [
        "Schwarz: multiplicative (levels in turn, newest data) or additive (all from the "
        "previous iterate, the parallel form).", choices=("multiplicative", "additive"),
        reads=(AMR, _on("velocity.solver", "schwarz"))),
+    _k("bodies.penalization", "float", 1e8,
+       "Brinkman penalization factor lambda of the bodies (implicit, stable for any "
+       "lambda dt; docs/bodies.md). Read where the scene has [[body]] entries.",
+       minimum=0.0, exclusive_minimum=True, reads=(VORTICITY, UNBOUNDED, UNIFORM)),
+    _k("bodies.mollification", "float", 2.0,
+       "Half-width eps / h of the band over which a body's characteristic function "
+       "falls from 1 to 0 across its wall.", minimum=0.5, maximum=8.0,
+       reads=(VORTICITY, UNBOUNDED, UNIFORM)),
+    _k("bodies.reference_length", "float", 1.0,
+       "Length L of the force coefficients 2 F / (U^2 L) (a cylinder's diameter).",
+       minimum=0.0, exclusive_minimum=True, reads=(VORTICITY, UNBOUNDED, UNIFORM)),
+    _k("bodies.reference_speed", "float", 1.0,
+       "Speed U of the force coefficients (the free stream's).",
+       minimum=0.0, exclusive_minimum=True, reads=(VORTICITY, UNBOUNDED, UNIFORM)),
     _k("output.diagnostics_every", "int", 1, "Steps between diagnostics rows.", minimum=1,
        maximum=10**9),
     _k("output.energy_every", "int", 10,
@@ -349,6 +368,22 @@ VORTEX_KEYS = {
                      minimum=0.0, exclusive_minimum=True),
 }
 
+BODY_KINDS = {
+    "circle": ("name", "center", "radius"),
+}
+
+BODY_KEYS = {
+    "kind": _k("kind", "str", REQUIRED, "Body shape.", choices=tuple(BODY_KINDS)),
+    "name": _k("name", "str", None,
+               "Name of the body in the diagnostics (default body<index>).",
+               optional=True),
+    "center": _k("center", "vector2", [0.0, 0.0], "Centre of the body."),
+    "radius": _k("radius", "float", 0.5, "Radius of a circle.", minimum=0.0,
+                 exclusive_minimum=True),
+}
+#: Spacings a body must span across (its diameter over discretization.h).
+BODY_SPACINGS = 8
+
 PROFILE_KINDS = {
     "sine": ("amplitude", "wavenumber"),
 }
@@ -361,7 +396,8 @@ PROFILE_KEYS = {
                      exclusive_minimum=True),
 }
 
-TABLES = sorted({k.path.split(".")[0] for k in SCENE_KEYS if "." in k.path} | {"initial"})
+TABLES = sorted({k.path.split(".")[0] for k in SCENE_KEYS if "." in k.path}
+                | {"initial", "body"})
 BY_PATH = {k.path: k for k in SCENE_KEYS}
 #: The keys whose values decide which other keys a scene reads.
 SELECTORS = tuple(dict.fromkeys(p for k in SCENE_KEYS for w in k.reads for p in w.paths))
@@ -463,9 +499,9 @@ def _resolve_entry(entry, where: str, kinds: dict, keys: dict, noun: str) -> dic
     return out
 
 
-def _resolve_initial(initial: dict, equation: str) -> dict:
-    """The ``[initial]`` table: vortices for the vorticity equation, one velocity
-    profile for Burgers."""
+def _resolve_initial(initial: dict, equation: str, bodies: bool) -> dict:
+    """The ``[initial]`` table: vortices for the vorticity equation (none needed in a
+    scene with ``bodies``), one velocity profile for Burgers."""
     if equation == "burgers":
         if "vortex" in initial:
             raise SceneError("initial.vortex is for flow.equation = 'vorticity'; a Burgers "
@@ -481,10 +517,53 @@ def _resolve_initial(initial: dict, equation: str) -> dict:
     vortices = initial.get("vortex", [])
     if isinstance(vortices, dict):
         vortices = [vortices]
-    if not isinstance(vortices, list) or not vortices:
-        raise SceneError("initial.vortex must list at least one vortex ([[initial.vortex]]).")
+    if not isinstance(vortices, list) or not (vortices or bodies):
+        raise SceneError("initial.vortex must list at least one vortex ([[initial.vortex]]) "
+                         "in a scene without [[body]] entries.")
     return {"vortex": [_resolve_entry(v, f"initial.vortex[{n}]", VORTEX_KINDS, VORTEX_KEYS,
                                       "vortex") for n, v in enumerate(vortices)]}
+
+
+def _resolve_bodies(out: dict, data: dict, lenient: bool) -> None:
+    """The ``[[body]]`` entries (into ``out["body"]``, each named) and the ``[bodies]``
+    table, which is read only where there are bodies."""
+    entries = data.get("body", [])
+    if isinstance(entries, dict):
+        entries = [entries]
+    if not isinstance(entries, list):
+        raise SceneError(f"body must list tables ([[body]]), not {show(entries)}.")
+    if not entries:
+        out.pop("bodies", None)
+        if "bodies" in data and not lenient:
+            raise SceneError("[bodies] is read only where the scene has [[body]] entries; "
+                             "remove the table or add a body.")
+        return
+    bodies = [_resolve_entry(e, f"body[{n}]", BODY_KINDS, BODY_KEYS, "body")
+              for n, e in enumerate(entries)]
+    for n, body in enumerate(bodies):
+        body.setdefault("name", f"body{n}")
+    names = [b["name"] for b in bodies]
+    repeated = next((name for name in names if names.count(name) > 1), None)
+    if repeated is not None:
+        raise SceneError(f"body names must differ; {repeated!r} names two bodies.")
+    where = (out["flow"]["equation"], out["domain"]["kind"], out["multiresolution"]["mode"])
+    if where != ("vorticity", "unbounded", "uniform"):
+        raise SceneError("bodies run on one uniform level of an unbounded vorticity scene "
+                         "(flow.equation 'vorticity', domain.kind 'unbounded', "
+                         "multiresolution.mode 'uniform'), not "
+                         f"{where[0]!r}, {where[1]!r}, {where[2]!r}.")
+    if not out["flow"]["viscosity"] > 0:
+        raise SceneError("a scene with bodies needs flow.viscosity > 0 (no-slip walls make "
+                         "boundary layers of thickness sqrt(nu t)).")
+    h = out["discretization"]["h"]
+    for n, body in enumerate(bodies):
+        across = 2 * body["radius"] / h
+        if across < BODY_SPACINGS:
+            raise SceneError(
+                f"body[{n}] ({body['name']!r}) spans {across:.3g} spacings of "
+                f"discretization.h = {h:g}; at least {BODY_SPACINGS} are needed "
+                f"(h <= {2 * body['radius'] / BODY_SPACINGS:g}).")
+    out["body"] = bodies
 
 
 def _check_equation(scene: dict) -> None:
@@ -672,6 +751,8 @@ def resolve(data: dict, before: dict | None = None, lenient: bool = False) -> tu
         if name not in TABLES:
             raise SceneError(f"unknown scene table or key {show(name)}."
                              f"{suggest(name, TABLES + sorted(top_level))}")
+        if name == "body":
+            continue
         if not isinstance(value, dict):
             raise SceneError(f"[{name}] must be a table, not {show(value)}.")
         _check_keys(value, name, ["vortex", "velocity"] if name == "initial" else None)
@@ -692,8 +773,10 @@ def resolve(data: dict, before: dict | None = None, lenient: bool = False) -> tu
             target = target.setdefault(part, {})
         if value is not None:
             target[leaf] = value
-    out["initial"] = _resolve_initial(data.get("initial", {}), out["flow"]["equation"])
+    out["initial"] = _resolve_initial(data.get("initial", {}), out["flow"]["equation"],
+                                      bool(data.get("body")))
     _check_equation(out)
+    _resolve_bodies(out, data, lenient)
     left_out = _drop_unread(out, data, before, lenient)
     _check_scales(out)
     return out, left_out
@@ -732,6 +815,11 @@ class Scene:
                 return default
             node = node[part]
         return node
+
+    @property
+    def bodies(self) -> list:
+        """The resolved ``[[body]]`` entries (none for most scenes)."""
+        return self.data.get("body", [])
 
     @property
     def vortices(self) -> list:

@@ -1,0 +1,98 @@
+"""Drag of the impulsively started cylinder at Re = 550 against Koumoutsakos & Leonard 1995.
+
+Each row steps the built-in ``cylinder-re550`` scene (D = 1, U = 1, T = U t / R = 2 t)
+at the row's spacing D / h and Lagrangian CFL number to T = ``--end`` (after a
+one-step warm-up that compiles the kernels), keeping the force of every step, and
+reports the drag coefficient by the penalization at T = 1, 2, 3, 5 with its error
+against the published curve (interpolated between the steps that bracket each T), the
+largest relative gap between the penalization and impulse estimates over T >= 1, the
+steps, the mean particles, the stepping wall time and the particle-steps per second.
+
+    python benchmarks/cylinder_drag.py --rows 128,0.025 64,0.05 --plot drag.png
+
+A row is ``D/h,cfl``; ``scene`` runs the scene's defaults (D / h = 128, CFL 0.025).
+Figures, never pass/fail. The defaults take about 4 minutes on two idle cores.
+"""
+
+import argparse
+
+import numpy as np
+
+from taichi_mr import Simulation, load_scene
+from taichi_mr.bodies.references import KOUMOUTSAKOS_LEONARD_RE550, relative_errors
+from taichi_mr.simulation import Callback
+
+
+def overrides_of(row: str, end: float) -> dict:
+    """The scene overrides of a row ``D/h,cfl`` (or ``scene``) run to T = end."""
+    base = {"time.end": end / 2, "output.diagnostics_every": 1}
+    if row == "scene":
+        return base
+    spacings, cfl = row.split(",")
+    return {**base, "discretization.h": 1 / float(spacings),
+            "time.lagrangian_cfl": float(cfl)}
+
+
+def run(overrides: dict) -> dict:
+    """The drag history of one row and its cost."""
+    with Simulation(load_scene("cylinder-re550", {**overrides, "time.end": 1e-3})) as warm:
+        warm.run()
+    rows = []
+    with Simulation(load_scene("cylinder-re550", overrides)) as sim:
+        sim.run(callbacks=[Callback(lambda s: rows.append(s.diagnostics(energy=False)))])
+        wall, steps, particle_steps = sim.wall_time, sim.step_count, sim.particle_steps
+    d = {key: np.array([r[key] for r in rows])
+         for key in ("time", "drag_coefficient", "drag_coefficient_impulse")}
+    late = 2 * d["time"] >= 1
+    gap = np.abs(d["drag_coefficient_impulse"][late] / d["drag_coefficient"][late] - 1)
+    return {"history": d, "gap": float(gap.max()) if late.any() else np.nan,
+            "errors": relative_errors(d["time"], d["drag_coefficient"],
+                                      KOUMOUTSAKOS_LEONARD_RE550),
+            "steps": steps, "mean_particles": particle_steps / steps, "wall": wall}
+
+
+def plot(results: dict, path: str) -> None:
+    """The drag histories of the rows, with the published values."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for label, m in results.items():
+        d = m["history"]
+        ax.plot(2 * d["time"], d["drag_coefficient"], label=f"{label}: penalization")
+        ax.plot(2 * d["time"], d["drag_coefficient_impulse"], "--",
+                label=f"{label}: impulse")
+    T, cd = zip(*KOUMOUTSAKOS_LEONARD_RE550.items())
+    ax.plot(T, cd, "ko", label="Koumoutsakos & Leonard 1995")
+    ax.set(xlabel="T = U t / R", ylabel="drag coefficient", ylim=(0, 2.5),
+           title="Impulsively started cylinder, Re = 550")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rows", nargs="+", default=["scene"])
+    parser.add_argument("--end", type=float, default=5.0, help="final T = U t / R")
+    parser.add_argument("--plot", help="write the drag histories to this PNG")
+    args = parser.parse_args()
+    times = list(KOUMOUTSAKOS_LEONARD_RE550)
+    print("| run | " + " | ".join(f"Cd(T={t:g}) (error)" for t in times)
+          + " | estimates' gap, T >= 1 | steps | mean particles | stepping (s) | "
+          "particle-steps/s |")
+    print("|---" * (len(times) + 6) + "|")
+    results = {}
+    for row in args.rows:
+        m = results[row] = run(overrides_of(row, args.end))
+        cells = [f"{KOUMOUTSAKOS_LEONARD_RE550[t] * (1 + e):.3f} ({100 * e:+.1f}%)"
+                 for t, e in m["errors"].items()]
+        print(f"| {row} | " + " | ".join(cells) + f" | {100 * m['gap']:.2f}% | "
+              f"{m['steps']} | {m['mean_particles']:,.0f} | {m['wall']:.0f} | "
+              f"{m['steps'] * m['mean_particles'] / m['wall']:.3g} |", flush=True)
+    if args.plot:
+        plot(results, args.plot)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,104 @@
+"""The bodies' term of a level's step: penalization, forces and their diagnostics.
+
+A model with bodies calls, once per step:
+
+- :meth:`BodyForcing.rate` on the step's first velocity (the step bound the walls
+  ask for);
+- :meth:`BodyForcing.apply` on that velocity, before the push (the velocity is
+  penalized in place and the curl of the change joins the vorticity);
+- :meth:`BodyForcing.record_impulse` with the vorticity's linear impulse once the step
+  is done (the second force estimate).
+
+The penalization at the start of a step covers the interval since the previous one
+(the time over which the fluid carried the momentum that it removes), so a step
+shortened to land on an output time does not penalize the band's outer nodes less.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .forces import ImpulseForce, force_coefficients
+from .geometry import build_bodies
+from .penalization import Penalization
+
+
+class BodyForcing:
+    """The bodies of a scene (its ``[[body]]`` entries and ``[bodies]`` table) on
+    ``level``."""
+
+    def __init__(self, scene, level):
+        self.bodies = build_bodies(scene.bodies)
+        self.penalization = Penalization(
+            self.bodies, scene.get("bodies.penalization"),
+            scene.get("bodies.mollification") * level.h, level)
+        self.reference = (scene.get("bodies.reference_length"),
+                          scene.get("bodies.reference_speed"))
+        self.forces = np.full((len(self.bodies), 2), math.nan)
+        self.impulse_force = np.full(2, math.nan)
+        self._impulse = ImpulseForce()
+        self._previous_dt = None        # the last step's length
+        self._interval = math.nan       # the interval the last penalization covered
+
+    def window(self, block: int):
+        """(i0, j0, i1, j1): the penalization's nodes, widened to whole blocks (every
+        block the penalization can activate lies inside)."""
+        i0, j0, i1, j1 = self.penalization.window
+        return (i0 // block * block, j0 // block * block,
+                -(-i1 // block) * block, -(-j1 // block) * block)
+
+    def rate(self, u, v, box) -> float:
+        """The gradient bound of the penalized velocity on the bodies' window."""
+        return self.penalization.rate(u, v, box)
+
+    def apply(self, level, u, v, box, dt: float) -> None:
+        """Penalize the step's first velocity (u, v) on ``box`` (in place) and add the
+        curl of the change to ``level``; ``dt`` is the coming step's length."""
+        interval = dt if self._previous_dt is None else self._previous_dt
+        self._previous_dt = dt
+        if not interval > 0:
+            return
+        self._interval = interval
+        self.forces = self.penalization.apply(level, u, v, box, interval)
+
+    def record_impulse(self, impulse) -> None:
+        """Take the linear impulse of all the vorticity (released included) after the
+        step: its change since the last step, over the interval the penalization
+        covered, is the impulse estimate of the force."""
+        self.impulse_force = self._impulse.update(impulse, self._interval)
+
+    def diagnostics(self) -> dict:
+        """Drag and lift coefficients, by the penalization (per body, suffixed by its
+        name when there are several) and, for one body, by the impulse."""
+        out = {}
+        several = len(self.bodies) > 1
+        for body, force in zip(self.bodies, self.forces):
+            suffix = f"_{body.name}" if several else ""
+            drag, lift = force_coefficients(force, *self.reference)
+            out[f"drag_coefficient{suffix}"] = drag
+            out[f"lift_coefficient{suffix}"] = lift
+        if not several:
+            drag, lift = force_coefficients(self.impulse_force, *self.reference)
+            out["drag_coefficient_impulse"] = drag
+            out["lift_coefficient_impulse"] = lift
+        return out
+
+    def state(self) -> dict:
+        """The force history a restart needs to continue bit for bit."""
+        previous = self._impulse.previous
+        return {"forces": self.forces.copy(), "impulse_force": self.impulse_force.copy(),
+                "impulse": np.full(2, math.nan) if previous is None else previous.copy(),
+                "previous_dt": math.nan if self._previous_dt is None else self._previous_dt,
+                "interval": self._interval}
+
+    def restore(self, state: dict) -> None:
+        """Take a :meth:`state`."""
+        self.forces = np.asarray(state["forces"], dtype=float).reshape(-1, 2)
+        self.impulse_force = np.asarray(state["impulse_force"], dtype=float)
+        impulse = np.asarray(state["impulse"], dtype=float)
+        self._impulse = ImpulseForce(None if np.isnan(impulse).any() else impulse)
+        previous = float(state["previous_dt"])
+        self._previous_dt = None if math.isnan(previous) else previous
+        self._interval = float(state["interval"])
