@@ -11,10 +11,15 @@ steps, the mean particles, the stepping wall time and the particle-steps per sec
     python benchmarks/cylinder_drag.py --rows 128,0.025 64,0.05 --plot drag.png
 
 A row is ``D/h,cfl``; ``scene`` runs the scene's defaults (D / h = 128, CFL 0.025).
+``--folders DIR ...`` reports run folders instead (their diagnostics.csv, e.g. of
+``taichi-mr run cylinder-re550``, with the stepping time from their summary.json).
 Figures, never pass/fail. The defaults take about 4 minutes on two idle cores.
 """
 
 import argparse
+import csv
+import json
+from pathlib import Path
 
 import numpy as np
 
@@ -33,6 +38,9 @@ def overrides_of(row: str, end: float) -> dict:
             "time.lagrangian_cfl": float(cfl)}
 
 
+COLUMNS = ("time", "drag_coefficient", "drag_coefficient_impulse")
+
+
 def run(overrides: dict) -> dict:
     """The drag history of one row and its cost."""
     with Simulation(load_scene("cylinder-re550", {**overrides, "time.end": 1e-3})) as warm:
@@ -41,14 +49,30 @@ def run(overrides: dict) -> dict:
     with Simulation(load_scene("cylinder-re550", overrides)) as sim:
         sim.run(callbacks=[Callback(lambda s: rows.append(s.diagnostics(energy=False)))])
         wall, steps, particle_steps = sim.wall_time, sim.step_count, sim.particle_steps
-    d = {key: np.array([r[key] for r in rows])
-         for key in ("time", "drag_coefficient", "drag_coefficient_impulse")}
+    d = {key: np.array([r[key] for r in rows]) for key in COLUMNS}
+    return metrics(d) | {"steps": steps, "mean_particles": particle_steps / steps,
+                         "wall": wall}
+
+
+def folder_metrics(folder: Path) -> dict:
+    """The figures of a run folder: its diagnostics.csv (the rows after step 0) and
+    summary.json."""
+    with open(folder / "diagnostics.csv", newline="") as handle:
+        rows = [r for r in csv.DictReader(handle) if int(r["step"]) > 0]
+    d = {key: np.array([float(r[key]) for r in rows]) for key in COLUMNS}
+    summary = json.loads((folder / "summary.json").read_text())
+    return metrics(d) | {"steps": summary["steps"],
+                         "mean_particles": summary["particle_steps"] / summary["steps"],
+                         "wall": summary["wall_time"]}
+
+
+def metrics(d: dict) -> dict:
+    """The drag's errors at the published times and the estimates' largest gap."""
     late = 2 * d["time"] >= 1
     gap = np.abs(d["drag_coefficient_impulse"][late] / d["drag_coefficient"][late] - 1)
     return {"history": d, "gap": float(gap.max()) if late.any() else np.nan,
             "errors": relative_errors(d["time"], d["drag_coefficient"],
-                                      KOUMOUTSAKOS_LEONARD_RE550),
-            "steps": steps, "mean_particles": particle_steps / steps, "wall": wall}
+                                      KOUMOUTSAKOS_LEONARD_RE550)}
 
 
 def plot(results: dict, path: str) -> None:
@@ -76,15 +100,21 @@ def main() -> None:
     parser.add_argument("--rows", nargs="+", default=["scene"])
     parser.add_argument("--end", type=float, default=5.0, help="final T = U t / R")
     parser.add_argument("--plot", help="write the drag histories to this PNG")
+    parser.add_argument("--folders", nargs="+", type=Path)
     args = parser.parse_args()
+    if args.folders:
+        runs = [(str(folder), lambda folder=folder: folder_metrics(folder))
+                for folder in args.folders]
+    else:
+        runs = [(row, lambda row=row: run(overrides_of(row, args.end))) for row in args.rows]
     times = list(KOUMOUTSAKOS_LEONARD_RE550)
     print("| run | " + " | ".join(f"Cd(T={t:g}) (error)" for t in times)
           + " | estimates' gap, T >= 1 | steps | mean particles | stepping (s) | "
           "particle-steps/s |")
     print("|---" * (len(times) + 6) + "|")
     results = {}
-    for row in args.rows:
-        m = results[row] = run(overrides_of(row, args.end))
+    for row, measure in runs:
+        m = results[row] = measure()
         cells = [f"{KOUMOUTSAKOS_LEONARD_RE550[t] * (1 + e):.3f} ({100 * e:+.1f}%)"
                  for t, e in m["errors"].items()]
         print(f"| {row} | " + " | ".join(cells) + f" | {100 * m['gap']:.2f}% | "

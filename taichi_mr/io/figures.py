@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +45,9 @@ def save_vorticity_png(sim, path, title: str | None = None, window=None) -> Path
         ax.legend(loc="upper right", fontsize="small")
     for line_x, line_y in (lines() if lines else ()):
         ax.plot(line_x, line_y, color="0.35", linewidth=0.3)
+    for body in sim.scene.bodies:
+        ax.add_patch(plt.Circle(body["center"], body["radius"], fill=False, color="k",
+                                linewidth=0.8))
     if window is not None:
         ax.set_xlim(*window[0])
         ax.set_ylim(*window[1])
@@ -70,16 +74,53 @@ def save_velocity_profile_png(sim, path, title: str | None = None) -> Path:
     return _save(plt, fig, path)
 
 
-def save_final_figure(sim, folder) -> Path:
-    """The figure a run folder ends with: ``vorticity.png`` in 2D, ``velocity.png`` in 1D
-    (a failed write raises :class:`~taichi_mr.io.files.OutputError`)."""
-    save, name = ((save_velocity_profile_png, "velocity.png") if sim.dimension == 1
-                  else (save_vorticity_png, "vorticity.png"))
-    path = Path(folder) / name
-    try:
-        return save(sim, path)
-    except OSError as err:
-        raise write_failure(path, err) from None
+def save_final_figures(sim, folder) -> None:
+    """The figures a run folder ends with: ``vorticity.png`` in 2D, ``velocity.png`` in
+    1D, and ``forces.png`` where the scene has bodies (a failed write raises
+    :class:`~taichi_mr.io.files.OutputError`)."""
+    folder = Path(folder)
+    saves = [(save_velocity_profile_png, "velocity.png") if sim.dimension == 1
+             else (save_vorticity_png, "vorticity.png")]
+    if sim.scene.bodies:
+        saves.append((lambda sim, path: save_forces_png(
+            folder / "diagnostics.csv", path, f"{sim.scene.name}, t = 0 to {sim.time:.4g}"),
+            "forces.png"))
+    for save, name in saves:
+        path = folder / name
+        try:
+            save(sim, path)
+        except OSError as err:
+            raise write_failure(path, err) from None
+
+
+def save_forces_png(diagnostics, path, title: str = "") -> Path:
+    """Write a PNG of the force coefficients of a run's ``diagnostics.csv`` against
+    time: every drag and lift column, the penalization estimate solid, the impulse
+    estimate dashed; the drag axis ends at twice the largest drag of the run's second
+    half (an impulsive start's drag is unbounded as t -> 0)."""
+    plt = _pyplot()
+    with open(diagnostics, newline="") as f:
+        rows = list(csv.DictReader(f))
+    time = np.array([float(r["time"]) for r in rows])
+    fig, (drag, lift) = plt.subplots(2, 1, figsize=(6, 5.5), dpi=110, sharex=True)
+    top = 0.0
+    for column in rows[0] if rows else ():
+        if column.startswith(("drag_coefficient", "lift_coefficient")):
+            values = np.array([float(r[column]) for r in rows])
+            ax = drag if column.startswith("drag") else lift
+            ax.plot(time, values, "--" if "impulse" in column else "-", lw=0.9,
+                    label=column)
+            if ax is drag and np.isfinite(values[len(values) // 2:]).any():
+                top = max(top, 2 * np.nanmax(np.abs(values[len(values) // 2:])))
+    if top > 0:
+        drag.set_ylim(0, top)
+    for ax, name in ((drag, "drag coefficient"), (lift, "lift coefficient")):
+        ax.set_ylabel(name)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize="small")
+    drag.set_title(title, fontsize=9)
+    lift.set_xlabel("t")
+    return _save(plt, fig, path)
 
 
 def _save(plt, fig, path) -> Path:

@@ -41,7 +41,7 @@ from ..errors import SceneError, TaichiMRError
 from ..simulation import Callback
 from ..versions import versions
 from .export import ParticleSeries, field_series
-from .figures import save_final_figure
+from .figures import save_final_figures
 from .files import OutputError, atomic_write_text, write_failure
 
 SCENE = "scene.toml"
@@ -266,7 +266,7 @@ class RunFolder:
         if self._last_checkpoint != sim.step_count:
             self.write_checkpoint(sim)
         if importlib.util.find_spec("matplotlib") is not None:
-            save_final_figure(sim, self.path)
+            save_final_figures(sim, self.path)
 
     def _stop_outputs(self, stop: Interrupted) -> None:
         sim = self.sim

@@ -7,23 +7,25 @@ vortex's). Properties any correct penalization has: no net circulation from a bo
 rest, fluid at rest inside it, no lift on a cylinder in a stream along its symmetry
 axis, the impulse and penalization estimates of the force agreeing. The drag against
 Koumoutsakos & Leonard's published curve is the slow test beside this file.
+
+Every simulation here runs in a child process (:mod:`tests.bodies.runs` says why).
 """
 
+import csv
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
-from taichi_mr import SceneError, Simulation, load_scene
+from taichi_mr import SceneError
 from taichi_mr.bodies.geometry import Circle, mollified_characteristic
 from taichi_mr.bodies.penalization import central_difference
-from taichi_mr.scenes.initial import build_vortices
 from taichi_mr.scenes.schema import Scene
 
-# D / h = 32 and a step 8x the scene's: seconds, and far enough from the published
-# drag that only the properties above are asserted here
-COARSE = {"discretization.h": 1 / 32, "time.lagrangian_cfl": 0.1,
-          "output.diagnostics_every": 1}
+from .runs import ROOT, STREAM, VORTEX_CENTER, measure, stream_scene
 
 
 def test_the_characteristic_function_is_c1_with_the_closed_form_area():
@@ -54,82 +56,51 @@ def test_the_penalization_curl_is_fourth_order():
     assert np.log2(errors[0] / errors[1]) > 3.9, errors
 
 
-def stream_scene(stream, **extra):
-    return Scene.from_dict({
-        "time": {"end": 0.5}, "flow": {"viscosity": 0.005, "free_stream": stream},
-        "discretization": {"h": 0.05},
-        "initial": {"vortex": [{"kind": "lamb-oseen", "core": 0.3, "center": [0.1, 0.2]}]},
-        **extra})
+@pytest.fixture(scope="module")
+def stream():
+    return measure("stream")
 
 
-def test_a_free_stream_carries_the_lamb_oseen_vortex_at_its_speed():
-    stream = np.array([0.8, -0.3])
-    scene = stream_scene(stream.tolist())
-    with Simulation(scene) as sim:
-        sim.run()
-        t = sim.time
-        m = sim.diagnostics()
-        gamma = m["circulation"]
-        centroid = np.array([-m["linear_impulse_y"], m["linear_impulse_x"]]) / gamma
-        assert np.abs(centroid - (np.array([0.1, 0.2]) + stream * t)).max() < 1e-10
-        vortex = build_vortices(scene.vortices)[0]
-        x, y = np.meshgrid(np.linspace(-1, 1, 41), np.linspace(-1, 1, 41))
-        points = np.stack([x.ravel(), y.ravel()], axis=1) + centroid
-        exact = vortex.vorticity(points[:, 0] - stream[0] * t, points[:, 1] - stream[1] * t,
-                                 t, scene.get("flow.viscosity"))
-        error = np.abs(sim.vorticity_at(points) - exact).max() / exact.max()
-        assert error < 4e-3, error     # 2.9e-3 measured; 3.1e-3 for the vortex at rest
-        # far away: the stream plus the point vortex Gamma / (2 pi r) about the centroid
-        far = centroid + np.array([[6.0, 0.0], [0.0, -7.0], [-5.0, 5.0]])
-        r = far - centroid
-        swirl = gamma / (2 * np.pi) * np.stack([-r[:, 1], r[:, 0]], axis=1) \
-            / (r**2).sum(axis=1, keepdims=True)
-        assert np.abs(sim.velocity_at(far) - (stream + swirl)).max() < 1e-6
+def test_a_free_stream_carries_the_lamb_oseen_vortex_at_its_speed(stream):
+    moved = np.array(VORTEX_CENTER) + np.array(STREAM) * stream["time"]
+    assert np.abs(np.array(stream["centroid"]) - moved).max() < 1e-10
+    assert stream["field_error"] < 4e-3    # 2.9e-3 measured; 3.1e-3 for the vortex at rest
+
+
+def test_far_from_the_vortex_the_velocity_is_the_stream_and_a_point_vortex(stream):
+    r = np.array(stream["far_points"]) - np.array(stream["centroid"])
+    swirl = stream["circulation"] / (2 * np.pi) * np.stack([-r[:, 1], r[:, 0]], axis=1) \
+        / (r**2).sum(axis=1, keepdims=True)
+    assert np.abs(np.array(stream["far_velocity"]) - (np.array(STREAM) + swirl)).max() < 1e-6
 
 
 @pytest.fixture(scope="module")
 def cylinder():
-    """A coarse cylinder run to t = 0.5 (T = 1): the simulation and its diagnostics."""
-    with Simulation(load_scene("cylinder-re550", {**COARSE, "time.end": 0.5})) as sim:
-        rows = []
-        sim.run(callbacks=[_record(rows)])
-        r, angle = np.meshgrid([0.0, 0.1, 0.2, 0.3, 0.4], np.linspace(0, 2 * np.pi, 16))
-        inside = sim.velocity_at(np.stack([(r * np.cos(angle)).ravel(),
-                                           (r * np.sin(angle)).ravel()], axis=1))
-        yield sim, rows, inside
-
-
-def _record(rows):
-    from taichi_mr.simulation import Callback
-    return Callback(lambda sim: rows.append(sim.diagnostics(energy=False)))
+    return measure("cylinder")
 
 
 def test_a_body_at_rest_makes_no_net_circulation(cylinder):
-    sim, rows, _ = cylinder
-    positions, gamma = sim.model.particles()
-    total = rows[-1]["circulation"] + rows[-1]["released_circulation"]
-    assert abs(total) < 1e-10 * np.abs(gamma).sum()
-    assert np.abs(gamma).sum() > 1.0            # the walls did make vorticity
+    last = cylinder["rows"][-1]
+    total = last["circulation"] + last["released_circulation"]
+    assert abs(total) < 1e-10 * cylinder["summed_circulation"]
+    assert cylinder["summed_circulation"] > 1.0       # the walls did make vorticity
 
 
 def test_the_fluid_inside_the_body_is_at_rest(cylinder):
     """At r <= 0.4 (the band begins at R - eps = 0.4375), after a step's transport
     and diffusion have moved the walls' vorticity (the next penalization removes what
     it leaves): a few percent of the stream's unit speed, against 1 without the body."""
-    _, _, inside = cylinder
-    assert np.abs(inside).max() < 0.05
+    assert np.abs(cylinder["inside"]).max() < 0.05
 
 
 def test_no_lift_in_a_stream_along_the_symmetry_axis(cylinder):
-    _, rows, _ = cylinder
-    lift = np.array([r["lift_coefficient"] for r in rows])
-    drag = np.array([r["drag_coefficient"] for r in rows])
+    lift = np.array([r["lift_coefficient"] for r in cylinder["rows"]])
+    drag = np.array([r["drag_coefficient"] for r in cylinder["rows"]])
     assert np.abs(lift).max() < 1e-9 * np.abs(drag).max()
 
 
 def test_the_two_force_estimates_agree(cylinder):
-    _, rows, _ = cylinder
-    late = [r for r in rows if r["time"] >= 0.25]     # T >= 0.5, past the start
+    late = [r for r in cylinder["rows"] if r["time"] >= 0.25]     # T >= 0.5
     penalization = np.array([r["drag_coefficient"] for r in late])
     impulse = np.array([r["drag_coefficient_impulse"] for r in late])
     assert np.abs(impulse / penalization - 1).max() < 1e-2
@@ -137,17 +108,8 @@ def test_the_two_force_estimates_agree(cylinder):
 
 
 def test_a_cylinder_restart_continues_bit_for_bit(tmp_path):
-    scene = load_scene("cylinder-re550", {**COARSE, "time.end": 0.1})
-    with Simulation(scene) as straight:
-        straight.run(until=0.05)
-        straight.run()
-        expected = straight.diagnostics(energy=False)
-    with Simulation(scene) as first:
-        first.run(until=0.05)
-        path = first.save_checkpoint(tmp_path / "checkpoint.h5")
-    with Simulation.from_checkpoint(path) as resumed:
-        resumed.run()
-        got = resumed.diagnostics(energy=False)
+    run = measure("restart", tmp_path)
+    got, expected = run["resumed"], run["expected"]
     # the release ledger sums with atomics (the order of the threads' adds varies):
     # it and the impulse estimate that reads it agree to rounding, the rest bit for bit
     rounding = {"released_circulation", "drag_coefficient_impulse",
@@ -181,13 +143,28 @@ def body_scene(**changes):
     ({"multiresolution.mode": "amr"}, "bodies run on one uniform level"),
     ({"body.0.kind": "square"}, "body[0].kind must be one of 'circle'"),
     ({"body.0.raduis": 0.5}, "Did you mean 'radius'?"),
-    ({"body.0.center": [150.0, 0.0]}, "does not fit the lattice's index range"),
 ])
 def test_bad_bodies_are_refused_in_one_sentence(changes, fragment):
-    with pytest.raises(SceneError, match=None) as err:
-        Simulation(Scene.from_dict(body_scene(**changes))).close()
+    with pytest.raises(SceneError) as err:
+        Scene.from_dict(body_scene(**changes))
     assert fragment in str(err.value)
     assert "\n" not in str(err.value)
+
+
+def cli(*args):
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "ENABLE_TAICHI_HEADER_PRINT": "0"}
+    return subprocess.run([sys.executable, "-m", "taichi_mr", *args], capture_output=True,
+                          text=True, cwd=ROOT, env=env, timeout=600)
+
+
+def test_a_body_outside_the_lattice_is_one_line_and_exit_code_2(tmp_path):
+    result = cli("run", "cylinder-re550", "--set", "body.0.center=[200, 0]",
+                 "--out", str(tmp_path / "run"))
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        "taichi-mr: error: a body does not fit the lattice's index range (domain.capacity "
+        "= 4096 nodes per axis, h = 0.0078125); raise domain.capacity or move the body "
+        "towards domain.origin."]
 
 
 def test_two_bodies_need_two_names_and_bodies_need_a_body():
@@ -197,4 +174,18 @@ def test_two_bodies_need_two_names_and_bodies_need_a_body():
     with pytest.raises(SceneError, match="'a' names two bodies"):
         Scene.from_dict(data)
     with pytest.raises(SceneError, match=r"\[bodies\] is read only where the scene has"):
-        Scene.from_dict({**stream_scene([1.0, 0.0]).data, "bodies": {"penalization": 1e6}})
+        Scene.from_dict({**stream_scene().data, "bodies": {"penalization": 1e6}})
+
+
+def test_a_body_run_folder_has_its_forces_and_documents_them(tmp_path):
+    out = tmp_path / "run"
+    result = cli("run", "cylinder-re550", "--set", "discretization.h=0.03125",
+                 "--set", "time.end=0.02", "--out", str(out), "--quiet")
+    assert result.returncode == 0, result.stderr
+    assert (out / "forces.png").stat().st_size > 0
+    text = (ROOT / "docs" / "outputs.md").read_text()
+    with open(out / "diagnostics.csv", newline="") as f:
+        columns = next(csv.reader(f))
+    assert {"drag_coefficient", "drag_coefficient_impulse"} <= set(columns)
+    for name in [p.name for p in out.iterdir()] + columns:
+        assert f"`{name}`" in text, name

@@ -1,0 +1,107 @@
+"""The simulations the body tests measure, each run in a child process.
+
+``python -m tests.bodies.runs NAME [FOLDER]`` prints the measurements of one run as
+JSON on its last line; :func:`measure` runs that and parses it. The body tests build
+their simulations in children because the full suite with them in its own process
+ends in a segmentation fault inside Taichi's sparse runtime, in a later module's first
+write into a pooled lattice (docs/bodies.md, "Known problem"); each child is a fresh
+runtime, so the suite's own process never holds a lattice a body run used.
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+# D / h = 32 and a step 4x the scene's: seconds, and far enough from the published
+# drag that only properties any correct penalization has are asserted on it
+COARSE = {"discretization.h": 1 / 32, "time.lagrangian_cfl": 0.1,
+          "output.diagnostics_every": 1}
+STREAM = [0.8, -0.3]
+VORTEX_CENTER = [0.1, 0.2]
+
+
+def stream_scene():
+    from taichi_mr.scenes.schema import Scene
+    return Scene.from_dict({
+        "time": {"end": 0.5}, "flow": {"viscosity": 0.005, "free_stream": STREAM},
+        "discretization": {"h": 0.05},
+        "initial": {"vortex": [{"kind": "lamb-oseen", "core": 0.3,
+                                "center": VORTEX_CENTER}]}})
+
+
+def stream_run() -> dict:
+    """A Lamb-Oseen vortex in a free stream: its centroid, its field against the exact
+    one translated, and the velocity far from it."""
+    from taichi_mr import Simulation
+    from taichi_mr.scenes.initial import build_vortices
+    scene = stream_scene()
+    stream = np.array(STREAM)
+    with Simulation(scene) as sim:
+        sim.run()
+        t = sim.time
+        m = sim.diagnostics()
+        centroid = np.array([-m["linear_impulse_y"], m["linear_impulse_x"]]) / m["circulation"]
+        x, y = np.meshgrid(np.linspace(-1, 1, 41), np.linspace(-1, 1, 41))
+        points = np.stack([x.ravel(), y.ravel()], axis=1) + centroid
+        exact = build_vortices(scene.vortices)[0].vorticity(
+            points[:, 0] - stream[0] * t, points[:, 1] - stream[1] * t, t,
+            scene.get("flow.viscosity"))
+        far = centroid + np.array([[6.0, 0.0], [0.0, -7.0], [-5.0, 5.0]])
+        return {"time": t, "circulation": m["circulation"], "centroid": centroid.tolist(),
+                "field_error": float(np.abs(sim.vorticity_at(points) - exact).max()
+                                     / exact.max()),
+                "far_points": far.tolist(), "far_velocity": sim.velocity_at(far).tolist()}
+
+
+def cylinder_run() -> dict:
+    """A coarse cylinder to t = 0.5 (T = 1): every step's diagnostics, the velocity at
+    r <= 0.4 inside it, and the summed |circulation| of its particles."""
+    from taichi_mr import Simulation, load_scene
+    from taichi_mr.simulation import Callback
+    rows = []
+    with Simulation(load_scene("cylinder-re550", {**COARSE, "time.end": 0.5})) as sim:
+        sim.run(callbacks=[Callback(lambda s: rows.append(s.diagnostics(energy=False)))])
+        r, angle = np.meshgrid([0.0, 0.1, 0.2, 0.3, 0.4], np.linspace(0, 2 * np.pi, 16))
+        inside = sim.velocity_at(np.stack([(r * np.cos(angle)).ravel(),
+                                           (r * np.sin(angle)).ravel()], axis=1))
+        gamma = sim.model.particles()[1]
+    return {"rows": rows, "inside": inside.tolist(),
+            "summed_circulation": float(np.abs(gamma).sum())}
+
+
+def restart_run(folder: str) -> dict:
+    """The diagnostics at t = 0.1 of a coarse cylinder run straight (stopping at 0.05
+    on the way, as the checkpointed run does) and resumed from a checkpoint at 0.05."""
+    from taichi_mr import Simulation, load_scene
+    scene = load_scene("cylinder-re550", {**COARSE, "time.end": 0.1})
+    with Simulation(scene) as straight:
+        straight.run(until=0.05)
+        straight.run()
+        expected = straight.diagnostics(energy=False)
+    with Simulation(scene) as first:
+        first.run(until=0.05)
+        path = first.save_checkpoint(Path(folder) / "checkpoint.h5")
+    with Simulation.from_checkpoint(path) as resumed:
+        resumed.run()
+        return {"expected": expected, "resumed": resumed.diagnostics(energy=False)}
+
+
+RUNS = {"stream": stream_run, "cylinder": cylinder_run, "restart": restart_run}
+
+
+def measure(name: str, *args) -> dict:
+    """The JSON a child process prints for the run ``name``."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "ENABLE_TAICHI_HEADER_PRINT": "0"}
+    result = subprocess.run([sys.executable, "-m", "tests.bodies.runs", name, *map(str, args)],
+                            capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+if __name__ == "__main__":
+    print(json.dumps(RUNS[sys.argv[1]](*sys.argv[2:])))
