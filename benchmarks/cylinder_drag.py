@@ -76,20 +76,21 @@ def metrics(d: dict) -> dict:
 
 
 def plot(results: dict, path: str) -> None:
-    """The drag histories of the rows, with the published values."""
+    """The drag histories of the rows (penalization solid, impulse dashed), with the
+    published values."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    for label, m in results.items():
+    for k, (label, m) in enumerate(results.items()):
         d = m["history"]
-        ax.plot(2 * d["time"], d["drag_coefficient"], label=f"{label}: penalization")
-        ax.plot(2 * d["time"], d["drag_coefficient_impulse"], "--",
-                label=f"{label}: impulse")
+        ax.plot(2 * d["time"], d["drag_coefficient"], color=f"C{k}", lw=1.0, label=label)
+        ax.plot(2 * d["time"], d["drag_coefficient_impulse"], "--", color=f"C{k}", lw=1.0)
     T, cd = zip(*KOUMOUTSAKOS_LEONARD_RE550.items())
     ax.plot(T, cd, "ko", label="Koumoutsakos & Leonard 1995")
-    ax.set(xlabel="T = U t / R", ylabel="drag coefficient", ylim=(0, 2.5),
-           title="Impulsively started cylinder, Re = 550")
+    ax.plot([], [], "k--", lw=1.0, label="impulse estimate (dashed)")
+    ax.set(xlabel="T = U t / R", ylabel="drag coefficient", ylim=(0.6, 1.6),
+           title="Impulsively started cylinder, Re = 550 (rows: D/h, Lagrangian CFL)")
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
