@@ -3,7 +3,9 @@ linear impulse (the second, independent estimate beside the penalization's).
 
 In 2D, with unit density and the impulse I = (int y omega, -int x omega) of all the
 vorticity (the released vorticity's included), the force the fluid exerts on bodies
-at rest is F = -dI/dt (Wu 1981; Koumoutsakos & Leonard 1995).
+at rest or in steady translation is F = -dI/dt (Wu 1981; Koumoutsakos & Leonard 1995;
+an accelerating body adds the rate of change of the momentum of the fluid it
+displaces).
 """
 
 from __future__ import annotations

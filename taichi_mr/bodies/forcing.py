@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from ..errors import CapacityError, SceneError
 from .forces import ImpulseForce, force_coefficients
 from .geometry import build_bodies
 from .penalization import Penalization
@@ -27,13 +28,18 @@ from .penalization import Penalization
 
 class BodyForcing:
     """The bodies of a scene (its ``[[body]]`` entries and ``[bodies]`` table) on
-    ``level``."""
+    ``level``, where they are at the ``clock``'s time."""
 
-    def __init__(self, scene, level):
+    def __init__(self, scene, level, clock):
         self.bodies = build_bodies(scene.bodies)
+        self.clock = clock
         self.penalization = Penalization(
             self.bodies, scene.get("bodies.penalization"),
             scene.get("bodies.mollification") * level.h, level)
+        try:
+            self.penalization.place(clock.time)
+        except CapacityError as err:      # at the start: the scene's lattice is too small
+            raise SceneError(str(err)) from None
         self.reference = (scene.get("bodies.reference_length"),
                           scene.get("bodies.reference_speed"))
         self.forces = np.full((len(self.bodies), 2), math.nan)
@@ -43,8 +49,9 @@ class BodyForcing:
         self._interval = math.nan       # the interval the last penalization covered
 
     def window(self, block: int):
-        """(i0, j0, i1, j1): the penalization's nodes, widened to whole blocks (every
+        """(i0, j0, i1, j1): the penalization's nodes now, widened to whole blocks (every
         block the penalization can activate lies inside)."""
+        self.penalization.place(self.clock.time)
         i0, j0, i1, j1 = self.penalization.window
         return (i0 // block * block, j0 // block * block,
                 -(-i1 // block) * block, -(-j1 // block) * block)

@@ -14,7 +14,7 @@ circle of radius R its integral is pi R^2 + 2 pi eps^2 (1/6 - 1/pi^2) exactly.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -28,11 +28,20 @@ def mollified_characteristic(distance, eps: float):
 
 @dataclass(frozen=True)
 class Circle:
-    """A circular body at rest: its ``name``, ``center`` and ``radius``."""
+    """A circular body: its ``name``, ``center`` (at t = 0), ``radius`` and constant
+    ``velocity``."""
 
     name: str
     center: tuple
     radius: float
+    velocity: tuple = (0.0, 0.0)
+
+    def at(self, time: float) -> "Circle":
+        """The body where its velocity has carried it at ``time``."""
+        if self.velocity == (0.0, 0.0):
+            return self
+        return replace(self, center=(self.center[0] + self.velocity[0] * time,
+                                     self.center[1] + self.velocity[1] * time))
 
     def signed_distance(self, x, y):
         """Distance to the wall, negative inside."""
@@ -53,5 +62,5 @@ BODY_SHAPES = {"circle": Circle}
 
 def build_bodies(entries) -> list:
     """The bodies of a scene's resolved ``[[body]]`` entries."""
-    return [BODY_SHAPES[e["kind"]](e["name"], tuple(e["center"]), e["radius"])
-            for e in entries]
+    return [BODY_SHAPES[e["kind"]](e["name"], tuple(e["center"]), e["radius"],
+                                   tuple(e["velocity"])) for e in entries]

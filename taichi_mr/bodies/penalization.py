@@ -3,9 +3,9 @@ in vortex methods Coquerelle & Cottet 2008, Gazzola et al. 2011).
 
 The no-slip and no-through conditions are imposed as the forcing lambda chi (u_s - u)
 of the velocity, with chi the bodies' mollified characteristic function
-(:mod:`.geometry`) and u_s = 0 for bodies at rest. One step of it is implicit in time,
+(:mod:`.geometry`) and u_s the bodies' velocity. One step of it is implicit in time,
 
-    u_lambda = u / (1 + lambda dt chi),
+    u_lambda = (u + lambda dt chi u_s) / (1 + lambda dt chi),
 
 stable for any lambda dt; the vorticity takes its curl, omega += curl(u_lambda - u),
 by fourth-order central differences. Everything happens on the window of nodes that
@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import SceneError
+from ..errors import CapacityError
 from ..lattice import support
 from ..operators.advection import velocity_bounds
 from .geometry import mollified_characteristic
@@ -42,55 +42,69 @@ def central_difference(f: np.ndarray, axis: int, h: float) -> np.ndarray:
 
 class Penalization:
     """The penalization of ``bodies`` (:mod:`.geometry`) on ``level``, with factor
-    ``factor`` (lambda) and mollification half-width ``half_width`` (physical units)."""
+    ``factor`` (lambda) and mollification half-width ``half_width`` (physical units).
+    :meth:`place` puts the bodies where they are at a time (once for bodies at rest)."""
 
     def __init__(self, bodies, factor: float, half_width: float, level):
         self.bodies = list(bodies)
         self.factor = factor
         self.half_width = half_width
+        self.level = level
         self.h = level.h
-        pad = half_width + WINDOW_PAD * level.h
-        lows, highs = [], []
-        for body in self.bodies:
-            x0, y0, x1, y1 = body.bounds(pad)
-            lows.append(level.to_index_units(np.array([[x0, y0]]))[0])
-            highs.append(level.to_index_units(np.array([[x1, y1]]))[0])
-        i0, j0 = np.floor(np.min(lows, axis=0)).astype(int)
-        i1, j1 = np.ceil(np.max(highs, axis=0)).astype(int) + 1
-        if min(i0, j0) < 0 or i1 > level.shape[0] or j1 > level.shape[1]:
-            raise SceneError(
-                "a body does not fit the lattice's index range (domain.capacity = "
-                f"{level.shape[0]} nodes per axis, h = {level.h:g}); raise "
-                "domain.capacity or move the body towards domain.origin.")
-        self.window = (int(i0), int(j0), int(i1), int(j1))
-        x, y = level.node_positions(np.arange(i0, i1)[:, None], np.arange(j0, j1)[None, :])
-        self.chi_of = [mollified_characteristic(b.signed_distance(x, y), half_width)
-                       for b in self.bodies]
-        self.chi = np.minimum(np.sum(self.chi_of, axis=0), 1.0)
-        owner = np.argmax(self.chi_of, axis=0)
-        self._owned = [(owner == n) & (self.chi > 0) for n in range(len(self.bodies))]
+        self.moving = any(b.velocity != (0.0, 0.0) for b in self.bodies)
+        self.window = None
+        self._placed_at = None
+
+    def place(self, time: float) -> None:
+        """The window, chi and the body velocity u_s on it for the bodies at ``time``
+        (CapacityError when a body and its band leave the lattice's index range)."""
+        if self.window is not None and (not self.moving or time == self._placed_at):
+            return
+        self._placed_at = time
+        level = self.level
+        bodies = [b.at(time) for b in self.bodies]
+        pad = self.half_width + WINDOW_PAD * level.h
+        corners = np.array([b.bounds(pad) for b in bodies])
+        low = np.floor(level.to_index_units(corners[:, :2]).min(axis=0)).astype(int)
+        high = np.ceil(level.to_index_units(corners[:, 2:]).max(axis=0)).astype(int) + 1
+        if low.min() < 0 or high[0] > level.shape[0] or high[1] > level.shape[1]:
+            raise CapacityError(
+                f"a body does not fit the lattice's index range at t = {time:.6g} "
+                f"(domain.capacity = {level.shape[0]} nodes per axis, h = {level.h:g}); "
+                "raise domain.capacity or move the body towards domain.origin.")
+        self.window = (int(low[0]), int(low[1]), int(high[0]), int(high[1]))
+        x, y = level.node_positions(np.arange(low[0], high[0])[:, None],
+                                    np.arange(low[1], high[1])[None, :])
+        chi_of = np.array([mollified_characteristic(b.signed_distance(x, y), self.half_width)
+                           for b in bodies])
+        self.chi = np.minimum(chi_of.sum(axis=0), 1.0)
+        owner = np.argmax(chi_of, axis=0)
+        self._owned = [(owner == n) & (self.chi > 0) for n in range(len(bodies))]
+        self._body_velocity = [sum(np.where(owned, b.velocity[axis], 0.0)
+                                   for owned, b in zip(self._owned, bodies))
+                               for axis in (0, 1)]
 
     def _window_slices(self, box):
         i0, j0, i1, j1 = self.window
         return (slice(i0 - box[0], i1 - box[0]), slice(j0 - box[1], j1 - box[1]))
 
     def rate(self, u, v, box) -> float:
-        """||grad u||_inf on the window once the velocity in the bodies is removed
-        (u (1 - chi), the limit lambda dt -> inf): the gradient the penalization
-        makes, which bounds the step like the flow's own."""
+        """||grad u||_inf on the window once the velocity in the bodies is replaced by
+        theirs (u (1 - chi) + chi u_s, the limit lambda dt -> inf): the gradient the
+        penalization makes, which bounds the step like the flow's own."""
         a = self._window_slices(box)
-        hard_u = np.ascontiguousarray(u[a] * (1 - self.chi))
-        hard_v = np.ascontiguousarray(v[a] * (1 - self.chi))
-        return velocity_bounds(hard_u, hard_v, *self.chi.shape, self.h, False)[0]
+        hard = [np.ascontiguousarray(w[a] * (1 - self.chi) + self.chi * us)
+                for w, us in zip((u, v), self._body_velocity)]
+        return velocity_bounds(*hard, *self.chi.shape, self.h, False)[0]
 
     def apply(self, level, u, v, box, dt: float) -> np.ndarray:
         """Penalize the velocity (u, v) on the dense ``box`` (the total velocity, changed
-        in place to u_lambda) over an interval ``dt``, add the curl of the change to the
-        level's vorticity, and return the force on each body, (n_bodies, 2)."""
+        in place to u_lambda = (u + lambda dt chi u_s) / (1 + lambda dt chi)) over an
+        interval ``dt``, add the curl of the change to the level's vorticity, and return
+        the force on each body, (n_bodies, 2)."""
         a = self._window_slices(box)
-        damping = 1.0 / (1.0 + self.factor * dt * self.chi) - 1.0
-        du = u[a] * damping
-        dv = v[a] * damping
+        weight = self.factor * dt * self.chi / (1.0 + self.factor * dt * self.chi)
+        du, dv = (weight * (us - w[a]) for w, us in zip((u, v), self._body_velocity))
         u[a] += du
         v[a] += dv
         curl = central_difference(dv, 0, self.h) - central_difference(du, 1, self.h)

@@ -17,3 +17,12 @@ def relative_errors(times, drag, reference: dict, time_scale: float = 2.0) -> di
     drag = np.asarray(drag, dtype=float)
     return {key: (float(np.interp(key, T, drag)) / value - 1 if T[0] <= key <= T[-1]
                   else np.nan) for key, value in reference.items()}
+
+
+def window_mean(times, values, end: float, width: float) -> float:
+    """The mean of the rows of a history with end - width <= t <= end (a moving body's
+    force over the time it takes to cross one spacing, where the lattice's sampling of
+    its band repeats)."""
+    times = np.asarray(times, dtype=float)
+    kept = (times >= end - width) & (times <= end)
+    return float(np.asarray(values, dtype=float)[kept].mean())

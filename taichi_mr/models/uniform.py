@@ -214,7 +214,7 @@ class UniformModel(VorticityModel):
         self._speed = 0.0
         self.released = support.empty_ledger()
         self.free_stream = scene.get("flow.free_stream")
-        self.bodies = BodyForcing(scene, self.level) if scene.bodies else None
+        self.bodies = BodyForcing(scene, self.level, self.clock) if scene.bodies else None
         self._step_velocity = None
         if self.periodic:
             sample_periodic(self.level, self.vortices)

@@ -369,7 +369,7 @@ VORTEX_KEYS = {
 }
 
 BODY_KINDS = {
-    "circle": ("name", "center", "radius"),
+    "circle": ("name", "center", "radius", "velocity"),
 }
 
 BODY_KEYS = {
@@ -380,6 +380,8 @@ BODY_KEYS = {
     "center": _k("center", "vector2", [0.0, 0.0], "Centre of the body."),
     "radius": _k("radius", "float", 0.5, "Radius of a circle.", minimum=0.0,
                  exclusive_minimum=True),
+    "velocity": _k("velocity", "vector2", [0.0, 0.0],
+                   "Constant velocity of the body, from t = 0 (an impulsive start)."),
 }
 #: Spacings a body must span across (its diameter over discretization.h).
 BODY_SPACINGS = 8

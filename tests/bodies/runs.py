@@ -58,17 +58,26 @@ def stream_run() -> dict:
                 "far_points": far.tolist(), "far_velocity": sim.velocity_at(far).tolist()}
 
 
-def cylinder_run() -> dict:
-    """A coarse cylinder to t = 0.5 (T = 1): every step's diagnostics, the velocity at
-    r <= 0.4 inside it, and the summed |circulation| of its particles."""
+#: The cylinder towed through fluid at rest: the fixed one's flow in its own frame.
+TOWED = {"flow.free_stream": [0.0, 0.0], "body.0.velocity": [-1.0, 0.0]}
+
+
+def cylinder_run(towed: str = "", spacings: str = "32", end: str = "0.5") -> dict:
+    """A cylinder at D / h = ``spacings`` and the coarse step to t = ``end``, in a
+    stream or (``towed``) towed through fluid at rest: every step's diagnostics, the
+    velocity at r <= 0.4 inside it (about its centre then), and the summed
+    |circulation| of its particles."""
     from taichi_mr import Simulation, load_scene
     from taichi_mr.simulation import Callback
     rows = []
-    with Simulation(load_scene("cylinder-re550", {**COARSE, "time.end": 0.5})) as sim:
+    overrides = {**COARSE, "discretization.h": 1 / float(spacings), "time.end": float(end),
+                 **(TOWED if towed else {})}
+    with Simulation(load_scene("cylinder-re550", overrides)) as sim:
         sim.run(callbacks=[Callback(lambda s: rows.append(s.diagnostics(energy=False)))])
+        center = np.array([-sim.time if towed else 0.0, 0.0])
         r, angle = np.meshgrid([0.0, 0.1, 0.2, 0.3, 0.4], np.linspace(0, 2 * np.pi, 16))
-        inside = sim.velocity_at(np.stack([(r * np.cos(angle)).ravel(),
-                                           (r * np.sin(angle)).ravel()], axis=1))
+        inside = sim.velocity_at(center + np.stack([(r * np.cos(angle)).ravel(),
+                                                    (r * np.sin(angle)).ravel()], axis=1))
         gamma = sim.model.particles()[1]
     return {"rows": rows, "inside": inside.tolist(),
             "summed_circulation": float(np.abs(gamma).sum())}

@@ -74,9 +74,13 @@ def test_far_from_the_vortex_the_velocity_is_the_stream_and_a_point_vortex(strea
     assert np.abs(np.array(stream["far_velocity"]) - (np.array(STREAM) + swirl)).max() < 1e-6
 
 
-@pytest.fixture(scope="module")
-def cylinder():
-    return measure("cylinder")
+@pytest.fixture(scope="module", params=["in a stream", "towed"])
+def cylinder(request):
+    """The coarse cylinder fixed in a stream, or towed at the stream's speed through
+    fluid at rest (the flow in the body's frame is the same)."""
+    towed = request.param == "towed"
+    return measure("cylinder", "towed" if towed else "") | {
+        "body_velocity": [-1.0 if towed else 0.0, 0.0]}
 
 
 def test_a_body_at_rest_makes_no_net_circulation(cylinder):
@@ -86,11 +90,13 @@ def test_a_body_at_rest_makes_no_net_circulation(cylinder):
     assert cylinder["summed_circulation"] > 1.0       # the walls did make vorticity
 
 
-def test_the_fluid_inside_the_body_is_at_rest(cylinder):
+def test_the_fluid_inside_the_body_moves_with_it(cylinder):
     """At r <= 0.4 (the band begins at R - eps = 0.4375), after a step's transport
     and diffusion have moved the walls' vorticity (the next penalization removes what
-    it leaves): a few percent of the stream's unit speed, against 1 without the body."""
-    assert np.abs(cylinder["inside"]).max() < 0.05
+    it leaves): within a few percent of the stream's speed of the body's velocity (a
+    difference of 1 without the body)."""
+    slip = np.array(cylinder["inside"]) - cylinder["body_velocity"]
+    assert np.abs(slip).max() < 0.05
 
 
 def test_no_lift_in_a_stream_along_the_symmetry_axis(cylinder):
@@ -162,9 +168,9 @@ def test_a_body_outside_the_lattice_is_one_line_and_exit_code_2(tmp_path):
                  "--out", str(tmp_path / "run"))
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
-        "taichi-mr: error: a body does not fit the lattice's index range (domain.capacity "
-        "= 4096 nodes per axis, h = 0.0078125); raise domain.capacity or move the body "
-        "towards domain.origin."]
+        "taichi-mr: error: a body does not fit the lattice's index range at t = 0 "
+        "(domain.capacity = 4096 nodes per axis, h = 0.0078125); raise domain.capacity "
+        "or move the body towards domain.origin."]
 
 
 def test_two_bodies_need_two_names_and_bodies_need_a_body():
