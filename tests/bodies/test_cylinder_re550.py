@@ -34,8 +34,9 @@ def test_the_drag_follows_koumoutsakos_and_leonard():
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="towed minus fixed is +1.35% at T = 2 at the "
-                   "scene's defaults (+1.9% at D/64, +5.2% at D/32): the issue's 0.5% "
-                   "is missed (docs/bodies.md, Galilean check)")
+                   "scene's defaults (+1.9% at D/64, +5.2% at D/32): M'4's remeshing "
+                   "error in the frame where the boundary layer crosses the lattice; "
+                   "M'6 meets 0.5% but misses the drag's 3% at T = 5 (docs/bodies.md)")
 def test_a_towed_cylinder_has_the_fixed_one_s_drag():
     h = load_scene("cylinder-re550").get("discretization.h")
     drags = []
