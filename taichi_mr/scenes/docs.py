@@ -129,9 +129,10 @@ def render() -> str:
                     "\"burgers\"`, `domain.kind = \"interval\"`), which must vanish at "
                     "both walls:", PROFILE_KINDS, PROFILE_KEYS)
     lines += _kinds("[[body]]",
-                    "Each entry adds one solid body at rest, made no-slip by Brinkman "
-                    "penalization (docs/bodies.md) on one uniform level of an unbounded "
-                    "viscous scene; the `[bodies]` table is read only where there are "
+                    "Each entry adds one solid body, at rest or in steady translation, "
+                    "made no-slip by Brinkman penalization (docs/bodies.md) on one "
+                    "uniform level of an unbounded viscous scene; the `[bodies]` table "
+                    "is read only where there are "
                     f"bodies. A body spans at least {BODY_SPACINGS} spacings across and "
                     "lies, with its mollified band, inside the lattice's index range. "
                     "The keys a body takes depend on its `kind`:", BODY_KINDS, BODY_KEYS)
