@@ -17,7 +17,6 @@ Figures, never pass/fail. The defaults take about 4 minutes on two idle cores.
 """
 
 import argparse
-import csv
 import json
 from pathlib import Path
 
@@ -25,6 +24,7 @@ import numpy as np
 
 from taichi_mr import Simulation, load_scene
 from taichi_mr.bodies.references import KOUMOUTSAKOS_LEONARD_RE550, relative_errors
+from taichi_mr.io.diagnostics_file import read_diagnostics
 from taichi_mr.simulation import Callback
 
 
@@ -57,9 +57,8 @@ def run(overrides: dict) -> dict:
 def folder_metrics(folder: Path) -> dict:
     """The figures of a run folder: its diagnostics.csv (the rows after step 0) and
     summary.json."""
-    with open(folder / "diagnostics.csv", newline="") as handle:
-        rows = [r for r in csv.DictReader(handle) if int(r["step"]) > 0]
-    d = {key: np.array([float(r[key]) for r in rows]) for key in COLUMNS}
+    columns = read_diagnostics(folder / "diagnostics.csv")
+    d = {key: columns[key][columns["step"] > 0] for key in COLUMNS}
     summary = json.loads((folder / "summary.json").read_text())
     return metrics(d) | {"steps": summary["steps"],
                          "mean_particles": summary["particle_steps"] / summary["steps"],

@@ -22,7 +22,6 @@ two idle cores, 3x that at h = 0.005.
 """
 
 import argparse
-import csv
 import json
 import time
 from pathlib import Path
@@ -31,6 +30,7 @@ import numpy as np
 
 from taichi_mr import Simulation, load_scene
 from taichi_mr.diagnostics import local_maximum
+from taichi_mr.io.diagnostics_file import read_diagnostics
 
 TARGETS = (
     ("lambda(1.5)", lambda m: 1.0 <= m["lambda_1.5"] <= 1.25),
@@ -94,9 +94,7 @@ def metrics(d: dict) -> dict:
 
 def folder_metrics(folder: Path) -> dict:
     """The figures of a run folder: its diagnostics.csv and summary.json."""
-    with open(folder / "diagnostics.csv", newline="") as handle:
-        rows = list(csv.DictReader(handle))
-    d = {key: np.array([float(r[key]) for r in rows]) for key in ("time", *COLUMNS)}
+    d = read_diagnostics(folder / "diagnostics.csv")
     summary = json.loads((folder / "summary.json").read_text())
     return metrics(d) | {"steps": summary["steps"],
                          "mean_particles": summary["particle_steps"] / summary["steps"],

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import SceneError
+from .diagnostics_file import read_diagnostics
 from .files import replacing, write_failure
 
 
@@ -99,14 +99,12 @@ def save_forces_png(diagnostics, path, title: str = "") -> Path:
     estimate dashed; the drag axis ends at twice the largest drag of the run's second
     half (an impulsive start's drag is unbounded as t -> 0)."""
     plt = _pyplot()
-    with open(diagnostics, newline="") as f:
-        rows = list(csv.DictReader(f))
-    time = np.array([float(r["time"]) for r in rows])
+    columns = read_diagnostics(diagnostics)
+    time = columns["time"]
     fig, (drag, lift) = plt.subplots(2, 1, figsize=(6, 5.5), dpi=110, sharex=True)
     top = 0.0
-    for column in rows[0] if rows else ():
+    for column, values in columns.items():
         if column.startswith(("drag_coefficient", "lift_coefficient")):
-            values = np.array([float(r[column]) for r in rows])
             ax = drag if column.startswith("drag") else lift
             ax.plot(time, values, "--" if "impulse" in column else "-", lw=0.9,
                     label=column)
