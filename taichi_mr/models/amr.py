@@ -155,7 +155,7 @@ class AmrModel(VorticityModel):
 
     def nodal_velocity(self, geometry=None):
         """(geometry, fields): the velocity of the particles on their nodes (the first
-        stage of a step) from the solves of ``geometry`` (default: the cheapest plan),
+        stage of a step) from the solves of ``geometry`` (default: the current one),
         kept as every level's first stage velocity; ``fields`` the velocity boxes.
         (None, None) when no level holds particles."""
         if geometry is None:
@@ -207,8 +207,6 @@ class AmrModel(VorticityModel):
             with self.timers("diffusion"):
                 for diffusion in self.diffusions:
                     diffusion.step(dt)
-        with self.timers("synchronize"):
-            self.hierarchy.synchronize()
         if (self.clock.step + 1) % self.adapt_every == 0:
             with self.timers("adapt"):
                 self.hierarchy.adapt(*self._adapt_args)
@@ -343,8 +341,8 @@ class AmrModel(VorticityModel):
         return np.concatenate(positions), np.concatenate(strengths)
 
     def velocity_at(self, points) -> np.ndarray:
-        """Velocity (n, 2) at physical points: from the finest level whose cut holds the
-        point, the direct sum over all particles beyond the coarsest box."""
+        """Velocity (n, 2) at physical points: from the finest level whose velocity box
+        holds the point, the direct sum over all particles beyond the coarsest box."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
         velocity = self.velocity
         geometry, fields = self.nodal_velocity()
@@ -354,7 +352,7 @@ class AmrModel(VorticityModel):
         done = np.zeros(len(points), dtype=bool)
         for l, box, (u, v) in reversed(list(velocity.boxes(geometry, fields))):
             p = self.levels[l].to_index_units(points)
-            r = velocity.valid_region(l, geometry.cuts, box)
+            r = velocity.valid_region(box)
             inside = ((p[:, 0] >= r[0]) & (p[:, 0] < r[2]) & (p[:, 1] >= r[1]) & (p[:, 1] < r[3]))
             pick = inside & ~done
             if pick.any():

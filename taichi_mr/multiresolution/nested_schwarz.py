@@ -13,10 +13,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..backend import scatter_by_tiles
 from ..lattice import support
+from ..operators.interlevel import EVERYTHING, NOTHING
 from ..velocity.schwarz import INTERPOLATION_ORDER, Level as PatchLevel, solve_nested
-from .nested_velocity import EVERYTHING, Geometry, NestedVelocity, ratios, rounded_box
+from .nested_velocity import Geometry, NestedVelocity, rounded_box
 from .patches import clusters, disjoint_boxes
+
+
+def ratios(k: int, target: int):
+    """(up, down): how many times level ``target`` is finer, or coarser, than level k."""
+    return (2 ** (target - k), 1) if k <= target else (1, 2 ** (k - target))
 
 
 class NestedSchwarz(NestedVelocity):
@@ -51,8 +58,8 @@ class NestedSchwarz(NestedVelocity):
             self.iteration_total += sum(iterations)
 
     def _layout(self, nodes, root: int | None) -> Geometry:
-        """The patches of every level (no cuts, holes or roots)."""
-        return Geometry(None, self._patches(), None, None, nodes)
+        """The patches of every level (no holes, no root)."""
+        return Geometry(self._patches(), None, nodes)
 
     def solve(self, geometry: Geometry, stage: int):
         """The stage velocity of each level's particles from the finest patch holding
@@ -68,13 +75,6 @@ class NestedSchwarz(NestedVelocity):
         """(level, box, (u, v)) of every patch of every level, coarsest level first."""
         for l, (boxes, field) in enumerate(zip(geometry.boxes, fields)):
             yield from ((l, box, uv) for box, uv in zip(boxes, field))
-
-    def valid_region(self, m: int, cuts, box):
-        """Where a patch's velocity is accurate: all of it but the interpolation
-        stencil."""
-        S = self.kernel.support
-        i0, j0, nx, ny = box
-        return (i0 + S, j0 + S, i0 + nx - S - 1, j0 + ny - S - 1)
 
     def _patches(self):
         """Schwarz patches per level, lists of boxes (i0, j0, nx, ny) in level-l units:
@@ -127,7 +127,7 @@ class NestedSchwarz(NestedVelocity):
                 for i0, j0, nx, ny in boxes:
                     grown = (i0 - grow, j0 - grow, nx + 2 * grow, ny + 2 * grow)
                     work = np.zeros(grown[2:])
-                    self._deposit(work, l, grown, EVERYTHING, nodes=nodes)
+                    self._deposit(work, l, grown, nodes)
                     x0, y0 = level.node_positions(i0, j0)
                     tier.append(PatchLevel(level.h, (float(x0), float(y0)), work, grow))
                 tiers.append(tier)
@@ -146,3 +146,11 @@ class NestedSchwarz(NestedVelocity):
         fields = [[tuple(np.ascontiguousarray(a) for a in uv) for uv in tier]
                   for tier in velocities]
         return fields + [[] for _ in range(len(patches) - len(fields))]
+
+    def _deposit(self, work, target: int, box, nodes) -> None:
+        """Deposit every level's particles onto the dense ``box`` of level ``target``,
+        each with the kernel at the coarser of the two spacings."""
+        for k, level in enumerate(self.hierarchy.levels):
+            self.interlevel.deposit_level_to_box(
+                level, work, *box, EVERYTHING, NOTHING, *ratios(k, target),
+                self.largest[k], scatter_by_tiles(), nodes[k])

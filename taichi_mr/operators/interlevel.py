@@ -16,22 +16,22 @@ second moments vanish at any shift. Prolongation of particles sitting on their n
 is the kernel interpolation of the coarse field at the fine nodes, so prolonged values
 are smooth samples of the coarse field, never a comb.
 
-These deposits build the composite vorticity of all levels on the dense box of one
-level for its velocity solve. The velocity goes back to the particles with the same
-weights (``add_box_to_level``, the adjoint: a particle of node value w deposits
-w h_s^2 / h_t^2 times weights that sum to one onto a box of spacing h_t, and reads the
-box's field with those weights), so that two particles act on each other through a
-box with equal and opposite effect; ``take_box_to_level`` reads a Schwarz patch so, for
-the particles whose whole deposit lies in it. (The split of the field between levels works on dense
-arrays with lifting; see :mod:`taichi_mr.multiresolution.hierarchy`.) All kernels are
-built once per remeshing kernel; the ratios are run-time arguments.
+These deposits carry the particles of a level coarser than the nested solver's root
+onto the root's dense box for its velocity solve. The velocity goes back to the
+particles with the same weights (``take_box_to_level``, the adjoint: a particle of
+node value w deposits w h_s^2 / h_t^2 times weights that sum to one onto a box of
+spacing h_t, and reads the box's field with those weights), so that two particles act
+on each other through a box with equal and opposite effect; the Schwarz solver reads
+its patches so too. (The split of the field between levels works on dense arrays with
+lifting; see :mod:`taichi_mr.multiresolution.hierarchy`.) All kernels are built once
+per remeshing kernel; the ratios are run-time arguments.
 
 On dense boxes, ``restrict`` deposits every node value of a fine box as a particle on
 its node onto a coarser box, and ``prolong`` interpolates a coarser box's fields at
 the fine nodes (its adjoint, times r^2), both one axis at a time (2 S r - 1 and 2 S
-weights per node and axis, not (2 S)^2 per particle). The nested solver passes a finer level's
-particles to the coarser lattices as their own deposit restricted, and reads the
-coarser velocity pieces prolonged onto their own lattice.
+weights per node and axis, not (2 S)^2 per particle). The nested solver passes each
+level's box content to the next coarser level restricted, and the coarser far field
+back prolonged.
 """
 
 
@@ -44,6 +44,11 @@ from ..kernels.finite import is_finite
 from ..lattice import support
 from ..kernels.remeshing import RemeshKernel, get_remesh_kernel
 from . import tiles
+
+
+UNBOUNDED = 2**30
+EVERYTHING = np.array([-UNBOUNDED, -UNBOUNDED, UNBOUNDED, UNBOUNDED], dtype=np.int32)
+NOTHING = np.zeros(4, dtype=np.int32)      # the cuts that take every node, and none
 
 
 @functools.lru_cache(maxsize=None)
@@ -222,29 +227,6 @@ class InterlevelKernels:
                               (box, omega, displacement, i0, j0, nx, ny, cut, exclude, up,
                                down, block))
 
-        @ti.kernel
-        def add_box_to_level(omega: ti.template(), displacement: ti.template(),
-                             velocity: ti.template(), u: ti.types.ndarray(),
-                             v: ti.types.ndarray(), i0: ti.i32, j0: ti.i32, nx: ti.i32,
-                             ny: ti.i32, cut: tiles.INTEGERS, exclude: tiles.INTEGERS,
-                             up: ti.i32, down: ti.i32):
-            """velocity += (u, v) of the box at the particles that
-            :func:`deposit_level_to_box` deposits with the same arguments, with the
-            weights of their deposit (its adjoint)."""
-            for i, j in omega:
-                w = omega[i, j]
-                inside = cut[0] <= i < cut[2] and cut[1] <= j < cut[3]
-                excluded = exclude[0] <= i < exclude[2] and exclude[1] <= j < exclude[3]
-                if (w != 0 or not is_finite(w)) and inside and not excluded:
-                    node = ti.Vector([i, j])
-                    # each node is one iteration's: no atomic addition needed
-                    if up > 1:
-                        velocity[i, j] = velocity[i, j] + finer_gather(
-                            u, v, node, displacement[i, j], up, i0, j0, nx, ny)
-                    else:
-                        velocity[i, j] = velocity[i, j] + coarser_gather(
-                            u, v, node, displacement[i, j], down, i0, j0, nx, ny)
-
         def prolongation_weights(down):
             """W(p / down + S - 1 - k): the weight of the k-th coarse node of the stencil
             of a fine node of phase p (its index mod ``down``), as Python floats."""
@@ -362,7 +344,6 @@ class InterlevelKernels:
         self.take_box_to_level = take_box_to_level
         self._deposit_atomic = deposit_level_to_box
         self._deposit_tiles = deposit_tiles_to_box
-        self.add_box_to_level = add_box_to_level
         self._prolong_box = prolong_box
         self._restrict_box = restrict_box
 

@@ -306,9 +306,9 @@ def test_a_finer_root_solves_the_velocity_as_well_on_fewer_nodes():
     """The elliptical vortex on two levels once the fine level holds most particles
     (t = 0.75): one box at the fine spacing holding every particle has fewer nodes than
     the fine box, the coarse box and the hole together, so the solve starts there
-    (the coarse particles deposited with their own kernel); the particles' velocity
-    matches a uniform solve of the composite vorticity at the fine spacing as well as
-    the solve from level 0 does."""
+    (the coarse particles' deposit prolonged onto it, their velocity restricted from
+    it); the particles' velocity matches a uniform solve of the composite vorticity at
+    the fine spacing as well as the solve from level 0 does."""
     overrides = {"discretization.h": 0.04, "multiresolution.levels": 2,
                  "discretization.block": 8, "multiresolution.refine_tolerance": 5e-3,
                  "time.lagrangian_cfl": 0.25, "domain.capacity": 256, "time.end": 0.75}
@@ -316,8 +316,8 @@ def test_a_finer_root_solves_the_velocity_as_well_on_fewer_nodes():
         sim.run()
         chosen, full = sim.model.velocity.geometry(), sim.model.velocity.geometry(root=0)
         assert chosen.root == 1 and min(sim.model.level_particles()) > 0
-        assert chosen.boxes[0] is None and chosen.holes[1] is None
-        nodes = {name: sum(b[2] * b[3] for b in g.boxes + g.holes if b is not None)
+        assert chosen.holes[1] is None
+        nodes = {name: sum(b[2] * b[3] for b in g.boxes[g.root:] + g.holes if b is not None)
                  for name, g in (("chosen", chosen), ("full", full))}
         assert nodes["chosen"] < nodes["full"], nodes
         got = {}

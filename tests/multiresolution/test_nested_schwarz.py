@@ -109,7 +109,7 @@ def test_two_vortices_far_apart_make_two_patches_that_agree_with_a_uniform_fine_
                       "core": 0.15}]}
     with tm.Simulation(scene(**overrides)) as sim:
         sim.run()
-        patches = sim.model.velocity.geometry()[1][1]
+        patches = sim.model.velocity.geometry().boxes[1]
         b, reach = sim.model.hierarchy.bounds(1, first=1), sim.model.velocity.margins[1]
         single = rounded_box(b[0] - reach, b[1] - reach, b[2] + reach, b[3] + reach,
                               nodes=True)

@@ -154,8 +154,8 @@ def test_prolongation_is_the_read_of_particles_on_their_nodes(down):
         s = level.storage
         velocity = s.stage_velocity[1]
         velocity.fill(0)
-        ops.add_box_to_level(s.omega, s.displacement, velocity, *coarse, c0, c0, n, n,
-                             EVERYTHING, NOTHING, 1, down)
+        ops.take_box_to_level(s.omega, s.displacement, velocity, *coarse, c0, c0, n, n, 1,
+                              down)
         read = velocity.to_numpy()
         fine = (np.zeros((N, N)), np.zeros((N, N)))
         ops.prolong(coarse, (c0, c0, n, n), fine, (0, 0, N, N), (0, 0, N, N), down)
