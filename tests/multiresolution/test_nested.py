@@ -178,15 +178,30 @@ def test_a_level_appears_with_circulation_and_impulses_kept(monkeypatch):
 
 
 def test_composite_velocity_matches_a_uniform_solve_at_the_finest_spacing(nested):
-    """The velocity inside each level against one free-space solve, at the finest
-    spacing, of the same composite vorticity."""
-    positions, _ = nested.model.particles()
-    points = positions[np.random.default_rng(1).choice(len(positions), 3000, replace=False)]
-    got = nested.velocity_at(points)
-    want = uniform_velocity(nested, scene(**{"multiresolution.mode": "uniform",
-                                             "domain.capacity": 1024}), points)
-    error = np.abs(got - want).max() / np.abs(want).max()
-    assert error < 5e-4, error
+    """The velocity every particle moves with (its first stage, on its node) against
+    one free-space solve, at the finest spacing, of the same composite vorticity: each
+    level sees the finer levels at its own spacing and the coarser ones through theirs
+    (measured 7.3e-5, 5.2e-5 and 8.9e-6 of max |u| on levels 0, 1, 2; without the
+    prolonged far field 0.19 and 0.29 on levels 1 and 2), and at ``velocity_at``'s
+    points (the finest box holding them)."""
+    nested.model.nodal_velocity()
+    got, where, levels = [], [], []
+    for level, i, j, _ in nested.model.particle_nodes():
+        got.append(level.storage.stage_velocity[0].to_numpy()[i, j])
+        where.append(np.stack(level.node_positions(i, j), axis=1))
+        levels.append(level.index)
+    assert levels == [0, 1, 2]
+    reference = scene(**{"multiresolution.mode": "uniform", "domain.capacity": 1024})
+    want = uniform_velocity(nested, reference, np.concatenate(where))
+    scale = np.abs(want).max()
+    first, errors = 0, []
+    for v in got:
+        errors.append(np.abs(v - want[first:first + len(v)]).max() / scale)
+        first += len(v)
+    assert max(errors) < 2e-4 and errors[2] < 3e-5, errors
+    points = np.concatenate(where)[np.random.default_rng(1).choice(first, 3000, replace=False)]
+    error = np.abs(nested.velocity_at(points) - uniform_velocity(nested, reference, points))
+    assert error.max() / scale < 5e-5, error.max() / scale
 
 
 def uniform_velocity(sim, reference_scene, points) -> np.ndarray:
