@@ -10,10 +10,13 @@ vorticity is the sum of their fields. One step:
 2. the push and remesh of each level on its own lattice;
 3. PSE diffusion of each level's share with its own operator (diffusion is linear and
    each share is smooth);
-4. every ``adapt_every`` steps, refinement by multiresolution detail and the split of
-   the field between the levels anew (restriction and prolongation, conservative);
-   between adaptations each level keeps what its particles carry, wherever they go;
-5. release of quiet blocks per level, with the ledger.
+4. synchronisation: values move to the level owning their node (restriction and
+   prolongation, conservative): without it, the coarse share that the flow strains
+   into filaments stays on the coarse level until the next adaptation (on the
+   elliptical vortex study of docs/convergence.md the aspect-ratio history error 1.8x
+   larger, for 5% less time);
+5. every ``adapt_every`` steps, refinement by multiresolution detail;
+6. release of quiet blocks per level, with the ledger.
 
 All levels take the same step (the Lagrangian CFL step does not depend on h).
 """
@@ -207,6 +210,8 @@ class AmrModel(VorticityModel):
             with self.timers("diffusion"):
                 for diffusion in self.diffusions:
                     diffusion.step(dt)
+        with self.timers("synchronize"):
+            self.hierarchy.synchronize()
         if (self.clock.step + 1) % self.adapt_every == 0:
             with self.timers("adapt"):
                 self.hierarchy.adapt(*self._adapt_args)

@@ -4,8 +4,8 @@ A :class:`Study` is a base scene, a set of methods (each a name and scene overri
 list of spacings, an error functional and a reference: the exact solution where the
 scene has one, otherwise the finest run of each method (self-convergence). For every
 run it records the errors, the wall time of the stepping (Taichi compilation and FFT
-kernel precomputation excluded: every run follows a two-step warm-up of the same
-scene), the peak and mean particle count, the steps and the particle-steps per second.
+kernel precomputation excluded: every run follows a warm-up of the same scene, see
+:func:`warm_up`), the peak and mean particle count, the steps and the particle-steps per second.
 """
 
 from __future__ import annotations
@@ -102,6 +102,19 @@ def _run(scene: Scene, history: str | None):
     return sim, series
 
 
+def warm_up(scene: Scene) -> None:
+    """Compile the kernels and fill the FFT caches that a run of ``scene`` uses: two
+    steps, and on nested levels on until every level holds particles (a level's
+    kernels compile when it first does: in the elliptical vortex on two levels from
+    h = 0.02 at step 80) or the scene's end."""
+    with Simulation(scene) as warm:
+        warm.step()
+        warm.step()
+        counts = getattr(warm.model, "level_particles", None)
+        while counts is not None and min(counts()) == 0 and warm.time < warm.end_time:
+            warm.step()
+
+
 def run_study(study: Study, quick: bool = False, progress=print) -> list:
     """Run every method at every spacing; returns one result row (dict) per run."""
     end = study.quick_end_time if quick else study.end_time
@@ -118,9 +131,7 @@ def run_study(study: Study, quick: bool = False, progress=print) -> list:
         try:
             for h in sorted(spacings_run, reverse=True):
                 scene = method_scene(study, method, h, end)
-                with Simulation(scene) as warm:       # compile kernels, fill FFT caches
-                    warm.step()
-                    warm.step()
+                warm_up(scene)
                 sim, series = _run(scene, study.history)
                 with sim:
                     errors = (exact_vorticity_errors(sim) if reference is None
@@ -170,7 +181,7 @@ def write_results(study: Study, rows: list, out: Path) -> dict:
         writer.writeheader()
         writer.writerows(rows)
     lines = [f"# Study `{study.name}`", "", study.description, "",
-             "Wall time excludes Taichi compilation (every run is preceded by a two-step warm-up).", "",
+             "Wall time excludes Taichi compilation (every run is preceded by a warm-up of two steps, on nested levels until every level holds particles).", "",
              "| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for r in rows:
         lines.append("| " + " | ".join(
