@@ -15,7 +15,6 @@ import numpy as np
 
 from ..backend import scatter_by_tiles
 from ..lattice import support
-from ..operators.interlevel import EVERYTHING, NOTHING
 from ..velocity.schwarz import INTERPOLATION_ORDER, Level as PatchLevel, solve_nested
 from .nested_velocity import Geometry, NestedVelocity, rounded_box
 from .patches import clusters, disjoint_boxes
@@ -152,5 +151,5 @@ class NestedSchwarz(NestedVelocity):
         each with the kernel at the coarser of the two spacings."""
         for k, level in enumerate(self.hierarchy.levels):
             self.interlevel.deposit_level_to_box(
-                level, work, *box, EVERYTHING, NOTHING, *ratios(k, target),
-                self.largest[k], scatter_by_tiles(), nodes[k])
+                level, work, *box, *ratios(k, target), self.largest[k],
+                scatter_by_tiles(), nodes[k])

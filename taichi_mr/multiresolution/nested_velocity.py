@@ -38,7 +38,7 @@ import numpy as np
 from ..backend import scatter_by_tiles
 from ..lattice import support
 from ..operators.advection import velocity_bounds
-from ..operators.interlevel import EVERYTHING, NOTHING, interlevel_kernels
+from ..operators.interlevel import interlevel_kernels
 from ..velocity.freespace import FreeSpaceSolver, box_size
 
 
@@ -231,8 +231,8 @@ class NestedVelocity:
             works[l] = work
         for k in range(root):
             self.interlevel.deposit_level_to_box(
-                levels[k], works[root], *boxes[root], EVERYTHING, NOTHING, 2 ** (root - k), 1,
-                self.largest[k], scatter_by_tiles(), nodes[k])
+                levels[k], works[root], *boxes[root], 2 ** (root - k), 1, self.largest[k],
+                scatter_by_tiles(), nodes[k])
         return works, hole_works
 
     def _fields(self, geometry: Geometry) -> list:

@@ -46,11 +46,6 @@ from ..kernels.remeshing import RemeshKernel, get_remesh_kernel
 from . import tiles
 
 
-UNBOUNDED = 2**30
-EVERYTHING = np.array([-UNBOUNDED, -UNBOUNDED, UNBOUNDED, UNBOUNDED], dtype=np.int32)
-NOTHING = np.zeros(4, dtype=np.int32)      # the cuts that take every node, and none
-
-
 @functools.lru_cache(maxsize=None)
 def interlevel_kernels(kernel_name: str, max_ratio: int = 2) -> "InterlevelKernels":
     """The inter-level kernels for one remeshing kernel and spacing ratios up to
@@ -177,14 +172,10 @@ class InterlevelKernels:
 
         @ti.func
         def deposit_node(box: ti.template(), omega: ti.template(), displacement: ti.template(),
-                         i, j, i0, j0, nx, ny, cut: ti.template(),
-                         exclude: ti.template(), up, down, atomic: ti.template()):
-            """Deposit the particle of node (i, j) if its node is in ``cut`` and not in
-            ``exclude``."""
+                         i, j, i0, j0, nx, ny, up, down, atomic: ti.template()):
+            """Deposit the particle of node (i, j)."""
             w = omega[i, j]
-            inside = cut[0] <= i < cut[2] and cut[1] <= j < cut[3]
-            excluded = exclude[0] <= i < exclude[2] and exclude[1] <= j < exclude[3]
-            if (w != 0 or not is_finite(w)) and inside and not excluded:
+            if w != 0 or not is_finite(w):
                 if up > 1:
                     finer_deposit(box, w, ti.Vector([i, j]), displacement[i, j], up, i0, j0,
                                   nx, ny, atomic)
@@ -195,37 +186,30 @@ class InterlevelKernels:
         @ti.kernel
         def deposit_level_to_box(omega: ti.template(), displacement: ti.template(),
                                  box: ti.types.ndarray(), i0: ti.i32, j0: ti.i32,
-                                 nx: ti.i32, ny: ti.i32, cut: tiles.INTEGERS,
-                                 exclude: tiles.INTEGERS, up: ti.i32, down: ti.i32):
-            """Deposit the particles with nodes in ``cut`` and not in ``exclude``, in
-            parallel over particles with atomic additions."""
+                                 nx: ti.i32, ny: ti.i32, up: ti.i32, down: ti.i32):
+            """Deposit the particles in parallel over particles with atomic additions."""
             for i, j in omega:
-                deposit_node(box, omega, displacement, i, j, i0, j0, nx, ny, cut, exclude,
-                             up, down, True)
+                deposit_node(box, omega, displacement, i, j, i0, j0, nx, ny, up, down, True)
 
         @ti.func
         def deposit_block(bi, bj, box: ti.template(), omega: ti.template(),
-                          displacement: ti.template(), i0, j0, nx, ny,
-                          cut: ti.template(), exclude: ti.template(), up, down,
+                          displacement: ti.template(), i0, j0, nx, ny, up, down,
                           block: ti.template()):
-            """Deposit one block's particles (those :func:`deposit_node` takes),
-            serially and without atomics."""
+            """Deposit one block's particles serially and without atomics."""
             for a, b in ti.ndrange(block, block):
                 deposit_node(box, omega, displacement, bi * block + a, bj * block + b, i0,
-                             j0, nx, ny, cut, exclude, up, down, False)
+                             j0, nx, ny, up, down, False)
 
         @ti.kernel
         def deposit_tiles_to_box(pointer: ti.template(), omega: ti.template(),
                                  displacement: ti.template(), box: ti.types.ndarray(),
                                  i0: ti.i32, j0: ti.i32, nx: ti.i32, ny: ti.i32,
-                                 cut: tiles.INTEGERS, exclude: tiles.INTEGERS, up: ti.i32,
-                                 down: ti.i32, block: ti.template(),
+                                 up: ti.i32, down: ti.i32, block: ti.template(),
                                  layout: tiles.INTEGERS, colour: ti.i32):
             """The same deposit without atomics, over the tiles of ``colour`` of
             ``layout`` (:mod:`.tiles`)."""
             tiles.visit_tiles(pointer, layout, colour, -1, deposit_block,
-                              (box, omega, displacement, i0, j0, nx, ny, cut, exclude, up,
-                               down, block))
+                              (box, omega, displacement, i0, j0, nx, ny, up, down, block))
 
         def prolongation_weights(down):
             """W(p / down + S - 1 - k): the weight of the k-th coarse node of the stencil
@@ -347,34 +331,30 @@ class InterlevelKernels:
         self._prolong_box = prolong_box
         self._restrict_box = restrict_box
 
-    def deposit_level_to_box(self, level, box, i0: int, j0: int, nx: int, ny: int, cut,
-                             exclude, up: int, down: int, largest: float,
-                             coloured: bool, bounds=None) -> None:
+    def deposit_level_to_box(self, level, box, i0: int, j0: int, nx: int, ny: int,
+                             up: int, down: int, largest: float, coloured: bool,
+                             bounds=None) -> None:
         """Deposit the particles of ``level`` (displaced by at most ``largest`` of its
-        spacings) with nodes in ``cut`` and not in ``exclude`` onto the dense ``box``
-        of a lattice ``up`` times finer or ``down`` times coarser: by tile colours
-        without atomics and in a fixed summation order (``coloured``, on the CPU), or in
-        parallel with atomic additions. Nothing is launched when no particle can be
-        taken (the active blocks miss ``cut`` or lie in ``exclude``). ``bounds``: the
-        level's active nodes, if known."""
+        spacings) onto the dense ``box`` of a lattice ``up`` times finer or ``down``
+        times coarser: by tile colours without atomics and in a fixed summation order
+        (``coloured``, on the CPU), or in parallel with atomic additions. Nothing is
+        launched for a level without particles. ``bounds``: the level's active nodes,
+        if known."""
         if up > self.max_ratio:
             raise ValueError(f"a deposit {up} times finer needs interlevel_kernels(..., "
                              f"max_ratio >= {up}), not {self.max_ratio}")
         s = level.storage
         if bounds is None:
             bounds = support.active_node_bounds(level)
-        if bounds is None or not overlaps(bounds, cut) or contains(exclude, bounds):
+        if bounds is None:
             return
-        cut, exclude = (np.asarray(r, dtype=np.int32) for r in (cut, exclude))
         if not coloured:
-            self._deposit_atomic(s.omega, s.displacement, box, i0, j0, nx, ny, cut, exclude,
-                                 up, down)
+            self._deposit_atomic(s.omega, s.displacement, box, i0, j0, nx, ny, up, down)
             return
         layout = tiles.tiles_over_bounds(bounds, level.block, level.blocks,
                                          self.tile_width(level.block, largest, down))
         tiles.launch_colours(self._deposit_tiles, -1, s.pointer, s.omega, s.displacement,
-                             box, i0, j0, nx, ny, cut, exclude, up, down, level.block,
-                             layout.packed())
+                             box, i0, j0, nx, ny, up, down, level.block, layout.packed())
 
     def prolong(self, coarse, coarse_box, fine, fine_box, window, down: int) -> None:
         """fine (u, v) += coarse (u, v) interpolated at the fine nodes ``window`` =
@@ -426,14 +406,3 @@ class InterlevelKernels:
         tile apart, never write to the same node when a tile is as wide as twice that."""
         return tiles.tile_width(block, largest, (self.kernel.support + 1) * down)
 
-
-def contains(outer, bounds) -> bool:
-    """Whether the node rectangle ``outer`` holds the whole rectangle ``bounds``."""
-    return (outer[0] <= bounds[0] and outer[1] <= bounds[1] and bounds[2] <= outer[2]
-            and bounds[3] <= outer[3])
-
-
-def overlaps(bounds, cut) -> bool:
-    """Whether the node rectangle ``bounds`` (i0, j0, i1, j1) meets ``cut``."""
-    return (bounds[0] < cut[2] and cut[0] < bounds[2] and bounds[1] < cut[3]
-            and cut[1] < bounds[3])

@@ -20,8 +20,6 @@ from taichi_mr.operators.transfer import transfer_kernels
 
 N = 256
 BLOCK = 8
-EVERYTHING = np.array([-2**30, -2**30, 2**30, 2**30], dtype=np.int32)
-NOTHING = np.zeros(4, dtype=np.int32)
 
 
 def _displaced_level(largest: float, seed: int = 1) -> Level:
@@ -44,30 +42,24 @@ def _displaced_level(largest: float, seed: int = 1) -> Level:
 @pytest.mark.parametrize("up, down", [(1, 1), (1, 2), (1, 4), (2, 1), (4, 1)])
 def test_tiled_deposit_equals_atomic_deposit(largest, up, down):
     """Tiles and atomics give the same box for deposits onto the same, a coarser and a
-    finer lattice, with a cut and an excluded rectangle."""
+    finer lattice, and the deposit keeps the circulation."""
     level = _displaced_level(largest)
     try:
         ops = interlevel_kernels("mp6", 4)
-        cut = np.array([48, 0, 200, 230], dtype=np.int32)
-        exclude = np.array([96, 80, 120, 96], dtype=np.int32)
         scale = up / down
         i0, j0 = int(-20 * scale), int(-20 * scale)
         nx = ny = int((N + 40) * scale)
         boxes = []
         for coloured in (True, False):
             box = np.zeros((nx, ny))
-            ops.deposit_level_to_box(level, box, i0, j0, nx, ny, cut, exclude, up, down,
-                                     largest, coloured)
+            ops.deposit_level_to_box(level, box, i0, j0, nx, ny, up, down, largest,
+                                     coloured)
             boxes.append(box)
         tiled, atomic = boxes
         assert np.abs(atomic).max() > 0.1
         assert np.abs(tiled - atomic).max() <= 1e-13 * np.abs(atomic).max()
-        # the circulation of the deposited particles, in the box's units
-        omega = support.read_dense(level, 0, 0, N, N)
-        kept = np.zeros_like(omega, dtype=bool)
-        kept[cut[0]:cut[2], cut[1]:cut[3]] = True
-        kept[exclude[0]:exclude[2], exclude[1]:exclude[3]] = False
-        expected = omega[kept].sum() * scale**2
+        # the circulation of the particles, in the box's units
+        expected = support.read_dense(level, 0, 0, N, N).sum() * scale**2
         assert tiled.sum() == pytest.approx(expected, rel=1e-12)
     finally:
         level.close()
@@ -78,19 +70,7 @@ def test_a_deposit_finer_than_the_kernels_were_built_for_is_refused():
     try:
         with pytest.raises(ValueError, match="max_ratio"):
             interlevel_kernels("mp6", 2).deposit_level_to_box(
-                level, np.zeros((8, 8)), 0, 0, 8, 8, EVERYTHING, NOTHING, 4, 1, 1.0, True)
-    finally:
-        level.close()
-
-
-def test_a_level_without_particles_in_the_cut_deposits_nothing():
-    level = _displaced_level(1.0)
-    try:
-        box = np.zeros((64, 64))
-        interlevel_kernels("mp6", 4).deposit_level_to_box(
-            level, box, 0, 0, 64, 64, np.array([0, 0, 16, 16], dtype=np.int32), NOTHING,
-            1, 1, 1.0, True)
-        assert not box.any()
+                level, np.zeros((8, 8)), 0, 0, 8, 8, 4, 1, 1.0, True)
     finally:
         level.close()
 
@@ -127,8 +107,7 @@ def test_restriction_is_the_deposit_of_particles_on_their_nodes(down):
         ops = interlevel_kernels("mp6", 4)
         c0, n = -20 // down, (N + 40) // down
         direct = np.zeros((n, n))
-        ops.deposit_level_to_box(level, direct, c0, c0, n, n, EVERYTHING, NOTHING, 1, down,
-                                 0.0, True)
+        ops.deposit_level_to_box(level, direct, c0, c0, n, n, 1, down, 0.0, True)
         restricted = np.zeros((n, n))
         ops.restrict(support.read_dense(level, 0, 0, N, N), (0, 0, N, N), restricted,
                      (c0, c0, n, n), down)
