@@ -24,6 +24,7 @@ from ..errors import CapacityError, SceneError
 from .forces import ImpulseForce, force_coefficients
 from .geometry import build_bodies
 from .penalization import Penalization
+from .statistics import shedding_statistics
 
 
 class BodyForcing:
@@ -80,17 +81,28 @@ class BodyForcing:
         """Drag and lift coefficients, by the penalization (per body, suffixed by its
         name when there are several) and, for one body, by the impulse."""
         out = {}
-        several = len(self.bodies) > 1
         for body, force in zip(self.bodies, self.forces):
-            suffix = f"_{body.name}" if several else ""
             drag, lift = force_coefficients(force, *self.reference)
-            out[f"drag_coefficient{suffix}"] = drag
-            out[f"lift_coefficient{suffix}"] = lift
-        if not several:
+            out[f"drag_coefficient{self._suffix(body)}"] = drag
+            out[f"lift_coefficient{self._suffix(body)}"] = lift
+        if len(self.bodies) == 1:
             drag, lift = force_coefficients(self.impulse_force, *self.reference)
             out["drag_coefficient_impulse"] = drag
             out["lift_coefficient_impulse"] = lift
         return out
+
+    def _suffix(self, body) -> str:
+        """The suffix of a body's diagnostics columns: its name when there are several."""
+        return f"_{body.name}" if len(self.bodies) > 1 else ""
+
+    def shedding(self, history: dict) -> dict:
+        """Per body name, :func:`~taichi_mr.bodies.statistics.shedding_statistics` of its
+        penalization force coefficients in ``history`` (the diagnostics' columns by
+        name), None while its shedding is not periodic."""
+        return {body.name: shedding_statistics(
+                    history["time"], history[f"drag_coefficient{self._suffix(body)}"],
+                    history[f"lift_coefficient{self._suffix(body)}"], *self.reference)
+                for body in self.bodies}
 
     def state(self) -> dict:
         """The force history a restart needs to continue bit for bit."""

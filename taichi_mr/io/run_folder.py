@@ -40,6 +40,7 @@ from .. import backend
 from ..errors import SceneError, TaichiMRError
 from ..simulation import Callback
 from ..versions import versions
+from .diagnostics_file import read_diagnostics
 from .export import ParticleSeries, field_series
 from .figures import save_final_figures
 from .files import OutputError, atomic_write_text, write_failure
@@ -284,7 +285,7 @@ class RunFolder:
             final = _json_safe(sim.diagnostics())
         except TaichiMRError:      # the state that stopped the run may have none
             final = None
-        return {
+        summary = {
             "scene": sim.scene.name,
             "status": _status(error),
             "time": sim.time,
@@ -302,6 +303,10 @@ class RunFolder:
                         "threads": settings.threads},
             "versions": versions(),
         }
+        bodies = getattr(sim.model, "bodies", None)
+        if bodies is not None and (self.path / DIAGNOSTICS).exists():
+            summary["shedding"] = bodies.shedding(read_diagnostics(self.path / DIAGNOSTICS))
+        return summary
 
     def close(self) -> None:
         """Close the open files (the run folder stays valid up to the last output)."""

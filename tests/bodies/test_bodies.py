@@ -12,6 +12,7 @@ Every simulation here runs in a child process (:mod:`tests.bodies.runs` says why
 """
 
 import csv
+import json
 import math
 import os
 import subprocess
@@ -189,6 +190,7 @@ def test_a_body_run_folder_has_its_forces_and_documents_them(tmp_path):
                  "--set", "time.end=0.02", "--out", str(out), "--quiet")
     assert result.returncode == 0, result.stderr
     assert (out / "forces.png").stat().st_size > 0
+    assert json.loads((out / "summary.json").read_text())["shedding"] == {"cylinder": None}
     text = (ROOT / "docs" / "outputs.md").read_text()
     with open(out / "diagnostics.csv", newline="") as f:
         columns = next(csv.reader(f))
