@@ -6,8 +6,8 @@ A model with bodies calls, once per step:
   ask for);
 - :meth:`BodyForcing.apply` on that velocity, before the push (the velocity is
   penalized in place and the curl of the change joins the vorticity);
-- :meth:`BodyForcing.record_impulse` with the vorticity's linear impulse once the step
-  is done (the second force estimate).
+- :meth:`BodyForcing.record_impulse` with the vorticity's totals once the step is done
+  (the second estimate of the force and torque).
 
 The penalization at the start of a step covers the interval since the previous one
 (the time over which the fluid carried the momentum that it removes), so a step
@@ -21,7 +21,7 @@ import math
 import numpy as np
 
 from ..errors import CapacityError, SceneError
-from .forces import ImpulseForce, force_coefficients
+from .forces import ImpulseForce, angular_impulse, force_coefficients
 from .geometry import build_bodies
 from .penalization import Penalization
 from .statistics import shedding_statistics
@@ -41,10 +41,11 @@ class BodyForcing:
             self.penalization.place(clock.time)
         except CapacityError as err:      # at the start: the scene's lattice is too small
             raise SceneError(str(err)) from None
+        self.viscosity = scene.get("flow.viscosity")
         self.reference = (scene.get("bodies.reference_length"),
                           scene.get("bodies.reference_speed"))
-        self.forces = np.full((len(self.bodies), 2), math.nan)
-        self.impulse_force = np.full(2, math.nan)
+        self.forces = np.full((len(self.bodies), 3), math.nan)     # Fx, Fy, M per body
+        self.impulse_force = np.full(3, math.nan)
         self._impulse = ImpulseForce()
         self._previous_dt = None        # the last step's length
         self._interval = math.nan       # the interval the last penalization covered
@@ -71,24 +72,36 @@ class BodyForcing:
         self._interval = interval
         self.forces = self.penalization.apply(level, u, v, box, interval)
 
-    def record_impulse(self, impulse) -> None:
-        """Take the linear impulse of all the vorticity (released included) after the
-        step: its change since the last step, over the interval the penalization
-        covered, is the impulse estimate of the force."""
+    def record_impulse(self, totals: dict) -> None:
+        """Take the totals of all the vorticity (released included: ``circulation``,
+        ``linear_impulse_x``, ``linear_impulse_y``, ``angular_impulse``) after the step:
+        the change of the linear impulse and of the angular impulse about the body's
+        centre since the last step, over the interval the penalization covered, is the
+        impulse estimate of the force and torque (the torque NaN for a moving body).
+        The torque is -dL/dt less the viscous spreading of the circulation Gamma over
+        the step, d(int |x - c|^2 omega)/dt = 4 nu Gamma without any body (the
+        Laplacian of |x - c|^2 is 4; that of x and y vanishes, so the force has no such
+        term)."""
+        body = self.bodies[0].at(self.clock.time)
+        angular = math.nan if self.penalization.moving else angular_impulse(totals,
+                                                                            body.center)
+        impulse = (totals["linear_impulse_x"], totals["linear_impulse_y"], angular)
         self.impulse_force = self._impulse.update(impulse, self._interval)
+        self.impulse_force[2] -= (2 * self.viscosity * totals["circulation"]
+                                  * self._previous_dt / self._interval)
 
     def diagnostics(self) -> dict:
-        """Drag and lift coefficients, by the penalization (per body, suffixed by its
-        name when there are several) and, for one body, by the impulse."""
+        """Drag, lift and torque coefficients, by the penalization (per body, suffixed by
+        its name when there are several) and, for one body, by the impulses."""
         out = {}
+        names = ("drag_coefficient", "lift_coefficient", "torque_coefficient")
         for body, force in zip(self.bodies, self.forces):
-            drag, lift = force_coefficients(force, *self.reference)
-            out[f"drag_coefficient{self._suffix(body)}"] = drag
-            out[f"lift_coefficient{self._suffix(body)}"] = lift
+            for name, value in zip(names, force_coefficients(force, *self.reference)):
+                out[f"{name}{self._suffix(body)}"] = value
         if len(self.bodies) == 1:
-            drag, lift = force_coefficients(self.impulse_force, *self.reference)
-            out["drag_coefficient_impulse"] = drag
-            out["lift_coefficient_impulse"] = lift
+            for name, value in zip(names, force_coefficients(self.impulse_force,
+                                                             *self.reference)):
+                out[f"{name}_impulse"] = value
         return out
 
     def _suffix(self, body) -> str:
@@ -108,16 +121,25 @@ class BodyForcing:
         """The force history a restart needs to continue bit for bit."""
         previous = self._impulse.previous
         return {"forces": self.forces.copy(), "impulse_force": self.impulse_force.copy(),
-                "impulse": np.full(2, math.nan) if previous is None else previous.copy(),
+                "impulse": np.full(3, math.nan) if previous is None else previous.copy(),
                 "previous_dt": math.nan if self._previous_dt is None else self._previous_dt,
                 "interval": self._interval}
 
     def restore(self, state: dict) -> None:
         """Take a :meth:`state`."""
-        self.forces = np.asarray(state["forces"], dtype=float).reshape(-1, 2)
-        self.impulse_force = np.asarray(state["impulse_force"], dtype=float)
-        impulse = np.asarray(state["impulse"], dtype=float)
-        self._impulse = ImpulseForce(None if np.isnan(impulse).any() else impulse)
+        forces = np.asarray(state["forces"], dtype=float).reshape(len(self.bodies), -1)
+        self.forces = with_torque(forces)
+        self.impulse_force = with_torque(np.asarray(state["impulse_force"], dtype=float))
+        impulse = with_torque(np.asarray(state["impulse"], dtype=float))
+        self._impulse = ImpulseForce(None if np.isnan(impulse[:2]).any() else impulse)
         previous = float(state["previous_dt"])
         self._previous_dt = None if math.isnan(previous) else previous
         self._interval = float(state["interval"])
+
+
+def with_torque(values: np.ndarray) -> np.ndarray:
+    """Force rows (Fx, Fy, M) from a checkpoint of any version: those written before
+    the torque (Fx, Fy) get a NaN torque."""
+    if values.shape[-1] == 3:
+        return values
+    return np.concatenate([values, np.full(values.shape[:-1] + (1,), math.nan)], axis=-1)

@@ -13,7 +13,8 @@ holds the bodies, their mollified band and the stencils' reach, in NumPy: it is 
 small part of the lattice (about 2 10^4 nodes for a cylinder at D / h = 128).
 
 The force on each body is the momentum the step takes out of the fluid,
-F = sum (u - u_lambda) h^2 / dt, over the nodes where its chi is the larger share.
+F = sum (u - u_lambda) h^2 / dt, over the nodes where its chi is the larger share, and
+the torque about its centre the moment of those node forces, M = sum (x - x_c) x F.
 """
 
 from __future__ import annotations
@@ -80,6 +81,7 @@ class Penalization:
         self.chi = np.minimum(chi_of.sum(axis=0), 1.0)
         owner = np.argmax(chi_of, axis=0)
         self._owned = [(owner == n) & (self.chi > 0) for n in range(len(bodies))]
+        self._levers = [(x - b.center[0], y - b.center[1]) for b in bodies]
         self._body_velocity = [sum(np.where(owned, b.velocity[axis], 0.0)
                                    for owned, b in zip(self._owned, bodies))
                                for axis in (0, 1)]
@@ -101,7 +103,7 @@ class Penalization:
         """Penalize the velocity (u, v) on the dense ``box`` (the total velocity, changed
         in place to u_lambda = (u + lambda dt chi u_s) / (1 + lambda dt chi)) over an
         interval ``dt``, add the curl of the change to the level's vorticity, and return
-        the force on each body, (n_bodies, 2)."""
+        the force and torque on each body, (n_bodies, 3): Fx, Fy, M."""
         a = self._window_slices(box)
         weight = self.factor * dt * self.chi / (1.0 + self.factor * dt * self.chi)
         du, dv = (weight * (us - w[a]) for w, us in zip((u, v), self._body_velocity))
@@ -109,6 +111,7 @@ class Penalization:
         v[a] += dv
         curl = central_difference(dv, 0, self.h) - central_difference(du, 1, self.h)
         support.add_dense(level, curl, self.window[0], self.window[1])
-        area = self.h**2 / dt
-        return np.array([[-du[owned].sum() * area, -dv[owned].sum() * area]
-                         for owned in self._owned])
+        fx, fy = -du * (self.h**2 / dt), -dv * (self.h**2 / dt)
+        return np.array([[fx[owned].sum(), fy[owned].sum(),
+                          (rx * fy - ry * fx)[owned].sum()]
+                         for owned, (rx, ry) in zip(self._owned, self._levers)])

@@ -329,7 +329,7 @@ class UniformModel(VorticityModel):
             self._release()
         if self.bodies is not None:
             with self.timers("bodies"):
-                self.bodies.record_impulse(self._total_impulse())
+                self.bodies.record_impulse(self._totals())
 
     def _penalize(self, box, dt: float) -> None:
         """Penalize the first stage's velocity on the bodies (adding the curl of the
@@ -342,12 +342,14 @@ class UniformModel(VorticityModel):
             self.transfer.interpolate_box_to_level(
                 self.level, self.level.storage.stage_velocity[0], u, v, *box, 0.0)
 
-    def _total_impulse(self):
-        """(Ix, Iy) = (int y omega, -int x omega) of the lattice and the released
-        vorticity."""
-        m = self.moments()
-        return (m["linear_impulse_x"] + self.released["moment_y"],
-                m["linear_impulse_y"] - self.released["moment_x"])
+    def _totals(self) -> dict:
+        """Circulation, linear impulse (int y omega, -int x omega) and int |x|^2 omega
+        of the lattice and the released vorticity."""
+        m, r = self.moments(), self.released
+        return {"circulation": m["circulation"] + r["circulation"],
+                "linear_impulse_x": m["linear_impulse_x"] + r["moment_y"],
+                "linear_impulse_y": m["linear_impulse_y"] - r["moment_x"],
+                "angular_impulse": m["angular_impulse"] + r["second_moment"]}
 
     def _split_push_and_remesh(self, box, scale: float) -> None:
         """Dimension-split transport (Magni & Cottet 2012; Cottet et al. 2014): Strang

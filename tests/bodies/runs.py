@@ -83,6 +83,23 @@ def cylinder_run(towed: str = "", spacings: str = "32", end: str = "0.5") -> dic
             "summed_circulation": float(np.abs(gamma).sum())}
 
 
+#: A cylinder at rest inside a Lamb-Oseen vortex centred on it, no stream: the wall
+#: brakes the swirl, so the fluid turns the body (a torque and no force).
+SPIN = {"flow.free_stream": [0.0, 0.0], "time.end": 0.3,
+        "initial.vortex": [{"kind": "lamb-oseen", "center": [0.0, 0.0], "core": 1.0,
+                            "circulation": 6.0}]}
+
+
+def spin_run() -> dict:
+    """Every step's diagnostics of the cylinder in the vortex (:data:`SPIN`)."""
+    from taichi_mr import Simulation, load_scene
+    from taichi_mr.simulation import Callback
+    rows = []
+    with Simulation(load_scene("cylinder-re550", {**COARSE, **SPIN})) as sim:
+        sim.run(callbacks=[Callback(lambda s: rows.append(s.diagnostics(energy=False)))])
+    return {"rows": rows}
+
+
 def restart_run(folder: str) -> dict:
     """The diagnostics at t = 0.1 of a coarse cylinder run straight (stopping at 0.05
     on the way, as the checkpointed run does) and resumed from a checkpoint at 0.05."""
@@ -100,7 +117,8 @@ def restart_run(folder: str) -> dict:
         return {"expected": expected, "resumed": resumed.diagnostics(energy=False)}
 
 
-RUNS = {"stream": stream_run, "cylinder": cylinder_run, "restart": restart_run}
+RUNS = {"stream": stream_run, "cylinder": cylinder_run, "spin": spin_run,
+        "restart": restart_run}
 
 
 def measure(name: str, *args) -> dict:

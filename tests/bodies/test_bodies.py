@@ -100,10 +100,32 @@ def test_the_fluid_inside_the_body_moves_with_it(cylinder):
     assert np.abs(slip).max() < 0.05
 
 
-def test_no_lift_in_a_stream_along_the_symmetry_axis(cylinder):
-    lift = np.array([r["lift_coefficient"] for r in cylinder["rows"]])
-    drag = np.array([r["drag_coefficient"] for r in cylinder["rows"]])
-    assert np.abs(lift).max() < 1e-9 * np.abs(drag).max()
+def test_no_lift_and_no_torque_in_a_stream_along_the_symmetry_axis(cylinder):
+    drag = np.abs([r["drag_coefficient"] for r in cylinder["rows"]]).max()
+    for name in ("lift_coefficient", "torque_coefficient"):
+        assert np.abs([r[name] for r in cylinder["rows"]]).max() < 1e-9 * drag, name
+    if not cylinder["body_velocity"][0]:    # the impulse torque is for bodies at rest
+        late = [r["torque_coefficient_impulse"] for r in cylinder["rows"][1:]]
+        assert np.abs(late).max() < 1e-9 * drag
+
+
+@pytest.fixture(scope="module")
+def spin():
+    return measure("spin")
+
+
+def test_a_cylinder_inside_a_vortex_feels_a_torque_and_no_force(spin):
+    """The wall brakes the swirl, which turns the body with it (a positive torque for
+    a positive circulation), the two estimates of the torque within 1% of each other
+    (0.32% measured; without the viscous term 2 nu Gamma of the impulse estimate they
+    differ by 50%), and no force."""
+    rows = spin["rows"][5:]
+    penalization = np.array([r["torque_coefficient"] for r in rows])
+    impulse = np.array([r["torque_coefficient_impulse"] for r in rows])
+    assert penalization.min() > 0.05
+    assert np.abs(impulse / penalization - 1).max() < 1e-2
+    for name in ("drag_coefficient", "lift_coefficient", "drag_coefficient_impulse"):
+        assert np.abs([r[name] for r in rows]).max() < 1e-9 * penalization.min(), name
 
 
 def test_the_two_force_estimates_agree(cylinder):
