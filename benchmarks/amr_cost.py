@@ -17,8 +17,8 @@ vorticity, every level's, sampled every ``--sample`` steps outside the timed ste
 coarse nodes under a finer level that hold none are not counted), microseconds per
 particle-step, its ratio to the uniform run's, the largest difference of the final
 composite field from the uniform one (relative to the uniform peak; the hierarchy's
-field read on the finest level's nodes), and the share of the step of each stage
-timer.
+field read on the finest level's nodes), and per stage timer its share of the
+stepping and the nested stage's cost per particle-step over the uniform stage's.
 
     python benchmarks/amr_cost.py                 # both cases, about 7 minutes
     python benchmarks/amr_cost.py --cases pair --end 0.1
@@ -142,12 +142,26 @@ def main() -> None:
             diff = difference(r["field"], uniform["field"]) if r is amr else 0.0
             print(f"| {label} | {r['steps']} | {r['wall']:.1f} | {r['particles']:,.0f} | "
                   f"{r['us']:.2f} | {r['us'] / uniform['us']:.2f} | {diff:.1e} |")
-        for label, r in (("uniform", uniform), ("nested", amr)):
-            total = r["wall"]
-            print(f"{label} stages (share of the stepping): " + ", ".join(
-                f"{stage} {100 * seconds / total:.1f}%" for stage, seconds
-                in sorted(r["stages"].items(), key=lambda kv: -kv[1])
-                if seconds >= 0.005 * total))
+        print_stages(uniform, amr)
+
+
+def print_stages(uniform: dict, amr: dict) -> None:
+    """Each stage timer's share of the stepping in both runs, and the nested stage's
+    cost per particle-step over the uniform stage's (its ratio)."""
+    def per_particle_step(r, stage):
+        return r["stages"].get(stage, 0.0) / (r["particles"] * r["steps"])
+
+    stages = sorted(set(uniform["stages"]) | set(amr["stages"]),
+                    key=lambda stage: -amr["stages"].get(stage, 0.0))
+    print("| stage | uniform share | nested share | nested / uniform per particle-step |")
+    print("|---|---|---|---|")
+    for stage in stages:
+        if max(r["stages"].get(stage, 0.0) / r["wall"] for r in (uniform, amr)) < 0.005:
+            continue
+        base = per_particle_step(uniform, stage)
+        ratio = f"{per_particle_step(amr, stage) / base:.2f}" if base > 0 else "-"
+        print(f"| {stage} | {100 * uniform['stages'].get(stage, 0.0) / uniform['wall']:.1f}% | "
+              f"{100 * amr['stages'].get(stage, 0.0) / amr['wall']:.1f}% | {ratio} |")
 
 
 if __name__ == "__main__":
