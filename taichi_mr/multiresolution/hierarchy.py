@@ -299,10 +299,9 @@ class Hierarchy:
         return i0, j0, i1 - i0, j1 - j0
 
     # -- refinement -----------------------------------------------------------------
-    def detail(self, l: int, box, indicator: str = "detail") -> np.ndarray:
-        """Per-block indicator of level l on ``box`` (whole blocks): the largest
-        interpolating-wavelet detail of the composite field, or h |grad omega|."""
-        field = self.composite(l, box)
+    def detail(self, field: np.ndarray, indicator: str = "detail") -> np.ndarray:
+        """Per-block indicator of a level from its composite ``field`` on a box of whole
+        blocks: the largest interpolating-wavelet detail, or h |grad omega|."""
         if indicator == "gradient":
             gx, gy = np.gradient(field)
             return block_max(np.hypot(gx, gy), self.block)
@@ -320,15 +319,16 @@ class Hierarchy:
         boxes = [self.block_box(l) for l in range(count - 1)]
         if boxes[0] is None:
             return {}
+        fields = [self.composite(l, box) for l, box in enumerate(boxes)]
         if peak is None:
-            peak = np.abs(self.composite(0, boxes[0])).max()
+            peak = np.abs(fields[0]).max()
         scale = max(peak, 1e-300)
         flags = []
         for l in range(count - 1):
             old = self.refined[l]
             new = np.zeros_like(old)
             i0, j0, nx, ny = boxes[l]
-            d = self.detail(l, boxes[l], indicator) / scale
+            d = self.detail(fields[l], indicator) / scale
             b = self.block
             view = (slice(i0 // b, (i0 + nx) // b), slice(j0 // b, (j0 + ny) // b))
             new[view] = (d > refine_tolerance) | (old[view] & (d >= coarsen_tolerance))
