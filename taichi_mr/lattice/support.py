@@ -118,15 +118,15 @@ def release_quiet_blocks(level, relative_threshold: float,
                          reference: float | None = None) -> dict:
     """Free blocks with max |omega| < relative_threshold * reference (default: the
     level's max |omega|; a hierarchy passes the max over its levels, so that a level
-    holding only zeros is emptied).
+    holding only zeros is emptied, and has taken each level's :func:`level_peak`
+    since its last change: the block peaks it fills are the ones compared here).
 
     Returns the released circulation, linear moments (sum x w h^2, sum y w h^2) and
     second moment (sum |x|^2 w h^2) in physical units, and the number of blocks.
     """
     s = level.storage
-    largest = level_peak(level)
     if reference is None:
-        reference = largest
+        reference = level_peak(level)
     ledger = np.zeros(5)
     if relative_threshold > 0 and reference > 0:
         _release(s.pointer, s.omega, s.block_peak, level.block,

@@ -146,12 +146,16 @@ class AmrModel(VorticityModel):
         return margin_for(speed, dt, h, self.kernel.support, granularity=2)
 
     # -- the step -----------------------------------------------------------------------
-    def _displace_all(self, coefficients_of) -> None:
-        """Set every level's displacements to ``coefficients_of(level)``, sum_s c_s k_s."""
+    def _displace_all(self, coefficients_of, nodes) -> None:
+        """Set the displacements of every level with particles (``nodes``: their active
+        nodes, None for an empty level) to ``coefficients_of(level)``, sum_s c_s k_s."""
         S = self.kernel.support
         velocity = self.velocity
         where = self.clock.where()
         for l, level in enumerate(self.levels):
+            if nodes[l] is None:
+                velocity.largest[l] = 0.0
+                continue
             with self.timers("push"):
                 velocity.largest[l] = displace_level(level, coefficients_of(level),
                                                      velocity.margins[l] - S - 1, where)
@@ -166,7 +170,7 @@ class AmrModel(VorticityModel):
                 geometry = self.velocity.geometry()
             if geometry is None:
                 return None, None
-        self._displace_all(lambda level: [])
+        self._displace_all(lambda level: [], geometry.nodes)
         return geometry, self.velocity.solve(geometry, 0)
 
     def rate(self) -> float:
@@ -197,7 +201,8 @@ class AmrModel(VorticityModel):
                 geometry = velocity.geometry()
             velocity.solve(geometry, 0)
         push_through_stages(self.scheme,
-                            lambda row: self._displace_all(lambda level: dt / level.h * row),
+                            lambda row: self._displace_all(lambda level: dt / level.h * row,
+                                                           geometry.nodes),
                             lambda stage: velocity.solve(geometry, stage))
         with self.timers("remesh"):
             for l, level in enumerate(self.levels):
@@ -221,6 +226,7 @@ class AmrModel(VorticityModel):
         velocity.finish_step()
 
     def _release(self) -> None:
+        # level_peak fills the block peaks that release_quiet_blocks compares
         reference = max(support.level_peak(level) for level in self.levels)
         for level in self.levels:
             support.book_released(

@@ -190,12 +190,11 @@ class NestedVelocity:
         root = geometry.root
         with self.timers("m2p"):
             for l, level in enumerate(self.hierarchy.levels):
-                velocity = level.storage.stage_velocity[stage]
-                if geometry.nodes[l] is None or l < root:
-                    velocity.fill(0)
                 if geometry.nodes[l] is None:
-                    continue
+                    continue        # no particle to move
+                velocity = level.storage.stage_velocity[stage]
                 if l < root:
+                    velocity.fill(0)
                     s = level.storage
                     self.interlevel.take_box_to_level(s.omega, s.displacement, velocity,
                                                       *fields[root], *geometry.boxes[root],
