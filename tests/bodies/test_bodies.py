@@ -142,12 +142,15 @@ def test_a_cylinder_restart_continues_bit_for_bit(tmp_path):
     # the release ledger sums with atomics (the order of the threads' adds varies):
     # it and the impulse estimate that reads it agree to rounding, the rest bit for bit
     rounding = {"released_circulation", "drag_coefficient_impulse",
-                "lift_coefficient_impulse"}
+                "lift_coefficient_impulse", "torque_coefficient_impulse"}
     assert {k: v for k, v in got.items() if k not in rounding} \
         == {k: v for k, v in expected.items() if k not in rounding}
     assert abs(got["released_circulation"] - expected["released_circulation"]) < 1e-13
     assert got["drag_coefficient_impulse"] == pytest.approx(
         expected["drag_coefficient_impulse"], rel=1e-9)
+    # zero by symmetry: its rounding, against the drag
+    assert abs(got["torque_coefficient_impulse"] - expected["torque_coefficient_impulse"]) \
+        < 1e-9 * abs(expected["drag_coefficient_impulse"])
 
 
 def body_scene(**changes):
