@@ -23,6 +23,12 @@ refinement's detail criterion). With P the adjoint of R the velocity is pairwise
 antisymmetric: the pair of levels k < l meets through K_k only, level l's particles
 deposited by R^(l-k) and read by P^(l-k), and the linear impulse is kept to round-off.
 
+The coarsest level solved (the *root*) is level 0 unless a finer level's box that
+holds every particle transforms fewer nodes (late in the elliptical vortex the finest
+level holds nearly all of them): the particles of the levels coarser than the root are
+then deposited onto the root's box with their own, wider kernel and read it back with
+the same weights, and have no box of their own.
+
 :class:`NestedVelocity` holds what the solves need between stages: the boxes' margins
 and the levels' largest displacements (which the model's push sets), the solvers and
 their cached kernels. :class:`~taichi_mr.multiresolution.nested_schwarz.NestedSchwarz`
