@@ -10,7 +10,12 @@ steps, the mean particles, the stepping wall time and the particle-steps per sec
 
     python benchmarks/cylinder_drag.py --rows 128,0.025 64,0.05 --plot drag.png
 
-A row is ``D/h,cfl``; ``scene`` runs the scene's defaults (D / h = 128, CFL 0.025).
+A row is ``D/h,cfl`` (one uniform level) or ``D/h,cfl,levels,tolerance`` (nested
+levels whose finest has D / h, refined where the detail exceeds ``tolerance``, coarsened
+below a quarter of it); ``scene`` runs the scene's defaults (D / h = 128, CFL 0.025).
+The column "against row 1" is the largest |Cd - Cd_1| over 1 <= T <= end, relative
+to the largest Cd_1 there, with Cd_1 the first row's drag (interpolated at each row's
+times).
 ``--folders DIR ...`` reports run folders instead (their diagnostics.csv, e.g. of
 ``taichi-mr run cylinder-re550``, with the stepping time from their summary.json).
 Figures, never pass/fail. The defaults take about 4 minutes on two idle cores.
@@ -29,13 +34,32 @@ from taichi_mr.simulation import Callback
 
 
 def overrides_of(row: str, end: float) -> dict:
-    """The scene overrides of a row ``D/h,cfl`` (or ``scene``) run to T = end."""
+    """The scene overrides of a row ``D/h,cfl[,levels,tolerance]`` (or ``scene``) run
+    to T = end."""
     base = {"time.end": end / 2, "output.diagnostics_every": 1}
     if row == "scene":
         return base
-    spacings, cfl = row.split(",")
-    return {**base, "discretization.h": 1 / float(spacings),
-            "time.lagrangian_cfl": float(cfl)}
+    spacings, cfl, *nested = row.split(",")
+    levels = int(nested[0]) if nested else 1
+    base |= {"discretization.h": 2 ** (levels - 1) / float(spacings),
+             "time.lagrangian_cfl": float(cfl)}
+    if nested:
+        tolerance = float(nested[1])
+        base |= {"multiresolution.mode": "amr", "multiresolution.levels": levels,
+                 "multiresolution.refine_tolerance": tolerance,
+                 "multiresolution.coarsen_tolerance": tolerance / 4}
+    return base
+
+
+def history_error(d: dict, reference: dict) -> float:
+    """max |Cd - Cd_ref| over 1 <= T <= the end of both, relative to max Cd_ref there
+    (Cd_ref interpolated at the times of ``d``)."""
+    end = min(d["time"][-1], reference["time"][-1])
+    window = (2 * d["time"] >= 1) & (d["time"] <= end)
+    if not window.any():
+        return np.nan
+    ref = np.interp(d["time"][window], reference["time"], reference["drag_coefficient"])
+    return float(np.abs(d["drag_coefficient"][window] - ref).max() / np.abs(ref).max())
 
 
 COLUMNS = ("time", "drag_coefficient", "drag_coefficient_impulse")
@@ -109,15 +133,17 @@ def main() -> None:
         runs = [(row, lambda row=row: run(overrides_of(row, args.end))) for row in args.rows]
     times = list(KOUMOUTSAKOS_LEONARD_RE550)
     print("| run | " + " | ".join(f"Cd(T={t:g}) (error)" for t in times)
-          + " | estimates' gap, T >= 1 | steps | mean particles | stepping (s) | "
-          "particle-steps/s |")
-    print("|---" * (len(times) + 6) + "|")
+          + " | estimates' gap, T >= 1 | against row 1 | steps | mean particles | "
+          "stepping (s) | particle-steps/s |")
+    print("|---" * (len(times) + 7) + "|")
     results = {}
     for row, measure in runs:
         m = results[row] = measure()
         cells = [f"{KOUMOUTSAKOS_LEONARD_RE550[t] * (1 + e):.3f} ({100 * e:+.1f}%)"
                  for t, e in m["errors"].items()]
+        first = next(iter(results.values()))["history"]
         print(f"| {row} | " + " | ".join(cells) + f" | {100 * m['gap']:.2f}% | "
+              f"{100 * history_error(m['history'], first):.2f}% | "
               f"{m['steps']} | {m['mean_particles']:,.0f} | {m['wall']:.0f} | "
               f"{m['steps'] * m['mean_particles'] / m['wall']:.3g} |", flush=True)
     if args.plot:

@@ -125,6 +125,15 @@ def effective_viscosity(J: float, J0: float, gamma: float, t: float) -> float:
     return (J - J0) / (4 * gamma * t)
 
 
+def summed_moments(levels) -> dict:
+    """Circulation, linear impulse and int |x|^2 omega of the particles of all
+    ``levels`` (nested levels: the moments every transfer between them keeps)."""
+    moments = [level_moments(level) for level in levels]
+    return {key: sum(m[key] for m in moments)
+            for key in ("circulation", "linear_impulse_x", "linear_impulse_y",
+                        "angular_impulse")}
+
+
 def dense_moments(values: np.ndarray, h: float, x0: float, y0: float) -> dict:
     """The moments of :func:`level_moments` for vorticity ``values`` sampled on the
     nodes (x0 + a h, y0 + b h) of a dense array (the composite field of a hierarchy)."""

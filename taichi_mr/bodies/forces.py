@@ -27,6 +27,15 @@ def force_coefficients(force, reference_length: float, reference_speed: float):
             scale / reference_length * float(force[2]))
 
 
+def vorticity_totals(moments: dict, released: dict) -> dict:
+    """Circulation, linear impulse (int y omega, -int x omega) and int |x|^2 omega of
+    the vorticity of ``moments`` and the ``released`` ledger together."""
+    return {"circulation": moments["circulation"] + released["circulation"],
+            "linear_impulse_x": moments["linear_impulse_x"] + released["moment_y"],
+            "linear_impulse_y": moments["linear_impulse_y"] - released["moment_x"],
+            "angular_impulse": moments["angular_impulse"] + released["second_moment"]}
+
+
 def angular_impulse(totals: dict, center) -> float:
     """L = -1/2 int |x - c|^2 omega about ``center`` from the vorticity's totals
     (``circulation``, ``linear_impulse_x`` = int y omega, ``linear_impulse_y`` =

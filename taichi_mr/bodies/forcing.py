@@ -23,7 +23,7 @@ import numpy as np
 from ..errors import CapacityError, SceneError
 from .forces import ImpulseForce, angular_impulse, force_coefficients
 from .geometry import build_bodies
-from .penalization import Penalization
+from .penalization import WINDOW_PAD, Penalization
 from .statistics import shedding_statistics
 
 
@@ -57,6 +57,16 @@ class BodyForcing:
         i0, j0, i1, j1 = self.penalization.window
         return (i0 // block * block, j0 // block * block,
                 -(-i1 // block) * block, -(-j1 // block) * block)
+
+    def near(self, band: float):
+        """The predicate ``near(x, y, reach)`` of the points within ``reach`` of the
+        region a nested hierarchy keeps on its finest level: the bodies' penalization
+        window (their band and the curl's stencils) and ``band`` beyond it."""
+        p = self.penalization
+        pad = p.half_width + WINDOW_PAD * p.h + band
+        bodies = [b.at(self.clock.time) for b in self.bodies]
+        return lambda x, y, reach: np.min([b.signed_distance(x, y) for b in bodies],
+                                          axis=0) < pad + reach
 
     def rate(self, u, v, box) -> float:
         """The gradient bound of the penalized velocity on the bodies' window."""

@@ -8,8 +8,9 @@ vorticity is the sum of their fields. One step:
    ``velocity.solver = "schwarz"`` from the levels as Schwarz subdomains
    (:class:`~taichi_mr.multiresolution.nested_schwarz.NestedSchwarz`);
 2. the push and remesh of each level on its own lattice;
-3. PSE diffusion of each level's share with its own operator (diffusion is linear and
-   each share is smooth);
+3. diffusion of each level's share with its own operator (diffusion is linear and
+   each share is smooth): the heat kernel or PSE, as ``discretization.diffusion``
+   says;
 4. synchronisation: values move to the level owning their node (restriction and
    prolongation, conservative): without it, the coarse share that the flow strains
    into filaments stays on the coarse level until the next adaptation (on the
@@ -19,6 +20,15 @@ vorticity is the sum of their fields. One step:
 6. release of quiet blocks per level, with the ledger.
 
 All levels take the same step (the Lagrangian CFL step does not depend on h).
+
+With a free stream, it is added to every level's velocity. With bodies, the region
+around them (their penalization window and ``bodies.refine_band`` finest spacings
+beyond) stays refined down to the finest level whatever its detail, and the bodies are
+penalized there as on a uniform level (:class:`~taichi_mr.bodies.forcing.BodyForcing`):
+the finest level's first-stage velocity is penalized before the push, the curl of the
+change joins its vorticity, and the penalized velocity pushes its first stage. No
+coarser level holds vorticity there (the synchronisation gives it all to the finest
+level), so no other level needs the term.
 """
 
 from __future__ import annotations
@@ -28,7 +38,9 @@ import math
 import numpy as np
 
 from ..backend import default_threads, real_dtype
-from ..diagnostics import dense_moments
+from ..bodies.forces import vorticity_totals
+from ..bodies.forcing import BodyForcing
+from ..diagnostics import dense_moments, summed_moments
 from ..errors import SceneError
 from ..lattice import support
 from ..lattice.boxes import KeptBox, margin_for
@@ -37,7 +49,6 @@ from ..multiresolution.hierarchy import Hierarchy
 from ..multiresolution.nested_schwarz import NestedSchwarz
 from ..multiresolution.nested_velocity import NestedVelocity
 from ..operators.advection import displace_level
-from ..operators.diffusion import IsotropicPSE
 from ..operators.transfer import remesh_through_box, transfer_kernels
 from ..scenes.initial import total_vorticity
 from ..stepping.runge_kutta import get_runge_kutta
@@ -97,7 +108,7 @@ class AmrModel(VorticityModel):
         self.hierarchy = Hierarchy(self.h, scene.get("domain.origin"), capacity,
                                    scene.get("multiresolution.levels"), block,
                                    self.kernel.name, scene.get("multiresolution.buffer"),
-                                   **node_storage(self.scheme.stages, self.viscosity > 0))
+                                   **node_storage(self.scheme.stages, self.lattice_pse(scene)))
         try:
             self._assemble(scene)
         except BaseException:
@@ -109,13 +120,7 @@ class AmrModel(VorticityModel):
         self.transfer = transfer_kernels(self.kernel.name, False)
         self.diffusions = []
         if self.viscosity > 0:
-            self.diffusions = [IsotropicPSE(level, self.viscosity,
-                                            scene.get("discretization.pse_kernel"),
-                                            scene.get("discretization.pse_core_ratio"),
-                                            self.scheme,
-                                            integrator=scene.get(
-                                                "discretization.pse_integrator"))
-                               for level in levels]
+            self.diffusions = [self.lattice_diffusion(scene, level) for level in levels]
         self.velocity = nested_velocity(scene, self.hierarchy, self.transfer, self.timers)
         self.velocity.margins = [self._margin_for(0.0, 0.0, levels[0].h)] * len(levels)
         self._remesh_boxes = [KeptBox(real_dtype()) for _ in levels]
@@ -126,7 +131,15 @@ class AmrModel(VorticityModel):
                             scene.get("multiresolution.coarsen_tolerance"),
                             scene.get("multiresolution.indicator"))
         self.released = support.empty_ledger()
-        sample_initial_support(levels[0], self.vortices, self.velocity.margins[0])
+        self.velocity.free_stream = scene.get("flow.free_stream")
+        self.bodies = None
+        self._step_fields = None
+        if scene.bodies:
+            self.bodies = BodyForcing(scene, levels[-1], self.clock)
+            band = scene.get("bodies.refine_band") * levels[-1].h
+            self.hierarchy.require(self.bodies.near(band))
+        if self.vortices:
+            sample_initial_support(levels[0], self.vortices, self.velocity.margins[0])
         self._release()
         vortices = self.vortices
         self.hierarchy.initialize(lambda x, y: total_vorticity(vortices, x, y),
@@ -167,22 +180,33 @@ class AmrModel(VorticityModel):
         (None, None) when no level holds particles."""
         if geometry is None:
             with self.timers("support"):
-                geometry = self.velocity.geometry()
+                geometry = self.velocity.geometry(extra=self._body_nodes())
             if geometry is None:
                 return None, None
         self._displace_all(lambda level: [], geometry.nodes)
         return geometry, self.velocity.solve(geometry, 0)
 
+    def _body_nodes(self):
+        """{finest level: the bodies' penalization window}, whose nodes the finest
+        level's boxes hold (the penalization makes particles there); None without
+        bodies."""
+        if self.bodies is None:
+            return None
+        return {len(self.levels) - 1: self.bodies.window(self.levels[-1].block)}
+
     def rate(self) -> float:
         """||grad u||_inf over every level's velocity box (the first stage's velocity,
-        which the step keeps)."""
+        which the step keeps), or the larger gradient the bodies' penalization makes."""
         self.velocity.start_step()
         geometry, fields = self.nodal_velocity()
-        self._step_geometry = geometry
+        self._step_geometry, self._step_fields = geometry, fields
         if geometry is None:
             return 0.0              # no vorticity, no velocity: the step is the identity
         with self.timers("cfl"):
             gradient, self._speed = self.velocity.bounds(geometry, fields)
+            if self.bodies is not None:
+                l = len(self.levels) - 1
+                gradient = max(gradient, self.bodies.rate(*fields[l], geometry.boxes[l]))
         return gradient
 
     def advance(self, dt: float) -> None:
@@ -198,8 +222,10 @@ class AmrModel(VorticityModel):
         if margins != velocity.margins and any(m > n for m, n in zip(margins, velocity.margins)):
             velocity.margins = [max(m, n) for m, n in zip(margins, velocity.margins)]
             with self.timers("support"):
-                geometry = velocity.geometry()
-            velocity.solve(geometry, 0)
+                geometry = velocity.geometry(extra=self._body_nodes())
+            self._step_fields = velocity.solve(geometry, 0)
+        if self.bodies is not None:
+            self._penalize(geometry, self._step_fields, dt)
         push_through_stages(self.scheme,
                             lambda row: self._displace_all(lambda level: dt / level.h * row,
                                                            geometry.nodes),
@@ -224,6 +250,22 @@ class AmrModel(VorticityModel):
         with self.timers("support"):
             self._release()
         velocity.finish_step()
+        if self.bodies is not None:
+            with self.timers("bodies"):
+                self.bodies.record_impulse(vorticity_totals(summed_moments(self.levels),
+                                                            self.released))
+
+    def _penalize(self, geometry, fields, dt: float) -> None:
+        """Penalize the finest level's first-stage velocity on the bodies (adding the
+        curl of the change to its vorticity) and make it the velocity of that level's
+        first stage, the new particles' included."""
+        l = len(self.levels) - 1
+        level, box, (u, v) = self.levels[l], geometry.boxes[l], fields[l]
+        with self.timers("bodies"):
+            self.bodies.apply(level, u, v, box, dt)
+        with self.timers("m2p"):
+            self.transfer.interpolate_box_to_level(level, level.storage.stage_velocity[0],
+                                                   u, v, *box, 0.0)
 
     def _release(self) -> None:
         # level_peak fills the block peaks that release_quiet_blocks compares
@@ -312,21 +354,8 @@ class AmrModel(VorticityModel):
                 for l, level in enumerate(h.levels)]
 
     def level_outlines(self) -> list:
-        """Per level l >= 1: (x, y, area) with area the blocks of level l - 1 that level l
-        owns, at the block centres (x, y); figures draw its 0.5 contour."""
-        out = []
-        for l, flags in enumerate(self.hierarchy.refined):
-            level = self.levels[l]
-            rows, cols = np.nonzero(flags)
-            if not len(rows):
-                continue
-            r0, c0 = max(rows.min() - 1, 0), max(cols.min() - 1, 0)
-            area = flags[r0:rows.max() + 2, c0:cols.max() + 2]
-            b = level.block
-            x, y = level.node_positions((np.arange(area.shape[0])[:, None] + r0 + 0.5) * b,
-                                        (np.arange(area.shape[1])[None, :] + c0 + 0.5) * b)
-            out.append((*np.broadcast_arrays(x, y), area))
-        return out
+        """The refined areas figures outline (:meth:`Hierarchy.outlines`)."""
+        return self.hierarchy.outlines()
 
     def particle_nodes(self):
         """(level, i, j, omega) per level with particles: the node indices and values of
@@ -375,6 +404,8 @@ class AmrModel(VorticityModel):
         if not done.all():
             positions, gamma = self.particles()
             out[~done] = biot_savart(positions, gamma, points[~done], core=self.h)
+            if self.velocity.free_stream is not None:
+                out[~done] += self.velocity.free_stream
         return out
 
     def streamfunction_energy(self) -> float:
@@ -392,15 +423,12 @@ class AmrModel(VorticityModel):
 
     def diagnostics(self, energy: bool = True) -> dict:
         """The vorticity diagnostics (the energy None unless ``energy``;
-        ``diffusion_substeps`` the most of any level's PSE),
-        particles per level; with the Schwarz solver, the last step's most iterations
-        and largest final residual over its velocity solves (one per Runge-Kutta
-        stage), and the mean iterations per solve of the run."""
+        ``diffusion_substeps`` the most of any level's PSE), particles per level, the
+        bodies' forces and the velocity solver's own (Schwarz: its iterations)."""
         extra = {f"particles_level_{l}": n for l, n in enumerate(self.level_particles())}
-        if isinstance(self.velocity, NestedSchwarz):
-            extra["schwarz_iterations"], extra["schwarz_residual"] = self.velocity.last
-            extra["schwarz_iterations_mean"] = (self.velocity.iteration_total
-                                                / max(self.velocity.solves, 1))
+        if self.bodies is not None:
+            extra |= self.bodies.diagnostics()
+        extra |= self.velocity.diagnostics()
         return self._diagnostics(self.moments(),
                                  self.streamfunction_energy() if energy else None,
                                  self.released["circulation"],
@@ -409,18 +437,18 @@ class AmrModel(VorticityModel):
 
     # -- state ----------------------------------------------------------------------------
     def state(self) -> dict:
-        """Box margins, ledger, initial moments, counters, and per level its blocks,
-        vorticity and refinement flags (displacements and stage values are recomputed
-        every step)."""
+        """Box margins, ledger, initial moments, counters, the bodies' force history,
+        the velocity solver's counters, and per level its blocks, vorticity and
+        refinement flags (displacements and stage values are recomputed every step)."""
         state = {"margins": np.asarray(self.velocity.margins, dtype=np.int64),
                  "released": dict(self.released), "initial": dict(self.initial),
                  "adaptations": self.adaptations,
                  "diffusion_substeps": np.asarray([d.last_substeps for d in self.diffusions],
                                                   dtype=np.int64),
                  "levels": {}}
-        if isinstance(self.velocity, NestedSchwarz):
-            state["schwarz"] = {"solves": self.velocity.solves,
-                                "iteration_total": self.velocity.iteration_total}
+        if self.bodies is not None:
+            state["bodies"] = self.bodies.state()
+        state |= self.velocity.state()
         for l, level in enumerate(self.levels):
             state["levels"][f"level_{l}"] = support.level_state(level)
             if l < len(self.hierarchy) - 1:
@@ -450,9 +478,9 @@ class AmrModel(VorticityModel):
         self.adaptations = int(state["adaptations"])
         for diffusion, substeps in zip(self.diffusions, state["diffusion_substeps"]):
             diffusion.last_substeps = int(substeps)
-        if isinstance(self.velocity, NestedSchwarz):
-            self.velocity.solves = int(state["schwarz"]["solves"])
-            self.velocity.iteration_total = int(state["schwarz"]["iteration_total"])
+        if self.bodies is not None:
+            self.bodies.restore(state["bodies"])
+        self.velocity.restore(state)
 
     def close(self) -> None:
         """Give every level's storage back; the model is unusable afterwards."""

@@ -29,6 +29,7 @@ import math
 import numpy as np
 
 from ..backend import default_threads, real_dtype, scatter_by_tiles
+from ..bodies.forces import vorticity_totals
 from ..bodies.forcing import BodyForcing
 from ..diagnostics import level_moments
 from ..errors import CapacityError, SceneError
@@ -36,8 +37,6 @@ from ..lattice import support
 from ..lattice.boxes import KeptBox, check_capacity, margin_for
 from ..lattice.level import Level, node_storage
 from ..operators.advection import displace_level, velocity_bounds
-from ..operators.diffusion import IsotropicPSE
-from ..operators.heat_kernel import HeatKernelDiffusion
 from ..operators.transfer import interpolate_vorticity, remesh_through_box, transfer_kernels
 from ..scenes.initial import total_vorticity
 from ..stepping.runge_kutta import get_runge_kutta
@@ -184,8 +183,7 @@ class UniformModel(VorticityModel):
         self.scheme = get_runge_kutta(scene.get("time.scheme"))
         self.split = scene.get("discretization.remesh_scheme") == "split"
         self.periodic = scene.get("domain.kind") == "periodic"
-        self.heat_kernel = scene.get("discretization.diffusion") == "heat-kernel"
-        pse = self.viscosity > 0 and not self.heat_kernel
+        pse = self.lattice_pse(scene)
         self.level = (periodic_level if self.periodic else unbounded_level)(
             scene, self.h, **node_storage(self.scheme.stages, pse))
         try:
@@ -199,15 +197,7 @@ class UniformModel(VorticityModel):
         self.transfer = transfer_kernels(self.kernel.name, self.periodic)
         self._remesh_box = KeptBox(real_dtype())
         self.solver = lattice_solver(scene, self.h, self.periodic, default_threads())
-        self.diffusion = None
-        if self.heat_kernel:
-            self.diffusion = HeatKernelDiffusion(self.level, self.viscosity,
-                                                 self.threshold or 0.0, default_threads())
-        elif self.viscosity > 0:
-            self.diffusion = IsotropicPSE(
-                self.level, self.viscosity, scene.get("discretization.pse_kernel"),
-                scene.get("discretization.pse_core_ratio"), self.scheme,
-                integrator=scene.get("discretization.pse_integrator"))
+        self.diffusion = self.lattice_diffusion(scene, self.level)
         self.margin = MARGIN_BLOCKS * self.level.block
         self._largest_displacement = 0.0
         self._step_box = None
@@ -329,7 +319,7 @@ class UniformModel(VorticityModel):
             self._release()
         if self.bodies is not None:
             with self.timers("bodies"):
-                self.bodies.record_impulse(self._totals())
+                self.bodies.record_impulse(vorticity_totals(self.moments(), self.released))
 
     def _penalize(self, box, dt: float) -> None:
         """Penalize the first stage's velocity on the bodies (adding the curl of the
@@ -341,15 +331,6 @@ class UniformModel(VorticityModel):
         with self.timers("m2p"):
             self.transfer.interpolate_box_to_level(
                 self.level, self.level.storage.stage_velocity[0], u, v, *box, 0.0)
-
-    def _totals(self) -> dict:
-        """Circulation, linear impulse (int y omega, -int x omega) and int |x|^2 omega
-        of the lattice and the released vorticity."""
-        m, r = self.moments(), self.released
-        return {"circulation": m["circulation"] + r["circulation"],
-                "linear_impulse_x": m["linear_impulse_x"] + r["moment_y"],
-                "linear_impulse_y": m["linear_impulse_y"] - r["moment_x"],
-                "angular_impulse": m["angular_impulse"] + r["second_moment"]}
 
     def _split_push_and_remesh(self, box, scale: float) -> None:
         """Dimension-split transport (Magni & Cottet 2012; Cottet et al. 2014): Strang

@@ -5,7 +5,10 @@ from __future__ import annotations
 import math
 
 from ..diagnostics import elliptical_diagnostics, vorticity_diagnostics
+from ..backend import default_threads
 from ..kernels.remeshing import get_remesh_kernel
+from ..operators.diffusion import IsotropicPSE
+from ..operators.heat_kernel import HeatKernelDiffusion
 from ..scenes.initial import build_vortices
 from ..timing import StageTimers
 
@@ -28,6 +31,23 @@ class VorticityModel:
         self.kernel = get_remesh_kernel(scene.get("discretization.remesh_kernel"))
         self.threshold = scene.get("discretization.support_threshold")
         self.vortices = build_vortices(scene.vortices)
+
+    def lattice_pse(self, scene) -> bool:
+        """Whether the lattice levels diffuse by PSE (they keep its rates)."""
+        return self.viscosity > 0 and scene.get("discretization.diffusion") == "pse"
+
+    def lattice_diffusion(self, scene, level):
+        """The diffusion of a lattice level that ``discretization.diffusion`` names: the
+        heat kernel, or PSE with the scene's kernel, core and integrator (the model's
+        ``scheme`` set); None for an inviscid scene."""
+        if not self.viscosity > 0:
+            return None
+        if not self.lattice_pse(scene):
+            return HeatKernelDiffusion(level, self.viscosity, self.threshold or 0.0,
+                                       default_threads())
+        return IsotropicPSE(level, self.viscosity, scene.get("discretization.pse_kernel"),
+                            scene.get("discretization.pse_core_ratio"), self.scheme,
+                            integrator=scene.get("discretization.pse_integrator"))
 
     def is_finite(self) -> bool:
         """Whether the circulation and enstrophy (so every value) are finite."""

@@ -133,6 +133,7 @@ class Hierarchy:
             self.close()
             raise
         self.refined = [np.zeros(level.blocks, dtype=bool) for level in self.levels[:-1]]
+        self.required = None    # per level but the last, blocks refined whatever the detail
         self._kept = [None] + [np.zeros(level.blocks, dtype=bool) for level in self.levels[1:]]
         self._tapers = {}       # level -> (box, its refinement flags, the taper)
 
@@ -283,6 +284,23 @@ class Hierarchy:
             total += values[a:a + nx, b:b + ny]
         return total
 
+    def outlines(self) -> list:
+        """Per level l >= 1: (x, y, area) with area the blocks of level l - 1 that level l
+        owns, at the block centres (x, y); figures draw its 0.5 contour."""
+        out = []
+        for l, flags in enumerate(self.refined):
+            level = self.levels[l]
+            rows, cols = np.nonzero(flags)
+            if not len(rows):
+                continue
+            r0, c0 = max(rows.min() - 1, 0), max(cols.min() - 1, 0)
+            area = flags[r0:rows.max() + 2, c0:cols.max() + 2]
+            b = level.block
+            x, y = level.node_positions((np.arange(area.shape[0])[:, None] + r0 + 0.5) * b,
+                                        (np.arange(area.shape[1])[None, :] + c0 + 0.5) * b)
+            out.append((*np.broadcast_arrays(x, y), area))
+        return out
+
     def block_box(self, l: int, margin_blocks: int = 1):
         """A box of whole blocks of level l (level-l units) holding all vorticity."""
         bounds = self.bounds(l)
@@ -311,27 +329,27 @@ class Hierarchy:
 
     def adapt(self, refine_tolerance: float, coarsen_tolerance: float,
               indicator: str = "detail", peak: float | None = None) -> dict:
-        """Update the refinement flags from the detail of every level, nest them with
-        the buffer, and move the values to their new owners. Returns block counts."""
+        """Update the refinement flags from the detail of every level (and the
+        ``required`` blocks), nest them with the buffer, and move the values to their
+        new owners. Returns block counts."""
         count = len(self.levels)
         if count == 1:
             return {}
         boxes = [self.block_box(l) for l in range(count - 1)]
-        if boxes[0] is None:
+        if boxes[0] is None and self.required is None:
             return {}
-        fields = [self.composite(l, box) for l, box in enumerate(boxes)]
-        if peak is None:
+        fields = [] if boxes[0] is None else [self.composite(l, box)
+                                              for l, box in enumerate(boxes)]
+        if peak is None and fields:
             peak = np.abs(fields[0]).max()
-        scale = max(peak, 1e-300)
         flags = []
         for l in range(count - 1):
-            old = self.refined[l]
-            new = np.zeros_like(old)
-            i0, j0, nx, ny = boxes[l]
-            d = self.detail(fields[l], indicator) / scale
-            b = self.block
-            view = (slice(i0 // b, (i0 + nx) // b), slice(j0 // b, (j0 + ny) // b))
-            new[view] = (d > refine_tolerance) | (old[view] & (d >= coarsen_tolerance))
+            new = (np.zeros_like(self.refined[l]) if self.required is None
+                   else self.required[l].copy())
+            if fields:
+                new |= self._detail_flags(l, boxes[l], fields[l], indicator,
+                                          refine_tolerance, coarsen_tolerance,
+                                          max(peak, 1e-300))
             if l > 0:   # a level refines only inside its own area
                 new &= np.kron(flags[l - 1], np.ones((2, 2), dtype=bool))
             flags.append(self._widen(new))
@@ -342,6 +360,34 @@ class Hierarchy:
         self.set_refined(flags)
         self.synchronize()
         return {f"refined_blocks_{l}": int(f.sum()) for l, f in enumerate(flags)}
+
+    def _detail_flags(self, l: int, box, field, indicator: str, refine_tolerance: float,
+                      coarsen_tolerance: float, scale: float) -> np.ndarray:
+        """Blocks of level l the detail of its composite ``field`` on ``box`` refines
+        (above ``refine_tolerance`` of ``scale``, or refined and not below
+        ``coarsen_tolerance``)."""
+        old = self.refined[l]
+        new = np.zeros_like(old)
+        i0, j0, nx, ny = box
+        d = self.detail(field, indicator) / scale
+        b = self.block
+        view = (slice(i0 // b, (i0 + nx) // b), slice(j0 // b, (j0 + ny) // b))
+        new[view] = (d > refine_tolerance) | (old[view] & (d >= coarsen_tolerance))
+        return new
+
+    def require(self, near) -> None:
+        """Blocks that stay refined whatever their detail: on every level but the
+        finest, those whose nodes may lie where ``near(x, y, reach)`` is true (block
+        centres x, y and their half-diagonal ``reach``), so that the finest level owns
+        that region."""
+        self.required = []
+        for level in self.levels[:-1]:
+            b = self.block
+            bi, bj = np.arange(level.blocks[0]), np.arange(level.blocks[1])
+            x, y = level.node_positions((bi[:, None] + 0.5) * b - 0.5,
+                                        (bj[None, :] + 0.5) * b - 0.5)
+            x, y = np.broadcast_arrays(x, y)
+            self.required.append(near(x, y, (b - 1) * level.h / np.sqrt(2)))
 
     def _widen(self, flags: np.ndarray) -> np.ndarray:
         if not flags.any():

@@ -56,6 +56,21 @@ class NestedSchwarz(NestedVelocity):
             self.solves += len(iterations)
             self.iteration_total += sum(iterations)
 
+    def diagnostics(self) -> dict:
+        """The last step's most iterations and largest final residual over its solves
+        (one per Runge-Kutta stage), and the mean iterations per solve of the run."""
+        return {"schwarz_iterations": self.last[0], "schwarz_residual": self.last[1],
+                "schwarz_iterations_mean": self.iteration_total / max(self.solves, 1)}
+
+    def state(self) -> dict:
+        """The run's solve and iteration counts."""
+        return {"schwarz": {"solves": self.solves, "iteration_total": self.iteration_total}}
+
+    def restore(self, state: dict) -> None:
+        """Take the counts of :meth:`state` from a model's state."""
+        self.solves = int(state["schwarz"]["solves"])
+        self.iteration_total = int(state["schwarz"]["iteration_total"])
+
     def _layout(self, nodes, root: int | None) -> Geometry:
         """The patches of every level (no holes, no root)."""
         return Geometry(self._patches(), None, nodes)

@@ -101,6 +101,7 @@ class NestedVelocity:
         self.interlevel = interlevel_kernels(self.kernel.name, 2 ** (len(levels) - 1))
         self.margins = [0] * len(levels)
         self.largest = [0.0] * len(levels)
+        self.free_stream = None     # (U, V) added to every level's velocity, or None
         self._build_solvers()
 
     def _build_solvers(self) -> None:
@@ -118,12 +119,27 @@ class NestedVelocity:
     def finish_step(self) -> None:
         """Called after the solves of a step (nothing to do here)."""
 
-    def geometry(self, root: int | None = None) -> Geometry | None:
+    def diagnostics(self) -> dict:
+        """The solver's own diagnostics columns (none here)."""
+        return {}
+
+    def state(self) -> dict:
+        """What a restart of the solver needs (nothing here)."""
+        return {}
+
+    def restore(self, state: dict) -> None:
+        """Take the :meth:`state` in a model's state (nothing here)."""
+
+    def geometry(self, root: int | None = None, extra=None) -> Geometry | None:
         """The velocity and hole boxes of the levels from the coarsest level solved
         (``root``; by default the one whose solves transform the fewest nodes); None
-        when no level holds particles. Raises CapacityError when a level's margin
+        when no level holds particles. ``extra``: per level index a node rectangle
+        (i0, j0, i1, j1) its particles' nodes are taken to cover too (where a body's
+        penalization makes new ones). Raises CapacityError when a level's margin
         leaves its index range."""
         nodes = [support.active_node_bounds(level) for level in self.hierarchy.levels]
+        for l, rectangle in (extra or {}).items():
+            nodes[l] = union(nodes[l], rectangle)
         self.hierarchy.check_room(self.margins, nodes)
         if all(n is None for n in nodes):
             return None
@@ -190,9 +206,15 @@ class NestedVelocity:
     def solve(self, geometry: Geometry, stage: int):
         """Set the stage velocity of each level's particles for their current
         displacements from its level's box, or below the root from the root's box with
-        the weights of their deposit onto it (see the module docstring); returns the
-        velocity (u, v) of every level's box (None for the levels without one)."""
+        the weights of their deposit onto it (see the module docstring), the free
+        stream included; returns the velocity (u, v) of every level's box (None for the
+        levels without one)."""
         fields = self._fields(geometry)
+        if self.free_stream is not None:
+            for field in fields:
+                if field is not None:
+                    field[0][...] += self.free_stream[0]
+                    field[1][...] += self.free_stream[1]
         root = geometry.root
         with self.timers("m2p"):
             for l, level in enumerate(self.hierarchy.levels):

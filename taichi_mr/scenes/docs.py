@@ -131,9 +131,10 @@ def render() -> str:
     lines += _kinds("[[body]]",
                     "Each entry adds one solid body, at rest or in steady translation, "
                     "made no-slip by Brinkman penalization (docs/bodies.md) on one "
-                    "uniform level of an unbounded viscous scene; the `[bodies]` table "
-                    "is read only where there are "
-                    f"bodies. A body spans at least {BODY_SPACINGS} spacings across and "
+                    "uniform level or on the finest of nested levels (at rest there) of "
+                    "an unbounded viscous scene; the `[bodies]` table is read only where "
+                    f"there are bodies. A body spans at least {BODY_SPACINGS} (finest) "
+                    "spacings across and "
                     "lies, with its mollified band, inside the lattice's index range. "
                     "The keys a body takes depend on its `kind`:", BODY_KINDS, BODY_KEYS)
     lines.append("## Built-in scenes\n")

@@ -95,8 +95,8 @@ AMR = _on("multiresolution.mode", "amr")
 MAPPED = _on("multiresolution.mode", "mapped")
 AGM = _on("multiresolution.mode", "agm")
 UNIFORM = _on("multiresolution.mode", "uniform")
-# PSE diffuses the nested, mapped and adaptive levels, and a uniform one that asks for it
-PSE = EitherOf((_on("multiresolution.mode", "amr", "mapped", "agm"),
+# PSE diffuses the mapped and adaptive levels, and lattice levels that ask for it
+PSE = EitherOf((_on("multiresolution.mode", "mapped", "agm"),
                 _on("discretization.diffusion", "pse")))
 
 
@@ -139,7 +139,7 @@ SCENE_KEYS = [
     _k("flow.free_stream", "vector2", None,
        "Velocity U of a uniform stream added to the vortices' (absent: none); bodies at "
        "rest in it start impulsively at t = 0.", optional=True,
-       reads=(VORTICITY, UNBOUNDED, UNIFORM)),
+       reads=(VORTICITY, UNBOUNDED, LATTICE_MODES)),
     _k("domain.kind", "str", "unbounded",
        "Unbounded plane, periodic box, or (Burgers) an interval with walls.",
        choices=("unbounded", "periodic", "interval")),
@@ -172,12 +172,12 @@ SCENE_KEYS = [
        minimum=0.0, maximum=1.0,
        reads=(UNBOUNDED,)),
     _k("discretization.diffusion", "str", "heat-kernel",
-       "Diffusion of a uniform level: heat-kernel, the exact exponential of the "
-       "fourth-order lattice Laplacian by FFT, one transform pair a step whatever "
-       "nu dt / h^2; or pse, explicit PSE, sub-stepped as its stability needs "
-       "(docs/numerics.md). Other levels diffuse by PSE.",
+       "Diffusion of a uniform level and of each nested level: heat-kernel, the exact "
+       "exponential of the fourth-order lattice Laplacian by FFT, one transform pair a "
+       "step whatever nu dt / h^2; or pse, explicit PSE, sub-stepped as its stability "
+       "needs (docs/numerics.md). Mapped levels diffuse by PSE.",
        choices=("heat-kernel", "pse"),
-       reads=(VORTICITY, VISCOUS, _on("multiresolution.mode", "uniform"))),
+       reads=(VORTICITY, VISCOUS, LATTICE_MODES)),
     _k("discretization.pse_kernel", "str", "gaussian2", "PSE kernel for diffusion.",
        choices=("gaussian2", "gaussian4"),
        reads=(VORTICITY, VISCOUS, PSE)),
@@ -312,17 +312,21 @@ SCENE_KEYS = [
     _k("bodies.penalization", "float", 1e8,
        "Brinkman penalization factor lambda of the bodies (implicit, stable for any "
        "lambda dt; docs/bodies.md). Read where the scene has [[body]] entries.",
-       minimum=0.0, exclusive_minimum=True, reads=(VORTICITY, UNBOUNDED, UNIFORM)),
+       minimum=0.0, exclusive_minimum=True, reads=(VORTICITY, UNBOUNDED, LATTICE_MODES)),
     _k("bodies.mollification", "float", 2.0,
        "Half-width eps / h of the band over which a body's characteristic function "
        "falls from 1 to 0 across its wall.", minimum=0.5, maximum=8.0,
-       reads=(VORTICITY, UNBOUNDED, UNIFORM)),
+       reads=(VORTICITY, UNBOUNDED, LATTICE_MODES)),
+    _k("bodies.refine_band", "float", 8.0,
+       "AMR: finest spacings beyond a body's penalization window (its band and the "
+       "curl's stencils) that stay on the finest level whatever their detail.",
+       minimum=0.0, maximum=1024.0, reads=(VORTICITY, UNBOUNDED, AMR)),
     _k("bodies.reference_length", "float", 1.0,
        "Length L of the force coefficients 2 F / (U^2 L) (a cylinder's diameter).",
-       minimum=0.0, exclusive_minimum=True, reads=(VORTICITY, UNBOUNDED, UNIFORM)),
+       minimum=0.0, exclusive_minimum=True, reads=(VORTICITY, UNBOUNDED, LATTICE_MODES)),
     _k("bodies.reference_speed", "float", 1.0,
        "Speed U of the force coefficients (the free stream's).",
-       minimum=0.0, exclusive_minimum=True, reads=(VORTICITY, UNBOUNDED, UNIFORM)),
+       minimum=0.0, exclusive_minimum=True, reads=(VORTICITY, UNBOUNDED, LATTICE_MODES)),
     _k("output.diagnostics_every", "int", 1, "Steps between diagnostics rows.", minimum=1,
        maximum=10**9),
     _k("output.energy_every", "int", 10,
@@ -548,23 +552,34 @@ def _resolve_bodies(out: dict, data: dict, lenient: bool) -> None:
     repeated = next((name for name in names if names.count(name) > 1), None)
     if repeated is not None:
         raise SceneError(f"body names must differ; {repeated!r} names two bodies.")
-    where = (out["flow"]["equation"], out["domain"]["kind"], out["multiresolution"]["mode"])
-    if where != ("vorticity", "unbounded", "uniform"):
-        raise SceneError("bodies run on one uniform level of an unbounded vorticity scene "
-                         "(flow.equation 'vorticity', domain.kind 'unbounded', "
-                         "multiresolution.mode 'uniform'), not "
+    mode = out["multiresolution"]["mode"]
+    where = (out["flow"]["equation"], out["domain"]["kind"], mode)
+    if where[:2] != ("vorticity", "unbounded") or mode not in ("uniform", "amr"):
+        raise SceneError("bodies run on a uniform level or nested levels of an unbounded "
+                         "vorticity scene (flow.equation 'vorticity', domain.kind "
+                         "'unbounded', multiresolution.mode 'uniform' or 'amr'), not "
                          f"{where[0]!r}, {where[1]!r}, {where[2]!r}.")
+    if mode == "amr" and out["velocity"]["solver"] == "schwarz":
+        raise SceneError("bodies on nested levels take the velocity level by level; set "
+                         "velocity.solver to 'auto' (Schwarz does not carry them yet).")
+    if mode == "amr" and any(tuple(b["velocity"]) != (0.0, 0.0) for b in bodies):
+        raise SceneError("a moving body needs multiresolution.mode 'uniform' (nested "
+                         "levels keep the region around bodies at rest refined).")
     if not out["flow"]["viscosity"] > 0:
         raise SceneError("a scene with bodies needs flow.viscosity > 0 (no-slip walls make "
                          "boundary layers of thickness sqrt(nu t)).")
-    h = out["discretization"]["h"]
+    ratio, spacing = 1, "discretization.h"
+    if mode == "amr":
+        ratio, spacing = 2 ** (out["multiresolution"]["levels"] - 1), \
+            "the finest level's spacing"
+    h = out["discretization"]["h"] / ratio
     for n, body in enumerate(bodies):
         across = 2 * body["radius"] / h
         if across < BODY_SPACINGS:
             raise SceneError(
                 f"body[{n}] ({body['name']!r}) spans {across:.3g} spacings of "
-                f"discretization.h = {h:g}; at least {BODY_SPACINGS} are needed "
-                f"(h <= {2 * body['radius'] / BODY_SPACINGS:g}).")
+                f"{spacing} = {h:g}; at least {BODY_SPACINGS} are needed "
+                f"(discretization.h <= {2 * body['radius'] / BODY_SPACINGS * ratio:g}).")
     out["body"] = bodies
 
 

@@ -273,10 +273,12 @@ def _net_drift(sim, gamma0) -> float:
 
 def amr_stiff_diffusion(number: float):
     """Viscous sharp vortex on 3 levels with nu dt / h_finest^2 = ``number``: each level
-    diffuses its share with its own PSE and its own sub-steps."""
+    diffuses its share with its own PSE (``discretization.diffusion = "pse"``; the
+    default heat kernel takes one step whatever the number) and its own sub-steps."""
     def run(quick):
         dt, finest = 0.01, 0.01
-        scene = {"discretization": {"h": 0.04}, "flow": {"viscosity": number * finest**2 / dt},
+        scene = {"discretization": {"h": 0.04, "diffusion": "pse"},
+                 "flow": {"viscosity": number * finest**2 / dt},
                  "time": {"dt": dt, "end": dt * (1 if quick else 4)},
                  "initial": {"vortex": [_sharp_vortex()]},
                  **_amr_settings(levels=3, refine_tolerance=3e-3, coarsen_tolerance=7.5e-4)}

@@ -83,6 +83,45 @@ def cylinder_run(towed: str = "", spacings: str = "32", end: str = "0.5") -> dic
             "summed_circulation": float(np.abs(gamma).sum())}
 
 
+#: The coarse cylinder on three nested levels whose finest has COARSE's spacing D / 32,
+#: with blocks of 8 nodes (of 16, the kept region's nesting holds the whole wake).
+NESTED = {"multiresolution.mode": "amr", "multiresolution.levels": 3,
+          "discretization.h": 1 / 8}
+SMALL_BLOCKS = {"discretization.block": 8}
+
+
+def nested_run(end: str = "1.0") -> dict:
+    """The coarse cylinder to t = ``end`` on nested levels (:data:`NESTED`) and on one
+    uniform level of their finest spacing, both with :data:`SMALL_BLOCKS`: every
+    step's diagnostics of each, the summed |circulation| of the nested particles, and
+    per level the largest |vorticity| at its nodes within the region kept on the
+    finest level (r < R + eps + 3 h + 8 h, h the finest spacing)."""
+    from taichi_mr import Simulation, load_scene
+    from taichi_mr.lattice import support
+    from taichi_mr.simulation import Callback
+    out = {}
+    for name, overrides in (("uniform", {}), ("nested", NESTED)):
+        rows = []
+        with Simulation(load_scene("cylinder-re550", {**COARSE, **SMALL_BLOCKS, **overrides,
+                                                      "time.end": float(end)})) as sim:
+            sim.run(callbacks=[Callback(lambda s: rows.append(s.diagnostics(energy=False)))])
+            out[name] = rows
+            if name == "nested":
+                out["summed_circulation"] = float(np.abs(sim.model.particles()[1]).sum())
+                reach = 0.5 + (2 + 3 + 8) / 32
+                out["near_body"] = []
+                for level in sim.model.levels:
+                    i0, j0 = (level.to_index_units(np.array([[-reach, -reach]]))[0]
+                              .astype(int) - 1)
+                    span = int(2 * reach / level.h) + 3
+                    values = support.read_dense(level, int(i0), int(j0), span, span)
+                    x, y = level.node_positions(np.arange(i0, i0 + span)[:, None],
+                                                np.arange(j0, j0 + span)[None, :])
+                    near = np.hypot(x, y) < reach
+                    out["near_body"].append(float(np.abs(values[near]).max()))
+    return out
+
+
 #: A cylinder at rest inside a Lamb-Oseen vortex centred on it, no stream: the wall
 #: brakes the swirl, so the fluid turns the body (a torque and no force).
 SPIN = {"flow.free_stream": [0.0, 0.0], "time.end": 0.3,
@@ -100,11 +139,13 @@ def spin_run() -> dict:
     return {"rows": rows}
 
 
-def restart_run(folder: str) -> dict:
-    """The diagnostics at t = 0.1 of a coarse cylinder run straight (stopping at 0.05
-    on the way, as the checkpointed run does) and resumed from a checkpoint at 0.05."""
+def restart_run(folder: str, nested: str = "") -> dict:
+    """The diagnostics at t = 0.1 of a coarse cylinder (on :data:`NESTED` levels where
+    ``nested``) run straight (stopping at 0.05 on the way, as the checkpointed run does)
+    and resumed from a checkpoint at 0.05."""
     from taichi_mr import Simulation, load_scene
-    scene = load_scene("cylinder-re550", {**COARSE, "time.end": 0.1})
+    scene = load_scene("cylinder-re550", {**COARSE, **(NESTED if nested else {}),
+                                          "time.end": 0.1})
     with Simulation(scene) as straight:
         straight.run(until=0.05)
         straight.run()
@@ -118,7 +159,7 @@ def restart_run(folder: str) -> dict:
 
 
 RUNS = {"stream": stream_run, "cylinder": cylinder_run, "spin": spin_run,
-        "restart": restart_run}
+        "restart": restart_run, "nested": nested_run}
 
 
 def measure(name: str, *args) -> dict:

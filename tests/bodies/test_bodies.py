@@ -136,8 +136,9 @@ def test_the_two_force_estimates_agree(cylinder):
     assert penalization.min() > 0.5
 
 
-def test_a_cylinder_restart_continues_bit_for_bit(tmp_path):
-    run = measure("restart", tmp_path)
+@pytest.mark.parametrize("nested", ["", "nested"])
+def test_a_cylinder_restart_continues_bit_for_bit(tmp_path, nested):
+    run = measure("restart", tmp_path, nested)
     got, expected = run["resumed"], run["expected"]
     # the release ledger sums with atomics (the order of the threads' adds varies):
     # it and the impulse estimate that reads it agree to rounding, the rest bit for bit
@@ -167,12 +168,19 @@ def body_scene(**changes):
 
 
 @pytest.mark.parametrize("changes, fragment", [
-    ({"discretization.h": 0.2}, "at least 8 are needed (h <= 0.125)"),
+    ({"discretization.h": 0.2}, "at least 8 are needed (discretization.h <= 0.125)"),
     ({"body.0.radius": 0.0}, "body[0].radius must be > 0"),
     ({"body.0.radius": -1.0}, "body[0].radius must be > 0"),
     ({"bodies.penalization": 0.0}, "bodies.penalization must be > 0"),
     ({"flow.viscosity": 0.0}, "needs flow.viscosity > 0"),
-    ({"multiresolution.mode": "amr"}, "bodies run on one uniform level"),
+    ({"multiresolution.mode": "mapped"}, "bodies run on a uniform level or nested levels"),
+    ({"multiresolution.mode": "amr", "velocity.solver": "schwarz"},
+     "set velocity.solver to 'auto'"),
+    ({"multiresolution.mode": "amr", "body.0.velocity": [-1.0, 0.0]},
+     "a moving body needs multiresolution.mode 'uniform'"),
+    ({"multiresolution.mode": "amr", "discretization.h": 1.0},
+     "spans 4 spacings of the finest level's spacing = 0.25; at least 8 are needed "
+     "(discretization.h <= 0.5)"),
     ({"body.0.kind": "square"}, "body[0].kind must be one of 'circle'"),
     ({"body.0.raduis": 0.5}, "Did you mean 'radius'?"),
 ])

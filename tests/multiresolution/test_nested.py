@@ -116,7 +116,7 @@ def test_the_solve_from_level_0_keeps_the_linear_impulse(monkeypatch):
     antisymmetric."""
     from taichi_mr.multiresolution.nested_velocity import NestedVelocity
     planned = NestedVelocity.geometry
-    monkeypatch.setattr(NestedVelocity, "geometry", lambda self, root=0: planned(self, root))
+    monkeypatch.setattr(NestedVelocity, "geometry", lambda self, root=0, extra=None: planned(self, root, extra))
     with tm.Simulation(scene(**{"time.end": 0.04})) as sim:
         d0 = sim.diagnostics()
         start = booked(sim, d0)
