@@ -12,7 +12,7 @@ steps, the mean particles, the stepping wall time and the particle-steps per sec
 
 A row is ``D/h,cfl`` (one uniform level) or ``D/h,cfl,levels,tolerance`` (nested
 levels whose finest has D / h, refined where the detail exceeds ``tolerance``, coarsened
-below a quarter of it); ``scene`` runs the scene's defaults (D / h = 128, CFL 0.025).
+below a quarter of it, level 0 as wide as the scene's lattice); ``scene`` runs the scene's defaults (D / h = 128, CFL 0.025).
 The column "against row 1" is the largest |Cd - Cd_1| over 1 <= T <= end, relative
 to the largest Cd_1 there, with Cd_1 the first row's drag (interpolated at each row's
 times).
@@ -46,6 +46,8 @@ def overrides_of(row: str, end: float) -> dict:
     if nested:
         tolerance = float(nested[1])
         base |= {"multiresolution.mode": "amr", "multiresolution.levels": levels,
+                 # the scene's physical extent: level 0's index range 2^(levels-1) shorter
+                 "domain.capacity": CAPACITY // 2 ** (levels - 1),
                  "multiresolution.refine_tolerance": tolerance,
                  "multiresolution.coarsen_tolerance": tolerance / 4}
     return base
@@ -62,6 +64,7 @@ def history_error(d: dict, reference: dict) -> float:
     return float(np.abs(d["drag_coefficient"][window] - ref).max() / np.abs(ref).max())
 
 
+CAPACITY = load_scene("cylinder-re550").get("domain.capacity")
 COLUMNS = ("time", "drag_coefficient", "drag_coefficient_impulse")
 
 

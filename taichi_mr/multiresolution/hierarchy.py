@@ -96,6 +96,25 @@ def lift_restrict(values: np.ndarray, kernel, axis: int) -> np.ndarray:
     return np.moveaxis(coarse, 0, axis)
 
 
+def dilated(flags: np.ndarray, radius: int) -> np.ndarray:
+    """``flags`` dilated by a square of ``radius`` cells (binary dilation on the
+    bounding box of the set cells only: the maps span whole levels)."""
+    rows, cols = np.nonzero(flags)
+    if not len(rows):
+        return flags.copy()
+    r0, c0 = max(rows.min() - radius, 0), max(cols.min() - radius, 0)
+    r1, c1 = rows.max() + radius + 1, cols.max() + radius + 1
+    out = np.zeros_like(flags)
+    out[r0:r1, c0:c1] = ndimage.binary_dilation(
+        flags[r0:r1, c0:c1], structure=np.ones((2 * radius + 1,) * 2, dtype=bool))
+    return out
+
+
+def doubled(flags: np.ndarray) -> np.ndarray:
+    """A block map on the lattice twice finer: each block's flag on its four children."""
+    return flags.repeat(2, axis=0).repeat(2, axis=1)
+
+
 def block_max(values: np.ndarray, block: int) -> np.ndarray:
     """Max of |values| over each block x block tile (shape divisible by block)."""
     nx, ny = values.shape
@@ -144,10 +163,7 @@ class Hierarchy:
     def kept_area(self, l: int) -> np.ndarray:
         """Blocks of level l >= 1 that keep their values: the refined area of level l-1
         and a ring of one block, where the coarser kernel's field fades out."""
-        area = np.kron(self.refined[l - 1], np.ones((2, 2), dtype=bool))
-        if not area.any():
-            return area
-        return ndimage.binary_dilation(area, structure=np.ones((3, 3), dtype=bool))
+        return dilated(doubled(self.refined[l - 1]), 1)
 
     def set_refined(self, flags: list) -> None:
         """Install new refinement flags (one boolean block map per level but the last)."""
@@ -351,7 +367,7 @@ class Hierarchy:
                                           refine_tolerance, coarsen_tolerance,
                                           max(peak, 1e-300))
             if l > 0:   # a level refines only inside its own area
-                new &= np.kron(flags[l - 1], np.ones((2, 2), dtype=bool))
+                new &= doubled(flags[l - 1])
             flags.append(self._widen(new))
         for l in range(count - 2, 0, -1):   # coarser levels hold finer ones with a buffer
             parent = flags[l].reshape(
@@ -390,10 +406,7 @@ class Hierarchy:
             self.required.append(near(x, y, (b - 1) * level.h / np.sqrt(2)))
 
     def _widen(self, flags: np.ndarray) -> np.ndarray:
-        if not flags.any():
-            return flags
-        structure = np.ones((2 * self.buffer + 1,) * 2, dtype=bool)
-        return ndimage.binary_dilation(flags, structure=structure)
+        return dilated(flags, self.buffer)
 
     def initialize(self, vorticity, refine_tolerance: float, coarsen_tolerance: float,
                    indicator: str = "detail") -> None:

@@ -293,7 +293,7 @@ def amr_stiff_diffusion(number: float):
         return ok, (f"particles per level at start {start}; sub-steps per level {substeps}; "
                     f"max error {error:.1e} of the exact peak; circulation drift {drift:.1e}")
     return Case(f"AMR: stiff diffusion, nu dt/h_finest^2 = {number:g}",
-                "Lamb-Oseen core 0.08, 3 levels h = 0.04 / 0.02 / 0.01, dt = 0.01, "
+                "Lamb-Oseen core 0.08, 3 levels h = 0.04 / 0.02 / 0.01, PSE, dt = 0.01, "
                 f"nu = {number:g} h_finest^2/dt, 1 (4) steps",
                 "stable; the finest level's sub-steps grow like nu dt/h_finest^2",
                 "finest level populated; its sub-steps >= 2 nu dt/h^2; max error vs exact "

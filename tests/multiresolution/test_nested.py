@@ -284,13 +284,16 @@ def test_a_resumed_run_continues_bit_for_bit(tmp_path):
             assert np.array_equal(resumed.model.composite()[2], sim.model.composite()[2])
 
 
-def test_viscous_lamb_oseen_on_three_levels_matches_the_exact_solution():
+@pytest.mark.parametrize("diffusion", ["heat-kernel", "pse"])
+def test_viscous_lamb_oseen_on_three_levels_matches_the_exact_solution(diffusion):
     """An offset viscous Lamb-Oseen vortex: the AMR error against the exact solution is
-    no worse than 1.5x the uniform run's at the finest spacing (each level diffuses its
-    own smooth share with its own PSE)."""
+    no worse than 1.5x the uniform run's at the finest spacing with the same diffusion
+    (each level diffuses its own smooth share with its own operator; measured 4.6e-3
+    against 5.1e-3 with the heat kernel, 4.9e-3 against 6.4e-3 with PSE)."""
     from taichi_mr.scenes.initial import total_vorticity
     data = {"description": "offset viscous Lamb-Oseen", "time": {"end": 0.2},
-            "flow": {"viscosity": 1e-3}, "discretization": {"h": 0.04},
+            "flow": {"viscosity": 1e-3},
+            "discretization": {"h": 0.04, "diffusion": diffusion},
             "domain": {"capacity": 256},
             "initial": {"vortex": [{"kind": "lamb-oseen", "center": [0.31, -0.23],
                                     "circulation": 1.0, "core": 0.15}]}}
