@@ -18,7 +18,8 @@ one process after a compiling run of the same scene:
   dt = 0.002); the difference is taken on the reference's even nodes, which are the
   h = 0.02 nodes;
 - ``nested``: the same vortex at nu = 0.1 on two nested levels (h = 0.04 and 0.02)
-  to t = 0.5, PSE by explicit sub-steps and by RKL2, and inviscid, on the error of the
+  to t = 0.5, PSE by explicit sub-steps and by RKL2, the heat kernel (the nested
+  levels' default since session 17), and inviscid, on the error of the
   field sampled at random points within 0.6 of the centre;
 - ``taylor-green``: viscous Taylor-Green (nu = 0.01) at 512^2 for ``--steps`` steps with
   both diffusions: milliseconds per step, PSE sub-steps, and the largest difference from
@@ -114,8 +115,10 @@ def lamb_oseen(end: float) -> None:
 def nested() -> None:
     amr = {**STIFF, "flow.viscosity": 0.1, "discretization.h": 0.04, "time.end": 0.5,
            "domain.capacity": 512, "multiresolution.mode": "amr", "multiresolution.levels": 2}
-    runs = {"inviscid": {**amr, "flow.viscosity": 0.0}, "pse": amr,
-            "pse, rkl2": {**amr, "discretization.pse_integrator": "rkl2"}}
+    pse = {**amr, "discretization.diffusion": "pse"}
+    runs = {"inviscid": {**amr, "flow.viscosity": 0.0}, "pse": pse,
+            "pse, rkl2": {**pse, "discretization.pse_integrator": "rkl2"},
+            "heat-kernel": amr}
     results = {name: timed(tm.load_scene("lamb-oseen", o),
                            error=sampled_lamb_oseen_error if name != "inviscid" else None)
                for name, o in runs.items()}

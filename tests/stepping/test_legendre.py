@@ -63,9 +63,8 @@ def lamb_oseen_scene(integrator: str, mode: str = "uniform") -> dict:
     scene = {"discretization": {"h": 0.02, "pse_integrator": integrator},
              "flow": {"viscosity": 1.0}, "time": {"end": 0.02},
              "initial": {"vortex": [{"kind": "lamb-oseen", "core": 0.2}]}}
-    if mode == "uniform":
-        scene["discretization"]["diffusion"] = "pse"
-    else:
+    scene["discretization"]["diffusion"] = "pse"
+    if mode == "amr":
         scene["multiresolution"] = {"mode": "amr", "levels": 2}
         scene["discretization"]["h"] = 0.04
         scene["flow"]["viscosity"] = 0.1
