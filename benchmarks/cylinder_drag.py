@@ -10,6 +10,9 @@ steps, the mean particles, the stepping wall time and the particle-steps per sec
 
     python benchmarks/cylinder_drag.py --rows 128,0.025 64,0.05 --plot drag.png
 
+``--reynolds`` runs the same scene at another Reynolds number (nu = 1 / Re); its
+drag is then printed at the same T without a published value to compare with.
+
 A row is ``D/h,cfl`` (one uniform level) or ``D/h,cfl,levels,tolerance`` (nested
 levels whose finest has D / h, refined where the detail exceeds ``tolerance``, coarsened
 below a quarter of it, level 0 as wide as the scene's lattice); ``scene`` runs the scene's defaults (D / h = 128, CFL 0.025).
@@ -93,17 +96,20 @@ def folder_metrics(folder: Path) -> dict:
 
 
 def metrics(d: dict) -> dict:
-    """The drag's errors at the published times and the estimates' largest gap."""
+    """The drag at the published times (its errors against them), and the estimates'
+    largest gap."""
     late = 2 * d["time"] >= 1
     gap = np.abs(d["drag_coefficient_impulse"][late] / d["drag_coefficient"][late] - 1)
     return {"history": d, "gap": float(gap.max()) if late.any() else np.nan,
             "errors": relative_errors(d["time"], d["drag_coefficient"],
-                                      KOUMOUTSAKOS_LEONARD_RE550)}
+                                      KOUMOUTSAKOS_LEONARD_RE550),
+            "drag": relative_errors(d["time"], d["drag_coefficient"],
+                                    dict.fromkeys(KOUMOUTSAKOS_LEONARD_RE550, 1.0))}
 
 
-def plot(results: dict, path: str) -> None:
+def plot(results: dict, path: str, reynolds: float) -> None:
     """The drag histories of the rows (penalization solid, impulse dashed), with the
-    published values."""
+    published values at Re = 550."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -112,11 +118,12 @@ def plot(results: dict, path: str) -> None:
         d = m["history"]
         ax.plot(2 * d["time"], d["drag_coefficient"], color=f"C{k}", lw=1.0, label=label)
         ax.plot(2 * d["time"], d["drag_coefficient_impulse"], "--", color=f"C{k}", lw=1.0)
-    T, cd = zip(*KOUMOUTSAKOS_LEONARD_RE550.items())
-    ax.plot(T, cd, "ko", label="Koumoutsakos & Leonard 1995")
+    if reynolds == 550:
+        T, cd = zip(*KOUMOUTSAKOS_LEONARD_RE550.items())
+        ax.plot(T, cd, "ko", label="Koumoutsakos & Leonard 1995")
     ax.plot([], [], "k--", lw=1.0, label="impulse estimate (dashed)")
     ax.set(xlabel="T = U t / R", ylabel="drag coefficient", ylim=(0.6, 1.6),
-           title="Impulsively started cylinder, Re = 550 (rows: D/h, Lagrangian CFL)")
+           title=f"Impulsively started cylinder, Re = {reynolds:g} (rows: D/h, Lagrangian CFL)")
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -127,22 +134,27 @@ def main() -> None:
     parser.add_argument("--rows", nargs="+", default=["scene"])
     parser.add_argument("--end", type=float, default=5.0, help="final T = U t / R")
     parser.add_argument("--plot", help="write the drag histories to this PNG")
+    parser.add_argument("--reynolds", type=float, default=550.0)
     parser.add_argument("--folders", nargs="+", type=Path)
     args = parser.parse_args()
     if args.folders:
         runs = [(str(folder), lambda folder=folder: folder_metrics(folder))
                 for folder in args.folders]
     else:
-        runs = [(row, lambda row=row: run(overrides_of(row, args.end))) for row in args.rows]
+        viscosity = {} if args.reynolds == 550 else {"flow.viscosity": 1 / args.reynolds}
+        runs = [(row, lambda row=row: run(overrides_of(row, args.end) | viscosity))
+                for row in args.rows]
     times = list(KOUMOUTSAKOS_LEONARD_RE550)
-    print("| run | " + " | ".join(f"Cd(T={t:g}) (error)" for t in times)
+    error = " (error)" if args.reynolds == 550 else ""
+    print("| run | " + " | ".join(f"Cd(T={t:g}){error}" for t in times)
           + " | estimates' gap, T >= 1 | against row 1 | steps | mean particles | "
           "stepping (s) | particle-steps/s |")
     print("|---" * (len(times) + 7) + "|")
     results = {}
     for row, measure in runs:
         m = results[row] = measure()
-        cells = [f"{KOUMOUTSAKOS_LEONARD_RE550[t] * (1 + e):.3f} ({100 * e:+.1f}%)"
+        cells = [f"{1 + m['drag'][t]:.3f}" + (f" ({100 * e:+.1f}%)"
+                                              if args.reynolds == 550 else "")
                  for t, e in m["errors"].items()]
         first = next(iter(results.values()))["history"]
         print(f"| {row} | " + " | ".join(cells) + f" | {100 * m['gap']:.2f}% | "
@@ -150,7 +162,7 @@ def main() -> None:
               f"{m['steps']} | {m['mean_particles']:,.0f} | {m['wall']:.0f} | "
               f"{m['steps'] * m['mean_particles'] / m['wall']:.3g} |", flush=True)
     if args.plot:
-        plot(results, args.plot)
+        plot(results, args.plot, args.reynolds)
 
 
 if __name__ == "__main__":
