@@ -224,8 +224,9 @@ class AmrModel(VorticityModel):
             with self.timers("support"):
                 geometry = velocity.geometry(extra=self._body_nodes())
             self._step_fields = velocity.solve(geometry, 0)
+        fields, self._step_fields = self._step_fields, None
         if self.bodies is not None:
-            self._penalize(geometry, self._step_fields, dt)
+            self._penalize(geometry, fields, dt)
         push_through_stages(self.scheme,
                             lambda row: self._displace_all(lambda level: dt / level.h * row,
                                                            geometry.nodes),

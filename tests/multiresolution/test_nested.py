@@ -4,12 +4,13 @@ import copy
 
 import numpy as np
 import pytest
+from scipy import ndimage
 
 import taichi_mr as tm
 from taichi_mr.diagnostics import level_moments
 from taichi_mr.kernels.remeshing import get_remesh_kernel
 from taichi_mr.lattice import support
-from taichi_mr.multiresolution.hierarchy import upsample
+from taichi_mr.multiresolution.hierarchy import dilated, upsample
 
 TWO_VORTICES = {
     "description": "a sharp vortex beside a broad one: refinement is local",
@@ -58,6 +59,17 @@ def booked(sim, moments):
                      moments["linear_impulse_x"] + r["moment_y"],
                      moments["linear_impulse_y"] - r["moment_x"],
                      moments["angular_impulse"] + r["second_moment"]])
+
+
+def test_flag_dilation_on_the_bounding_box_is_the_whole_map_s():
+    """The cropped dilation of the refinement maps is scipy's on the whole map, also
+    for flags on the map's edges and for an empty map."""
+    rng = np.random.default_rng(3)
+    for radius in (1, 2, 4):
+        for flags in (rng.random((40, 56)) > 0.995, np.zeros((9, 9), dtype=bool),
+                      np.eye(12, dtype=bool)[::-1]):
+            whole = ndimage.binary_dilation(flags, np.ones((2 * radius + 1,) * 2, bool))
+            assert np.array_equal(dilated(flags, radius), whole)
 
 
 def test_every_level_holds_particles_and_levels_nest(nested):
