@@ -42,7 +42,9 @@ def test_with_the_wake_shared_by_two_levels_the_drag_stays_the_uniform_one(neste
 
 def test_only_the_finest_level_holds_vorticity_near_the_body(nested):
     """Within the penalization window and the refinement band (r < 0.906) the coarser
-    levels hold nothing: the penalization on the finest level sees all of it."""
+    levels hold nothing: the penalization on the finest level sees all of it (the
+    ownership the split's taper gives; here the wall's detail alone would also keep
+    the band refined after the first step, which the first test pins)."""
     *coarser, finest = nested["near_body"]
     assert coarser == [0.0] * len(coarser)
     assert finest > 1.0
