@@ -19,6 +19,9 @@ below a quarter of it, level 0 as wide as the scene's lattice); ``scene`` runs t
 The column "against row 1" is the largest |Cd - Cd_1| over 1 <= T <= end, relative
 to the largest Cd_1 there, with Cd_1 the first row's drag (interpolated at each row's
 times).
+``--outflow X ...`` runs each row once per downstream edge X of an outflow window
+``domain.window_x = [-2, X]`` (``none``: no window), to measure what the window
+changes.
 ``--folders DIR ...`` reports run folders instead (their diagnostics.csv, e.g. of
 ``taichi-mr run cylinder-re550``, with the stepping time from their summary.json).
 Figures, never pass/fail. The defaults take about 4 minutes on two idle cores.
@@ -54,6 +57,11 @@ def overrides_of(row: str, end: float) -> dict:
                  "multiresolution.refine_tolerance": tolerance,
                  "multiresolution.coarsen_tolerance": tolerance / 4}
     return base
+
+
+def window_of(edge: str) -> dict:
+    """The overrides of an outflow window from x = -2 to ``edge`` (none: no window)."""
+    return {} if edge == "none" else {"domain.window_x": [-2.0, float(edge)]}
 
 
 def history_error(d: dict, reference: dict) -> float:
@@ -135,6 +143,8 @@ def main() -> None:
     parser.add_argument("--end", type=float, default=5.0, help="final T = U t / R")
     parser.add_argument("--plot", help="write the drag histories to this PNG")
     parser.add_argument("--reynolds", type=float, default=550.0)
+    parser.add_argument("--outflow", nargs="+", default=["none"],
+                        help="downstream edges of an outflow window (none: no window)")
     parser.add_argument("--folders", nargs="+", type=Path)
     args = parser.parse_args()
     if args.folders:
@@ -142,8 +152,10 @@ def main() -> None:
                 for folder in args.folders]
     else:
         viscosity = {} if args.reynolds == 550 else {"flow.viscosity": 1 / args.reynolds}
-        runs = [(row, lambda row=row: run(overrides_of(row, args.end) | viscosity))
-                for row in args.rows]
+        runs = [(row + ("" if edge == "none" else f", window x <= {edge}"),
+                 lambda row=row, edge=edge: run(overrides_of(row, args.end) | viscosity
+                                                | window_of(edge)))
+                for row in args.rows for edge in args.outflow]
     times = list(KOUMOUTSAKOS_LEONARD_RE550)
     error = " (error)" if args.reynolds == 550 else ""
     print("| run | " + " | ".join(f"Cd(T={t:g}){error}" for t in times)

@@ -29,7 +29,7 @@ from .io.checkpoint import checkpoint_errors, read_checkpoint, write_checkpoint
 from .models import build_model
 from .scenes.schema import Scene
 from .stepping.clock import Clock
-from .stepping.timestep import check_lagrangian_cfl, scene_dt
+from .stepping.timestep import check_lagrangian_cfl, scene_dt, scene_step
 
 
 @dataclass
@@ -62,6 +62,7 @@ class Simulation:
         self.model = None           # close() and __del__ see no model if the build fails
         self.model = build_model(self.scene, self.clock)
         self.last_dt = 0.0
+        self.last_dt_limit = ""         # the bound that set the last step (diagnostics)
         self.wall_time = 0.0
         self.particle_steps = 0
         self.peak_particles = 0
@@ -97,15 +98,21 @@ class Simulation:
         """The step the scene asks for now: fixed dt, or the Lagrangian CFL step."""
         return scene_dt(self.scene, self.model.rate(), self.model.max_step)
 
-    def _choose_dt(self, rate: float, dt: float | None, until: float | None) -> float:
-        """The step to take: ``dt``, the scene's fixed step or the Lagrangian CFL step
-        (at most the model's longest), shortened so as not to pass ``until``; refused
-        when not finite or unstable."""
+    def _choose_dt(self, rate: float, dt: float | None, until: float | None) -> tuple:
+        """(dt, its limit) of the step to take: ``dt`` ("given"), the scene's fixed step
+        or the Lagrangian CFL step (at most the model's longest; see
+        :func:`~taichi_mr.stepping.timestep.scene_step`), shortened so as not to pass
+        ``until`` ("end"); refused when not finite or unstable. A Lagrangian CFL step
+        that the bodies' walls bound is "lagrangian_cfl_walls"."""
+        limit = "given"
         if dt is None:
-            dt = scene_dt(self.scene, rate, self.model.max_step)
+            dt, limit = scene_step(self.scene, rate, self.model.max_step)
+            if limit == "lagrangian_cfl" and self.model.rate_source == "walls":
+                limit = "lagrangian_cfl_walls"
         if until is not None:
             remaining = until - self.time
-            dt = remaining if dt >= remaining * (1 - 1e-12) else dt
+            if dt >= remaining * (1 - 1e-12):
+                dt, limit = remaining, "end"
         if dt == math.inf:
             raise NumericalError(
                 f"the velocity is zero everywhere at {self.clock.where()}, so the "
@@ -113,7 +120,7 @@ class Simulation:
         if not (dt >= 0 and math.isfinite(dt)):
             raise SceneError(f"the time step must be a finite number >= 0, not {dt!r}.")
         check_lagrangian_cfl(dt, rate, self.step_count, self.time)
-        return dt
+        return dt, limit
 
     def step(self, dt: float | None = None, until: float | None = None) -> float:
         """Advance one step and return the dt taken.
@@ -122,13 +129,13 @@ class Simulation:
         ``until`` the step is shortened so as not to pass that time.
         """
         started = wallclock.perf_counter()
-        dt = self._choose_dt(self.model.rate(), dt, until)
+        dt, limit = self._choose_dt(self.model.rate(), dt, until)
         self.model.advance(dt)
         particles = self.model.particle_count()
         ends = until is not None and dt == until - self.clock.time
         self.clock.time = until if ends else self.clock.time + dt
         self.clock.step += 1
-        self.last_dt = dt
+        self.last_dt, self.last_dt_limit = dt, limit
         self.peak_particles = max(self.peak_particles, particles)
         self.particle_steps += particles
         self.wall_time += wallclock.perf_counter() - started
@@ -161,7 +168,8 @@ class Simulation:
     def diagnostics(self, energy: bool = True) -> dict:
         """Time, step and dt, then the model's diagnostics (docs/outputs.md); with
         ``energy`` false, those that cost a velocity solve are None."""
-        return {"time": self.time, "step": self.step_count, "dt": self.last_dt} \
+        return {"time": self.time, "step": self.step_count, "dt": self.last_dt,
+                "dt_limit": self.last_dt_limit} \
             | self.model.diagnostics(energy)
 
     def vorticity_at(self, points):
@@ -176,7 +184,8 @@ class Simulation:
     def state(self) -> dict:
         """The run's state: clock, cost counters and the model's state."""
         return {"clock": {"time": self.clock.time, "step": self.clock.step},
-                "counters": {"last_dt": self.last_dt, "wall_time": self.wall_time,
+                "counters": {"last_dt": self.last_dt, "last_dt_limit": self.last_dt_limit,
+                             "wall_time": self.wall_time,
                              "particle_steps": self.particle_steps,
                              "peak_particles": self.peak_particles},
                 "model": self.model.state()}
@@ -186,6 +195,7 @@ class Simulation:
         self.model.restore(state["model"])
         counters = state["counters"]
         self.last_dt = float(counters["last_dt"])
+        self.last_dt_limit = str(counters.get("last_dt_limit", ""))
         self.wall_time = float(counters["wall_time"])
         self.particle_steps = int(counters["particle_steps"])
         self.peak_particles = int(counters["peak_particles"])

@@ -14,6 +14,7 @@ import pytest
 
 from taichi_mr import NumericalError, Simulation, load_scene
 from taichi_mr.cli import main
+from taichi_mr.io.diagnostics_file import WORDS
 from taichi_mr.scenes.loader import parse_override
 
 from .test_scenes import PERLMAN_KEYS, dotted_keys
@@ -83,8 +84,8 @@ def test_the_written_scene_reproduces_the_run(tmp_path):
     assert len(tables[0]) == len(tables[1])
     for a, b in zip(*tables):   # sums of parallel atomics: equal to round-off
         assert a.keys() == b.keys() and all(
-            (a[k] == b[k] == "") or float(a[k]) == pytest.approx(float(b[k]), rel=1e-12,
-                                                                 abs=1e-15) for k in a)
+            a[k] == b[k] if k in WORDS else (a[k] == b[k] == "")
+            or float(a[k]) == pytest.approx(float(b[k]), rel=1e-12, abs=1e-15) for k in a)
     summaries = [json.loads((p / "summary.json").read_text()) for p in (first, second)]
     assert summaries[0]["steps"] == summaries[1]["steps"]
     assert summaries[0]["final"]["circulation"] == pytest.approx(

@@ -39,6 +39,7 @@ import numpy as np
 
 import taichi_mr as tm
 from taichi_mr.diagnostics import effective_reynolds_number, local_maximum
+from taichi_mr.io.diagnostics_file import read_diagnostics
 
 # Published behaviour (Koumoutsakos 1997, read from its figures; DESIGN.md section 3)
 LANDMARKS = [(1.5, 1.1, "~1.1 by t = 1.5"), (3.75, 1.34, "local max ~1.34, t = 3.5-4"),
@@ -52,15 +53,6 @@ SPLIT_CHECKPOINT = "checkpoint-split.h5"          # run.SPLIT_CHECKPOINT
 # leaves the finest level of the built-in hierarchy (amr-mp6-l3-h0.01)
 CLOSEUP = (0.3, 2.0, -1.9, -0.2)
 OVERVIEW = 4.4            # half width of the AMR overview (level 1 reaches |y| = 4.2)
-
-
-def read_rows(path: Path) -> dict:
-    """The columns of a CSV file as float arrays (an empty cell, a row that skipped
-    the energy, as NaN)."""
-    with open(path, newline="") as handle:
-        rows = list(csv.DictReader(handle))
-    return {key: np.array([float(r[key]) if r[key] else np.nan for r in rows])
-            for key in rows[0]}
 
 
 def field_snapshots(folder: Path, stem: str = "fields") -> list:
@@ -118,7 +110,7 @@ def load_run(folder: Path) -> dict:
     mode = scene.get("multiresolution", {}).get("mode", "uniform")
     levels = scene["multiresolution"].get("levels", 1) if mode == "amr" else 1
     return {"folder": folder, "record": record, "summary": summary, "scene": scene,
-            "diagnostics": read_rows(folder / "diagnostics.csv"), "levels": levels,
+            "diagnostics": read_diagnostics(folder / "diagnostics.csv"), "levels": levels,
             "mode": mode, "h": scene["discretization"]["h"] / 2 ** (levels - 1)}
 
 
@@ -490,7 +482,7 @@ def main(argv=None) -> None:
     add_errors(runs, metrics)
     args.out.mkdir(parents=True, exist_ok=True)
     fluidsim_path = args.out / FLUIDSIM_CSV
-    fluidsim = read_rows(fluidsim_path) if fluidsim_path.exists() else None
+    fluidsim = read_diagnostics(fluidsim_path) if fluidsim_path.exists() else None
     write_csv(metrics, args.out / "results.csv")
     text = markdown_tables(metrics) + "\n" + fluidsim_comparison(runs, fluidsim)
     (args.out / "results.md").write_text(text)

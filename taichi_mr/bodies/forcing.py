@@ -25,6 +25,7 @@ from .forces import ImpulseForce, angular_impulse, force_coefficients
 from .geometry import build_bodies
 from .penalization import WINDOW_PAD, Penalization
 from .statistics import shedding_statistics
+from .wake import drag_change, recirculation_length
 
 
 class BodyForcing:
@@ -126,6 +127,27 @@ class BodyForcing:
                     history["time"], history[f"drag_coefficient{self._suffix(body)}"],
                     history[f"lift_coefficient{self._suffix(body)}"], *self.reference)
                 for body in self.bodies}
+
+    def wake(self, history: dict, velocity_at, stream, tolerance: float = 1e-3) -> dict:
+        """Per body name at rest in a ``stream``: its drag's relative change over the
+        last unit of time of ``history`` and, once that is below ``tolerance``, the
+        steady drag and the recirculation length of the field ``velocity_at``
+        (:mod:`~taichi_mr.bodies.wake`; None for a moving body or with no stream)."""
+        out = {}
+        for body in self.bodies:
+            if body.velocity != (0.0, 0.0) or stream is None or not any(stream):
+                out[body.name] = None
+                continue
+            drag = history[f"drag_coefficient{self._suffix(body)}"]
+            change = drag_change(history["time"], drag)
+            steady = change < tolerance
+            out[body.name] = {
+                "drag_change_per_unit_time": change, "steady": bool(steady),
+                "steady_drag_coefficient": float(drag[-1]) if steady else None,
+                "recirculation_length": recirculation_length(
+                    velocity_at, body.center, body.radius, stream, self.penalization.h,
+                    self.reference[0]) if steady else None}
+        return out
 
     def state(self) -> dict:
         """The force history a restart needs to continue bit for bit."""

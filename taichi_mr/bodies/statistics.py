@@ -1,10 +1,12 @@
 """Statistics of periodic vortex shedding from a body's force history.
 
-Shedding is periodic once successive maxima of the lift differ by less than a relative
-``tolerance`` (0.5% by default) from some maximum on to the end of the history. The
-window of the statistics runs over whole lift periods: from the first upward zero
-crossing of the lift after that maximum to the last one (crossings located by linear
-interpolation between samples), and holds at least ``periods`` of them. Over it:
+A lift period runs from one upward zero crossing of the lift to the next (crossings
+located by linear interpolation between samples). Shedding is periodic once the
+largest lift of successive periods differs by less than a relative ``tolerance``
+(0.5% by default) from some period on to the end of the history: per period, not per
+local maximum, since a coarse wake's lift may have two maxima a period. The window of
+the statistics runs over whole periods, from the start of that period to the last
+crossing, and holds at least ``periods`` of them. Over it:
 
 - the Strouhal number St = f L / U, f the periods counted over the window's length
   (whole periods between crossings, not a bin of a spectrum);
@@ -27,11 +29,11 @@ def shedding_statistics(time, drag, lift, reference_length: float,
     time, drag, lift = (np.asarray(a, dtype=float) for a in (time, drag, lift))
     keep = np.isfinite(time) & np.isfinite(drag) & np.isfinite(lift)
     time, drag, lift = time[keep], drag[keep], lift[keep]
-    start = periodic_start(time, lift, tolerance)
-    if start is None:
-        return None
     crossings = upward_crossings(time, lift)
-    crossings = crossings[crossings >= start]
+    first = periodic_start(time, lift, crossings, tolerance)
+    if first is None:
+        return None
+    crossings = crossings[first:]
     if len(crossings) < periods + 1:
         return None
     t0, t1 = crossings[0], crossings[-1]
@@ -42,19 +44,18 @@ def shedding_statistics(time, drag, lift, reference_length: float,
             "periods": count, "window_start": float(t0), "window_end": float(t1)}
 
 
-def periodic_start(time, lift, tolerance: float) -> float | None:
-    """The time of the first lift maximum from which on successive maxima differ by
-    less than ``tolerance`` of themselves; None without two such maxima."""
-    peak = (lift[1:-1] > lift[:-2]) & (lift[1:-1] >= lift[2:]) & (lift[1:-1] > 0)
-    index = np.nonzero(peak)[0] + 1
-    if len(index) < 2:
+def periodic_start(time, lift, crossings, tolerance: float) -> int | None:
+    """The index among the upward ``crossings`` of the lift of the first period from
+    which on the largest lift of successive periods differs by less than
+    ``tolerance`` of itself; None without two such periods."""
+    if len(crossings) < 3:
         return None
-    values = lift[index]
-    steady = np.abs(np.diff(values)) < tolerance * np.abs(values[:-1])
+    peaks = np.array([lift[(time > a) & (time < b)].max(initial=-np.inf)
+                      for a, b in zip(crossings[:-1], crossings[1:])])
+    steady = np.abs(np.diff(peaks)) < tolerance * np.abs(peaks[:-1])
     if not steady[-1]:
         return None
-    first = len(steady) - np.argmin(steady[::-1]) if not steady.all() else 0
-    return float(time[index[first]])
+    return int(len(steady) - np.argmin(steady[::-1])) if not steady.all() else 0
 
 
 def upward_crossings(time, values) -> np.ndarray:

@@ -305,7 +305,10 @@ class RunFolder:
         }
         bodies = getattr(sim.model, "bodies", None)
         if bodies is not None and (self.path / DIAGNOSTICS).exists():
-            summary["shedding"] = bodies.shedding(read_diagnostics(self.path / DIAGNOSTICS))
+            history = read_diagnostics(self.path / DIAGNOSTICS)
+            summary["shedding"] = bodies.shedding(history)
+            summary["wake"] = _json_safe_nested(bodies.wake(
+                history, sim.velocity_at, sim.scene.get("flow.free_stream")))
         return summary
 
     def close(self) -> None:
@@ -323,6 +326,12 @@ def _status(error) -> str:
     if isinstance(error, KeyboardInterrupt):
         return "interrupted"
     return f"failed: {error}"
+
+
+def _json_safe_nested(values: dict) -> dict:
+    """:func:`_json_safe` of each dict among the values (None left as it is)."""
+    return {key: None if value is None else _json_safe(value)
+            for key, value in values.items()}
 
 
 def _json_safe(values: dict) -> dict:

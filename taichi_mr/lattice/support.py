@@ -93,9 +93,14 @@ def _block_peaks(pointer: ti.template(), omega: ti.template(), peak: ti.template
 
 @ti.kernel
 def _release(pointer: ti.template(), omega: ti.template(), peak: ti.template(),
-             block: ti.template(), threshold: ti.f64, ledger: ti.types.ndarray()):
+             block: ti.template(), threshold: ti.f64, kept: ti.types.ndarray(),
+             ledger: ti.types.ndarray()):
     for bi, bj in pointer:
-        if peak[bi, bj] < threshold:
+        i0 = bi * block
+        j0 = bj * block
+        outside = (i0 + block - 1 < kept[0] or i0 > kept[2]
+                   or j0 + block - 1 < kept[1] or j0 > kept[3])
+        if peak[bi, bj] < threshold or outside:
             for a, b in ti.ndrange(block, block):
                 i = bi * block + a
                 j = bj * block + b
@@ -115,11 +120,13 @@ def level_peak(level) -> float:
 
 
 def release_quiet_blocks(level, relative_threshold: float,
-                         reference: float | None = None) -> dict:
+                         reference: float | None = None, window=None) -> dict:
     """Free blocks with max |omega| < relative_threshold * reference (default: the
     level's max |omega|; a hierarchy passes the max over its levels, so that a level
     holding only zeros is emptied, and has taken each level's :func:`level_peak`
-    since its last change: the block peaks it fills are the ones compared here).
+    since its last change: the block peaks it fills are the ones compared here), and,
+    given a ``window`` ((x0, x1), (y0, y1)) in physical units (either pair None for no
+    bound on that axis), every block whose nodes all lie outside it.
 
     Returns the released circulation, linear moments (sum x w h^2, sum y w h^2) and
     second moment (sum |x|^2 w h^2) in physical units, and the number of blocks.
@@ -127,11 +134,25 @@ def release_quiet_blocks(level, relative_threshold: float,
     s = level.storage
     if reference is None:
         reference = level_peak(level)
+    kept = window_nodes(level, window)
     ledger = np.zeros(5)
-    if relative_threshold > 0 and reference > 0:
-        _release(s.pointer, s.omega, s.block_peak, level.block,
-                 relative_threshold * reference, ledger)
+    threshold = relative_threshold * reference if reference > 0 else 0.0
+    if threshold > 0 or window is not None:
+        _release(s.pointer, s.omega, s.block_peak, level.block, threshold, kept, ledger)
     return physical_moments(level, ledger[:4]) | {"blocks": int(ledger[4])}
+
+
+def window_nodes(level, window) -> np.ndarray:
+    """(i0, j0, i1, j1), inclusive, of the level's nodes inside ``window`` (see
+    :func:`release_quiet_blocks`): the whole index range along an unbounded axis."""
+    far = 2**30
+    kept = [-far, -far, far, far]
+    for axis, bounds in enumerate(window or (None, None)):
+        if bounds is not None:
+            lo, hi = ((b - level.origin[axis]) / level.h for b in bounds)
+            kept[axis] = max(-far, min(far, math.ceil(lo)))
+            kept[axis + 2] = max(-far, min(far, math.floor(hi)))
+    return np.array(kept, dtype=np.int32)
 
 
 RELEASED = ("circulation", "moment_x", "moment_y", "second_moment", "blocks")
@@ -150,6 +171,17 @@ def book_released(ledger: dict, released: dict, where: str) -> None:
                              "was stopped.")
     for key, value in released.items():
         ledger[key] += value
+
+
+def carry_released(ledger: dict, displacement) -> None:
+    """Translate the released vorticity of ``ledger`` by ``displacement`` (dx, dy):
+    released vorticity goes on with the free stream, so that the impulse of all the
+    vorticity, released included, changes as the kept vorticity's would with it."""
+    dx, dy = displacement
+    gamma, mx, my = ledger["circulation"], ledger["moment_x"], ledger["moment_y"]
+    ledger["second_moment"] += 2 * (dx * mx + dy * my) + (dx * dx + dy * dy) * gamma
+    ledger["moment_x"] = mx + dx * gamma
+    ledger["moment_y"] = my + dy * gamma
 
 
 def physical_moments(level, index_moments) -> dict:

@@ -131,7 +131,7 @@ class AmrModel(VorticityModel):
                             scene.get("multiresolution.coarsen_tolerance"),
                             scene.get("multiresolution.indicator"))
         self.released = support.empty_ledger()
-        self.velocity.free_stream = scene.get("flow.free_stream")
+        self.velocity.free_stream = self.free_stream
         self.bodies = None
         self._step_fields = None
         if scene.bodies:
@@ -206,7 +206,8 @@ class AmrModel(VorticityModel):
             gradient, self._speed = self.velocity.bounds(geometry, fields)
             if self.bodies is not None:
                 l = len(self.levels) - 1
-                gradient = max(gradient, self.bodies.rate(*fields[l], geometry.boxes[l]))
+                gradient = self.wall_bounded(gradient,
+                                             self.bodies.rate(*fields[l], geometry.boxes[l]))
         return gradient
 
     def advance(self, dt: float) -> None:
@@ -249,6 +250,7 @@ class AmrModel(VorticityModel):
                 self.hierarchy.adapt(*self._adapt_args)
                 self.adaptations += 1
         with self.timers("support"):
+            self.carry_released(dt)
             self._release()
         velocity.finish_step()
         if self.bodies is not None:
@@ -273,7 +275,8 @@ class AmrModel(VorticityModel):
         reference = max(support.level_peak(level) for level in self.levels)
         for level in self.levels:
             support.book_released(
-                self.released, support.release_quiet_blocks(level, self.threshold, reference),
+                self.released,
+                support.release_quiet_blocks(level, self.threshold, reference, self.window),
                 self.clock.where())
 
     # -- evaluation ---------------------------------------------------------------------

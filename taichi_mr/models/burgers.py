@@ -66,6 +66,7 @@ class BurgersModel:
 
     dimension = 1
     field_name = "velocity"
+    rate_source = "field"
 
     def __init__(self, scene, clock):
         get = scene.get

@@ -33,6 +33,9 @@ class Model(Protocol):
     field_name: str
     #: The longest step the model allows (inf for most; the CFL step is capped by it).
     max_step: float
+    #: What set the last rate: "walls" where a body's penalized velocity did, else
+    #: the field's own gradient ("field").
+    rate_source: str
     #: Accumulated wall time and calls per named stage of the step.
     timers: object
 

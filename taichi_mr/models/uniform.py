@@ -203,7 +203,6 @@ class UniformModel(VorticityModel):
         self._step_box = None
         self._speed = 0.0
         self.released = support.empty_ledger()
-        self.free_stream = scene.get("flow.free_stream")
         self.bodies = BodyForcing(scene, self.level, self.clock) if scene.bodies else None
         self._step_velocity = None
         if self.periodic:
@@ -284,7 +283,7 @@ class UniformModel(VorticityModel):
             gradient, self._speed = velocity_bounds(u, v, box[2], box[3], self.h,
                                                     self.periodic)
             if self.bodies is not None:
-                gradient = max(gradient, self.bodies.rate(u, v, box))
+                gradient = self.wall_bounded(gradient, self.bodies.rate(u, v, box))
         self._step_box = box
         self._step_velocity = u, v
         return gradient
@@ -316,6 +315,7 @@ class UniformModel(VorticityModel):
             with self.timers("diffusion"):
                 self.diffusion.step(dt)
         with self.timers("support"):
+            self.carry_released(dt)
             self._release()
         if self.bodies is not None:
             with self.timers("bodies"):
@@ -369,7 +369,8 @@ class UniformModel(VorticityModel):
         if self.periodic:
             return
         support.book_released(self.released,
-                              support.release_quiet_blocks(self.level, self.threshold),
+                              support.release_quiet_blocks(self.level, self.threshold,
+                                                           window=self.window),
                               self.clock.where())
 
     # -- evaluation ---------------------------------------------------------------------

@@ -7,6 +7,7 @@ import math
 from ..diagnostics import elliptical_diagnostics, vorticity_diagnostics
 from ..backend import default_threads
 from ..kernels.remeshing import get_remesh_kernel
+from ..lattice import support
 from ..operators.diffusion import IsotropicPSE
 from ..operators.heat_kernel import HeatKernelDiffusion
 from ..scenes.initial import build_vortices
@@ -16,12 +17,13 @@ from ..timing import StageTimers
 class VorticityModel:
     """The base of the 2D vorticity models: the run's clock, the stage timers, and the
     scene's viscosity, spacing ``h``, remeshing kernel, support threshold and initial
-    vortices; the diagnostics from the model's moments (the subclass gives
+    vortices, free stream and outflow window; the diagnostics from the model's moments (the subclass gives
     ``moments()``, ``particle_count()`` and ``initial``, the moments at t = 0)."""
 
     dimension = 2
     field_name = "vorticity field"
     max_step = math.inf
+    rate_source = "field"
 
     def __init__(self, scene, clock):
         self.clock = clock
@@ -31,6 +33,23 @@ class VorticityModel:
         self.kernel = get_remesh_kernel(scene.get("discretization.remesh_kernel"))
         self.threshold = scene.get("discretization.support_threshold")
         self.vortices = build_vortices(scene.vortices)
+        self.free_stream = scene.get("flow.free_stream")
+        window = (scene.get("domain.window_x"), scene.get("domain.window_y"))
+        self.window = window if any(window) else None
+
+    def wall_bounded(self, gradient: float, walls: float) -> float:
+        """The rate of a step whose field has velocity gradient ``gradient`` and whose
+        bodies' penalized velocity has ``walls``: the larger (``rate_source`` says
+        which)."""
+        self.rate_source = "walls" if walls > gradient else "field"
+        return max(gradient, walls)
+
+    def carry_released(self, dt: float) -> None:
+        """Move the released vorticity (the ``released`` ledger) with the free stream
+        over a step ``dt``."""
+        if self.free_stream is not None and dt > 0:
+            support.carry_released(self.released, (self.free_stream[0] * dt,
+                                                   self.free_stream[1] * dt))
 
     def lattice_pse(self, scene) -> bool:
         """Whether the lattice levels diffuse by PSE (they keep its rates)."""

@@ -156,6 +156,14 @@ SCENE_KEYS = [
        "Unbounded lattices: nodes per axis of the index range the support may use.",
        minimum=32, maximum=MAX_NODES,
        reads=(UNBOUNDED, LATTICE_MODES)),
+    _k("domain.window_x", "vector2", None,
+       "Outflow window [x0, x1]: after each step, blocks of vorticity whose nodes all lie "
+       "beyond it are released (booked in released_circulation and carried on by the "
+       "free stream; docs/bodies.md); absent: no bound in x.", optional=True,
+       reads=(VORTICITY, UNBOUNDED, LATTICE_MODES)),
+    _k("domain.window_y", "vector2", None,
+       "Outflow window [y0, y1], as domain.window_x along y.", optional=True,
+       reads=(VORTICITY, UNBOUNDED, LATTICE_MODES)),
     _k("discretization.h", "float", REQUIRED, "Lattice spacing (particle distance).",
        minimum=0.0, exclusive_minimum=True),
     _k("discretization.remesh_kernel", "str", "mp4", "Remeshing kernel.",
@@ -656,6 +664,40 @@ def _check_scales(scene: dict) -> None:
                     "allowed.")
 
 
+def _check_window(scene: dict) -> None:
+    """Refuse an outflow window that is empty or does not hold every body with its wall
+    band (mollification + 4 finest spacings beyond the wall, from t = 0 to the end time)
+    and every initial vortex's centre (one sentence each)."""
+    end = scene["time"]["end"]
+    if scene.get("body"):
+        finest = scene["discretization"]["h"]
+        if scene["multiresolution"]["mode"] == "amr":
+            finest /= 2 ** (scene["multiresolution"]["levels"] - 1)
+        band = (scene["bodies"]["mollification"] + 4) * finest
+    for axis, name in enumerate("xy"):
+        bounds = scene["domain"].get(f"window_{name}")
+        if bounds is None:
+            continue
+        lo, hi = bounds
+        if not lo < hi:
+            raise SceneError(f"domain.window_{name} must be [lo, hi] with lo < hi, not "
+                             f"{[lo, hi]}.")
+        for n, body in enumerate(scene.get("body", [])):
+            start = body["center"][axis]
+            path = (start, start + body["velocity"][axis] * end)
+            reach = body["radius"] + band
+            if not (lo <= min(path) - reach and max(path) + reach <= hi):
+                raise SceneError(
+                    f"domain.window_{name} {[lo, hi]} must hold body[{n}] "
+                    f"({body['name']!r}) and its wall band, from {min(path) - reach:g} to "
+                    f"{max(path) + reach:g}.")
+        for n, vortex in enumerate(scene["initial"].get("vortex", [])):
+            c = vortex.get("center", (lo, lo))[axis]
+            if not lo <= c <= hi:
+                raise SceneError(f"domain.window_{name} {[lo, hi]} must hold the centre "
+                                 f"of initial.vortex[{n}], at {c:g}.")
+
+
 def _check_keys(table: dict, prefix: str, known: list | None = None) -> None:
     """Refuse a key of ``table`` (the table at dotted ``prefix``) that is not in
     ``known`` (default: the names the scene keys give it), and check its nested tables
@@ -796,6 +838,7 @@ def resolve(data: dict, before: dict | None = None, lenient: bool = False) -> tu
     _resolve_bodies(out, data, lenient)
     left_out = _drop_unread(out, data, before, lenient)
     _check_scales(out)
+    _check_window(out)
     return out, left_out
 
 

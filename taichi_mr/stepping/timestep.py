@@ -62,7 +62,14 @@ def scene_dt(scene, rate: float, longest: float = math.inf) -> float:
     """The step a scene asks for at the rate ``rate`` (the bound on ||grad u||_inf):
     its fixed ``time.dt``, or the Lagrangian CFL step ``time.lagrangian_cfl`` / rate,
     at most ``longest``."""
+    return scene_step(scene, rate, longest)[0]
+
+
+def scene_step(scene, rate: float, longest: float = math.inf) -> tuple:
+    """(dt, the bound that set it) of :func:`scene_dt`: "fixed" (``time.dt``),
+    "lagrangian_cfl" or "longest"."""
     fixed = scene.get("time.dt")
     if fixed is not None:
-        return fixed
-    return min(lagrangian_dt(rate, scene.get("time.lagrangian_cfl")), longest)
+        return fixed, "fixed"
+    dt = lagrangian_dt(rate, scene.get("time.lagrangian_cfl"))
+    return (dt, "lagrangian_cfl") if dt <= longest else (longest, "longest")

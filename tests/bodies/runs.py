@@ -122,6 +122,59 @@ def nested_run(end: str = "1.0") -> dict:
     return out
 
 
+#: A weak Lamb-Oseen vortex carried by a stream across the outflow window's edge x = 0.8
+#: (no body): its self-induced velocity moves its centroid by little, the stream by much.
+WINDOW_STREAM = [1.0, 0.25]
+WINDOW_VORTEX = {"circulation": 0.02, "center": [0.0, 0.1]}
+
+
+def window_vortex_run(mode: str = "uniform") -> dict:
+    """The vortex of :data:`WINDOW_VORTEX` to t = 1.5 (past the window's edge by then) on
+    a uniform level or two nested ones: every tenth step's time, kept and released
+    circulation, and the moments of all the vorticity, released included."""
+    from taichi_mr import Simulation
+    from taichi_mr.scenes.schema import Scene
+    data = {"time": {"end": 1.5, "dt": 0.01},
+            "flow": {"viscosity": 0.001, "free_stream": WINDOW_STREAM},
+            "domain": {"window_x": [-1.0, 0.8]}, "discretization": {"h": 0.02},
+            "initial": {"vortex": [{"kind": "lamb-oseen", "core": 0.15, **WINDOW_VORTEX}]}}
+    if mode == "amr":
+        data |= {"multiresolution": {"mode": "amr", "levels": 2},
+                 "discretization": {"h": 0.04}}
+    rows = []
+    with Simulation(Scene.from_dict(data)) as sim:
+        while sim.time < 1.5:
+            sim.step(until=1.5)
+            if sim.step_count % 10 == 0:
+                m, released = sim.model.moments(), sim.model.released
+                rows.append({"time": sim.time, "kept": m["circulation"],
+                             "released": released["circulation"],
+                             "moment_x": -m["linear_impulse_y"] + released["moment_x"],
+                             "moment_y": m["linear_impulse_x"] + released["moment_y"]})
+    return {"rows": rows}
+
+
+#: The coarse cylinder with an outflow window a quarter diameter behind it, inside its
+#: near wake.
+WINDOW = {"domain.window_x": [-1.0, 0.75], "time.end": 2.5}
+
+
+def window_run() -> dict:
+    """The coarse cylinder (:data:`SMALL_BLOCKS`) with the outflow window of
+    :data:`WINDOW`: every step's diagnostics, the released ledger, int y omega of
+    the kept vorticity, and the largest x of a particle holding vorticity."""
+    from taichi_mr import Simulation, load_scene
+    from taichi_mr.simulation import Callback
+    rows = []
+    with Simulation(load_scene("cylinder-re550", {**COARSE, **SMALL_BLOCKS,
+                                                  **WINDOW})) as sim:
+        sim.run(callbacks=[Callback(lambda s: rows.append(s.diagnostics(energy=False)))])
+        positions, gamma = sim.model.particles()
+        return {"rows": rows, "released": sim.model.released,
+                "kept_moment_y": sim.model.moments()["linear_impulse_x"],
+                "largest_x": float(positions[gamma != 0, 0].max())}
+
+
 #: A cylinder at rest inside a Lamb-Oseen vortex centred on it, no stream: the wall
 #: brakes the swirl, so the fluid turns the body (a torque and no force).
 SPIN = {"flow.free_stream": [0.0, 0.0], "time.end": 0.3,
@@ -159,7 +212,8 @@ def restart_run(folder: str, nested: str = "") -> dict:
 
 
 RUNS = {"stream": stream_run, "cylinder": cylinder_run, "spin": spin_run,
-        "restart": restart_run, "nested": nested_run}
+        "restart": restart_run, "nested": nested_run, "window_vortex": window_vortex_run,
+        "window": window_run}
 
 
 def measure(name: str, *args) -> dict:

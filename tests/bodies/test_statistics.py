@@ -49,3 +49,17 @@ def test_no_statistics_before_the_shedding_is_periodic(case):
         t, drag, lift = history()
         lift = np.zeros_like(lift)
     assert shedding_statistics(t, drag, lift, 1.0, 1.0) is None
+
+
+def test_a_lift_with_two_maxima_a_period_is_periodic_by_its_periods():
+    """A coarse wake's lift can peak twice a period, the two maxima 10% apart: the
+    periods' largest lift, not successive maxima, says it is periodic."""
+    t, drag, lift = history()
+    phase = 2 * np.pi * FREQUENCY * t + 0.4
+    amplitude = 0.325 * np.minimum(1.0, np.exp((t - 100.0) / 5))   # history()'s
+    lift = amplitude * (np.sin(phase) + 0.3 * np.sin(3 * phase) + 0.05 * np.sin(2 * phase))
+    got = shedding_statistics(t, drag, lift, 1.0, 1.0)
+    assert got["strouhal_number"] == pytest.approx(FREQUENCY, rel=1e-6)
+    # orthogonal harmonics: r.m.s. = 0.325 sqrt((1 + 0.3^2 + 0.05^2) / 2)
+    assert got["rms_lift_coefficient"] == pytest.approx(
+        0.325 * np.sqrt((1 + 0.09 + 0.0025) / 2), rel=1e-5)

@@ -23,6 +23,7 @@ import report  # noqa: E402
 import run  # noqa: E402
 
 from taichi_mr.diagnostics import effective_reynolds_number, local_maximum  # noqa: E402
+from taichi_mr.io.diagnostics_file import read_diagnostics  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -120,7 +121,7 @@ def test_the_scene_defaults_meet_koumoutsakos_targets_to_t8(tmp_path):
     out = tmp_path / "run"
     assert main(["run", "elliptical-vortex", "--set", "time.end=8", "--set",
                  "discretization.h=0.005", "--out", str(out), "--quiet"]) == 0
-    d = report.read_rows(out / "diagnostics.csv")
+    d = read_diagnostics(out / "diagnostics.csv")
     t, lam = d["time"], d["aspect_ratio"]
     assert t[-1] == pytest.approx(8.0)
     assert 1.0 <= np.interp(1.5, t, lam) <= 1.25
