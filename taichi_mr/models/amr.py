@@ -54,7 +54,7 @@ from ..scenes.initial import total_vorticity
 from ..stepping.runge_kutta import get_runge_kutta
 from ..stepping.stages import push_through_stages
 from ..velocity.freespace import FreeSpaceSolver
-from ..velocity.nbody import biot_savart
+from ..velocity.fmm import blob_velocity
 from .uniform import sample_initial_support, support_box
 from .protocol import ExportGrid
 from .vorticity import VorticityModel
@@ -386,7 +386,7 @@ class AmrModel(VorticityModel):
 
     def velocity_at(self, points) -> np.ndarray:
         """Velocity (n, 2) at physical points: from the finest level whose velocity box
-        holds the point, the direct sum over all particles beyond the coarsest box."""
+        holds the point, the blobs' sum (FMM) over all particles beyond the coarsest box."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
         velocity = self.velocity
         geometry, fields = self.nodal_velocity()
@@ -407,7 +407,7 @@ class AmrModel(VorticityModel):
                 done |= pick
         if not done.all():
             positions, gamma = self.particles()
-            out[~done] = biot_savart(positions, gamma, points[~done], core=self.h)
+            out[~done] = blob_velocity(positions, gamma, self.h, points[~done])
             if self.velocity.free_stream is not None:
                 out[~done] += self.velocity.free_stream
         return out

@@ -42,7 +42,7 @@ from ..scenes.initial import total_vorticity
 from ..stepping.runge_kutta import get_runge_kutta
 from ..stepping.stages import push_through_stages
 from ..velocity.freespace import FreeSpaceSolver, box_size
-from ..velocity.nbody import biot_savart
+from ..velocity.fmm import blob_velocity
 from ..velocity.periodic import PeriodicSolver
 from .protocol import ExportGrid
 from .vorticity import VorticityModel
@@ -400,7 +400,7 @@ class UniformModel(VorticityModel):
 
     def velocity_at(self, points) -> np.ndarray:
         """Velocity (n, 2) at physical points from the lattice solve of the current field
-        (the direct sum for points far beyond the support)."""
+        (the blobs' sum by the FMM for points far beyond the support)."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
         level = self.level
         if self.periodic:
@@ -417,7 +417,7 @@ class UniformModel(VorticityModel):
                 if span > 4 * max(bounds[2] - bounds[0], bounds[3] - bounds[1], 256):
                     positions, gamma = self.particles()
                     return self._with_stream(
-                        biot_savart(positions, gamma, points, core=self.h))
+                        blob_velocity(positions, gamma, self.h, points))
         box = self.support_box(extra)
         self._displace([])
         i0, j0, nx, ny = box

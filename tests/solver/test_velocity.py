@@ -73,8 +73,9 @@ def test_periodic_solve_is_exact_for_taylor_green():
         assert np.abs(u - exact).max() < 1e-12
 
 
-def test_far_points_use_direct_biot_savart():
-    """Points far outside the support get the blob-sum velocity (close to a point vortex)."""
+def test_far_points_get_the_blob_sum():
+    """Points far outside the support get the blobs' velocity by the FMM (close to a
+    point vortex's)."""
     scene = {"discretization": {"h": 0.05},
              "initial": {"vortex": [{"kind": "lamb-oseen", "core": 0.2, "circulation": 2.0}]}}
     with Simulation(scene) as sim:
