@@ -178,6 +178,9 @@ def test_classes_and_functions_are_of_readable_size():
 # every new lattice shape is a Taichi tree the process keeps (see taichi_mr.backend).
 SMALL = {
     "burgers-agm": {},
+    "cylinder-re40": {"discretization.h": 0.125, "multiresolution.levels": 2,
+                      "discretization.block": 8, "domain.capacity": 256},
+    "cylinder-re100": {"discretization.h": 0.0625},
     "cylinder-re550": {"discretization.h": 0.0625},
     "elliptical-vortex": {"discretization.h": 0.1},
     "elliptical-vortex-quartic": {"discretization.h": 0.1},

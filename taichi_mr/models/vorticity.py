@@ -16,9 +16,10 @@ from ..timing import StageTimers
 
 class VorticityModel:
     """The base of the 2D vorticity models: the run's clock, the stage timers, and the
-    scene's viscosity, spacing ``h``, remeshing kernel, support threshold and initial
-    vortices, free stream and outflow window; the diagnostics from the model's moments (the subclass gives
-    ``moments()``, ``particle_count()`` and ``initial``, the moments at t = 0)."""
+    scene's viscosity, spacing ``h``, remeshing kernel, support threshold, initial
+    vortices, free stream and outflow window; the diagnostics from the model's moments
+    (the subclass gives ``moments()``, ``particle_count()`` and ``initial``, the moments
+    at t = 0)."""
 
     dimension = 2
     field_name = "vorticity field"

@@ -91,6 +91,13 @@ def test_a_body_at_rest_makes_no_net_circulation(cylinder):
     assert cylinder["summed_circulation"] > 1.0       # the walls did make vorticity
 
 
+def test_the_walls_bound_the_first_step(cylinder):
+    """At the impulsive start there is no vorticity: the penalized velocity at the
+    walls alone bounds the step, and dt_limit says so."""
+    limits = [row["dt_limit"] for row in cylinder["rows"]]
+    assert limits[0] == "lagrangian_cfl_walls" and limits[-1] == "end"
+
+
 def test_the_fluid_inside_the_body_moves_with_it(cylinder):
     """At r <= 0.4 (the band begins at R - eps = 0.4375), after a step's transport
     and diffusion have moved the walls' vorticity (the next penalization removes what

@@ -160,7 +160,7 @@ def test_a_scene_runs_three_steps_or_is_refused_in_one_line(scene):
         message = str(err)
         assert message.strip() and "\n" not in message, repr(message)
         return
-    bad = {k: v for k, v in diagnostics.items() if not finite(v)}
+    bad = {k: v for k, v in diagnostics.items() if not isinstance(v, str) and not finite(v)}
     if math.isnan(bad.get("aspect_ratio", 0.0)):
         # by design (11f4f88): NaN where the second moments describe no ellipse
         # (vorticity of both signs; a support of one node, J = R = 0)
