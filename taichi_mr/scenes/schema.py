@@ -692,7 +692,7 @@ def _check_window(scene: dict) -> None:
                     f"({body['name']!r}) and its wall band, from {min(path) - reach:g} to "
                     f"{max(path) + reach:g}.")
         for n, vortex in enumerate(scene["initial"].get("vortex", [])):
-            c = vortex.get("center", (lo, lo))[axis]
+            c = vortex["center"][axis] if "center" in vortex else lo    # Taylor-Green
             if not lo <= c <= hi:
                 raise SceneError(f"domain.window_{name} {[lo, hi]} must hold the centre "
                                  f"of initial.vortex[{n}], at {c:g}.")
