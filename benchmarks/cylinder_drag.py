@@ -15,7 +15,8 @@ drag is then printed at the same T without a published value to compare with.
 
 A row is ``D/h,cfl`` (one uniform level) or ``D/h,cfl,levels,tolerance`` (nested
 levels whose finest has D / h, refined where the detail exceeds ``tolerance``, coarsened
-below a quarter of it, level 0 as wide as the scene's lattice); ``scene`` runs the scene's defaults (D / h = 128, CFL 0.025).
+below a quarter of it, level 0 as wide as the scene's lattice); ``scene`` runs the
+scene's defaults (D / h = 128, CFL 0.025).
 The column "against row 1" is the largest |Cd - Cd_1| over 1 <= T <= end, relative
 to the largest Cd_1 there, with Cd_1 the first row's drag (interpolated at each row's
 times).

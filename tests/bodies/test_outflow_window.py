@@ -4,8 +4,8 @@ with the free stream in the books.
 Exact references: a vortex in a uniform stream, whose vorticity's centroid (released
 vorticity included) moves at the stream's speed whatever the window takes; and, for
 a cylinder whose window cuts its near wake, the penalization's force (which never
-reads the books) against the impulse estimate (which does). The refusals of a window
-that is empty or cuts a body's wall band are tested with the other bad scenes.
+reads the books) against the impulse estimate (which does). Then the refusals: a
+window that is empty, cuts a body's wall band, or leaves out an initial vortex.
 
 Every simulation here runs in a child process (:mod:`tests.bodies.runs` says why).
 """
