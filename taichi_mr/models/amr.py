@@ -138,6 +138,8 @@ class AmrModel(VorticityModel):
             self.bodies = BodyForcing(scene, levels[-1], self.clock)
             band = scene.get("bodies.refine_band") * levels[-1].h
             self.hierarchy.require(self.bodies.near(band))
+        if self.window is not None:
+            self.hierarchy.measure_inside(self.window)
         if self.vortices:
             sample_initial_support(levels[0], self.vortices, self.velocity.margins[0])
         self._release()
@@ -390,9 +392,9 @@ class AmrModel(VorticityModel):
         points = np.asarray(points, dtype=float).reshape(-1, 2)
         velocity = self.velocity
         geometry, fields = self.nodal_velocity()
-        if geometry is None:
-            return np.zeros_like(points)
         out = np.zeros((len(points), 2))
+        if geometry is None:
+            return out + (self.velocity.free_stream or 0.0)
         done = np.zeros(len(points), dtype=bool)
         for l, box, (u, v) in reversed(list(velocity.boxes(geometry, fields))):
             p = self.levels[l].to_index_units(points)

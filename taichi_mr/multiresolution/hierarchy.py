@@ -153,6 +153,7 @@ class Hierarchy:
             raise
         self.refined = [np.zeros(level.blocks, dtype=bool) for level in self.levels[:-1]]
         self.required = None    # per level but the last, blocks refined whatever the detail
+        self.measured = None    # per level but the last, blocks whose detail counts
         self._kept = [None] + [np.zeros(level.blocks, dtype=bool) for level in self.levels[1:]]
         self._tapers = {}       # level -> (box, its refinement flags, the taper)
 
@@ -389,6 +390,8 @@ class Hierarchy:
         b = self.block
         view = (slice(i0 // b, (i0 + nx) // b), slice(j0 // b, (j0 + ny) // b))
         new[view] = (d > refine_tolerance) | (old[view] & (d >= coarsen_tolerance))
+        if self.measured is not None:
+            new &= self.measured[l]
         return new
 
     def require(self, near) -> None:
@@ -404,6 +407,28 @@ class Hierarchy:
                                         (bj[None, :] + 0.5) * b - 0.5)
             x, y = np.broadcast_arrays(x, y)
             self.required.append(near(x, y, (b - 1) * level.h / np.sqrt(2)))
+
+    def measure_inside(self, window) -> None:
+        """Refine by detail only the blocks well inside the outflow ``window`` ((x0, x1),
+        (y0, y1), either pair None). Each level releases its blocks beyond the window
+        whole, so its field stops at a block's edge beyond the window's, and that cut
+        has a large detail of its own on every level: the prolongation spreads a
+        coarse cut over S coarse spacings, the detail reads 2 S spacings of its level.
+        The blocks with nodes within (3 S + 1) coarsest spacings of the window's edge,
+        or beyond it, are therefore not refined by detail (the bodies' required blocks
+        still are)."""
+        reach = (3 * self.kernel.support + 1) * self.levels[0].h
+        self.measured = []
+        for level in self.levels[:-1]:
+            inside = np.ones(level.blocks, dtype=bool)
+            for axis, bounds in enumerate(window):
+                if bounds is None:
+                    continue
+                first = level.origin[axis] + np.arange(level.blocks[axis]) * self.block * level.h
+                last = first + (self.block - 1) * level.h
+                ok = (first - reach >= bounds[0]) & (last + reach <= bounds[1])
+                inside &= ok[:, None] if axis == 0 else ok[None, :]
+            self.measured.append(inside)
 
     def _widen(self, flags: np.ndarray) -> np.ndarray:
         return dilated(flags, self.buffer)

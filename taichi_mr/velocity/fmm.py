@@ -157,7 +157,7 @@ def blob_velocity(sources, circulations, cores, targets=None, method: str = "fmm
                   accuracy: float = 1e-10):
     """Velocity (m, 2) of Gaussian blobs with per-source (or one) core.
 
-    ``targets=None`` evaluates at the sources. ``accuracy`` is the relative accuracy
+    ``targets=None`` evaluates at the sources; no sources, no velocity. ``accuracy`` is the relative accuracy
     asked of the FMM and of the truncated correction; ``"direct"`` ignores it (the sum
     and the correction are then exact to round-off).
     """
@@ -167,6 +167,8 @@ def blob_velocity(sources, circulations, cores, targets=None, method: str = "fmm
         targets = np.ascontiguousarray(targets, dtype=np.float64).reshape(-1, 2)
     if np.any(np.asarray(cores) <= 0):
         raise SceneError("blob cores must be > 0.")
+    if not len(sources):
+        return np.zeros((len(sources if targets is None else targets), 2))
     far = point_vortex_velocity(sources, circulations, targets, method, accuracy)
     tolerance = ROUND_OFF if method == "direct" else accuracy
     return far + mollifier_correction(sources, circulations, cores, targets, tolerance)

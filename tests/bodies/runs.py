@@ -129,12 +129,14 @@ WINDOW_VORTEX = {"circulation": 0.02, "center": [0.0, 0.1]}
 
 
 def window_vortex_run(mode: str = "uniform") -> dict:
-    """The vortex of :data:`WINDOW_VORTEX` to t = 1.5 (past the window's edge by then) on
-    a uniform level or two nested ones: every tenth step's time, kept and released
-    circulation, and the moments of all the vorticity, released included."""
+    """The vortex of :data:`WINDOW_VORTEX` to t = 2 (1.2 past the window's edge by then,
+    beyond the coarse level's last block there, which holds vorticity up to one
+    block, 0.64, past the edge) on a uniform level or two nested ones: every tenth
+    step's time, kept and released circulation, and the moments of all the
+    vorticity, released included."""
     from taichi_mr import Simulation
     from taichi_mr.scenes.schema import Scene
-    data = {"time": {"end": 1.5, "dt": 0.01},
+    data = {"time": {"end": 2.0, "dt": 0.01},
             "flow": {"viscosity": 0.001, "free_stream": WINDOW_STREAM},
             "domain": {"window_x": [-1.0, 0.8]}, "discretization": {"h": 0.02},
             "initial": {"vortex": [{"kind": "lamb-oseen", "core": 0.15, **WINDOW_VORTEX}]}}
@@ -143,8 +145,8 @@ def window_vortex_run(mode: str = "uniform") -> dict:
                  "discretization": {"h": 0.04}}
     rows = []
     with Simulation(Scene.from_dict(data)) as sim:
-        while sim.time < 1.5:
-            sim.step(until=1.5)
+        while sim.time < 2.0:
+            sim.step(until=2.0)
             if sim.step_count % 10 == 0:
                 m, released = sim.model.moments(), sim.model.released
                 rows.append({"time": sim.time, "kept": m["circulation"],

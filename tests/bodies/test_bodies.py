@@ -15,6 +15,7 @@ import csv
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 
@@ -224,10 +225,18 @@ def test_two_bodies_need_two_names_and_bodies_need_a_body():
         Scene.from_dict({**stream_scene().data, "bodies": {"penalization": 1e6}})
 
 
-def test_a_body_run_folder_has_its_forces_and_documents_them(tmp_path):
+@pytest.mark.parametrize("scene, changes", [
+    ("cylinder-re550", ["discretization.h=0.03125"]),
+    # nested, and no vorticity when the first fields are written: the velocity far
+    # from the boxes is the stream's alone
+    ("cylinder-re40", ["discretization.h=0.125", "multiresolution.levels=2",
+                       "discretization.block=8", "domain.capacity=256"]),
+])
+def test_a_body_run_folder_has_its_forces_and_documents_them(tmp_path, scene, changes):
     out = tmp_path / "run"
-    result = cli("run", "cylinder-re550", "--set", "discretization.h=0.03125",
-                 "--set", "time.end=0.02", "--out", str(out), "--quiet")
+    sets = [arg for change in changes for arg in ("--set", change)]
+    result = cli("run", scene, *sets, "--set", "time.end=0.02", "--out", str(out),
+                 "--quiet")
     assert result.returncode == 0, result.stderr
     assert (out / "forces.png").stat().st_size > 0
     assert json.loads((out / "summary.json").read_text())["shedding"] == {"cylinder": None}
@@ -235,5 +244,6 @@ def test_a_body_run_folder_has_its_forces_and_documents_them(tmp_path):
     with open(out / "diagnostics.csv", newline="") as f:
         columns = next(csv.reader(f))
     assert {"drag_coefficient", "drag_coefficient_impulse"} <= set(columns)
-    for name in [p.name for p in out.iterdir()] + columns:
+    levels = [re.sub(r"_level_\d+$", "_level_l", c) for c in columns]   # one per level
+    for name in [p.name for p in out.iterdir()] + levels:
         assert f"`{name}`" in text, name

@@ -30,7 +30,7 @@ def test_released_vorticity_goes_on_with_the_stream(vortex):
     rows = vortex["rows"]
     gamma = WINDOW_VORTEX["circulation"]
     x0, y0 = WINDOW_VORTEX["center"]
-    assert rows[-1]["released"] > 0.999 * gamma      # the window took it all by t = 1.5
+    assert rows[-1]["released"] > 0.999 * gamma      # the window took it all by t = 2
     assert any(0.2 * gamma < row["released"] < 0.8 * gamma for row in rows)  # and part
     for row in rows:
         t = row["time"]

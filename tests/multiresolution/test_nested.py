@@ -362,3 +362,26 @@ def test_a_finer_root_solves_the_velocity_as_well_on_fewer_nodes():
     errors = {name: np.abs(v - want).max() / np.abs(want).max() for name, v in got.items()}
     assert errors["chosen"] <= errors["full"] < 1e-4, errors
 
+
+
+@pytest.mark.parametrize("measured", [True, False])
+def test_the_outflow_windows_cut_is_not_refined(monkeypatch, measured):
+    """The window's edge at x = -0.6 cuts the broad vortex near its centre (at the edge
+    of the block holding x = -0.6, x = -0.64): a jump whose detail is far above the
+    refine tolerance. Only the sharp vortex, well inside at x = 2.5, is refined (from
+    x = 0.64, with its buffer); measured everywhere (``measure_inside`` made a
+    no-op), the cut is too."""
+    if not measured:
+        monkeypatch.setattr(tm.multiresolution.hierarchy.Hierarchy, "measure_inside",
+                            lambda self, window: None)
+    vortices = copy.deepcopy(TWO_VORTICES["initial"]["vortex"])
+    vortices[0]["center"] = [2.5, 0.0]
+    with tm.Simulation(scene(**{"domain.window_x": [-0.6, 4.0],
+                                "initial.vortex": vortices})) as sim:
+        sim.step()
+        sim.step()          # and the first adaptation
+        level = sim.model.levels[0]
+        rows = np.nonzero(sim.model.hierarchy.refined[0].any(axis=1))[0]
+        x = level.node_positions(rows * level.block, 0)[0]
+    assert len(x) and x.max() > 2.5
+    assert bool(x.min() > 0.5) == measured, x.min()
