@@ -46,6 +46,12 @@ MAX_FINE_NODES = 65536
 DENSE_BYTES_PER_BLOCK = 24
 
 
+def dense_block_bytes(capacity: int, count: int, block: int) -> int:
+    """Bytes the block maps of ``count`` levels take: level l has capacity 2^l nodes per
+    axis in blocks of ``block``, each block held densely."""
+    return sum((capacity * 2**l // block) ** 2 for l in range(count)) * DENSE_BYTES_PER_BLOCK
+
+
 @functools.lru_cache(maxsize=None)
 def interpolation_weights(kernel_name: str) -> tuple:
     """W(m + 1/2), m = 0 ... S - 1: the weights of the even nodes k - m and k + 1 + m
@@ -133,11 +139,11 @@ class Hierarchy:
                 f"multiresolution.levels = {count} with domain.capacity = {capacity} gives "
                 f"the finest level {fine_nodes} nodes per axis (at most {MAX_FINE_NODES}); "
                 "lower the levels or the capacity.")
-        dense = sum((capacity * 4**l // block) ** 2 for l in range(count))
-        if dense * DENSE_BYTES_PER_BLOCK > 2**31:
+        dense = dense_block_bytes(capacity, count, block)
+        if dense > 2**31:
             raise CapacityError(
-                f"the hierarchy's block maps would take {dense * DENSE_BYTES_PER_BLOCK / 2**30:.1f} "
-                "GiB; lower multiresolution.levels or domain.capacity.")
+                f"the hierarchy's block maps would take {dense / 2**30:.1f} GiB; lower "
+                "multiresolution.levels or domain.capacity.")
         self.kernel = get_remesh_kernel(kernel_name)
         self.block = block
         self.buffer = buffer

@@ -10,7 +10,8 @@ import taichi_mr as tm
 from taichi_mr.diagnostics import level_moments
 from taichi_mr.kernels.remeshing import get_remesh_kernel
 from taichi_mr.lattice import support
-from taichi_mr.multiresolution.hierarchy import dilated, upsample
+from taichi_mr.multiresolution.hierarchy import (DENSE_BYTES_PER_BLOCK, dense_block_bytes,
+                                             dilated, upsample)
 
 TWO_VORTICES = {
     "description": "a sharp vortex beside a broad one: refinement is local",
@@ -385,3 +386,12 @@ def test_the_outflow_windows_cut_is_not_refined(monkeypatch, measured):
         x = level.node_positions(rows * level.block, 0)[0]
     assert len(x) and x.max() > 2.5
     assert bool(x.min() > 0.5) == measured, x.min()
+
+
+def test_the_block_maps_estimate_counts_every_levels_blocks(nested):
+    """The refusal of too large a hierarchy reads its levels' block counts (4^l more
+    blocks on level l than on level 0, not 16^l)."""
+    levels = nested.model.levels
+    blocks = sum(level.blocks[0] * level.blocks[1] for level in levels)
+    assert dense_block_bytes(levels[0].shape[0], len(levels), levels[0].block) \
+        == blocks * DENSE_BYTES_PER_BLOCK
