@@ -38,6 +38,7 @@ from taichi_mr import Simulation, load_scene
 from taichi_mr.bodies.references import KOUMOUTSAKOS_LEONARD_RE550, relative_errors
 from taichi_mr.io.diagnostics_file import read_diagnostics
 from taichi_mr.simulation import Callback
+from taichi_mr.studies.study import history_error
 
 
 def overrides_of(row: str, end: float) -> dict:
@@ -65,15 +66,12 @@ def window_of(edge: str) -> dict:
     return {} if edge == "none" else {"domain.window_x": [-2.0, float(edge)]}
 
 
-def history_error(d: dict, reference: dict) -> float:
+def drag_history_error(d: dict, reference: dict) -> float:
     """max |Cd - Cd_ref| over 1 <= T <= the end of both, relative to max Cd_ref there
-    (Cd_ref interpolated at the times of ``d``)."""
-    end = min(d["time"][-1], reference["time"][-1])
-    window = (2 * d["time"] >= 1) & (d["time"] <= end)
-    if not window.any():
-        return np.nan
-    ref = np.interp(d["time"][window], reference["time"], reference["drag_coefficient"])
-    return float(np.abs(d["drag_coefficient"][window] - ref).max() / np.abs(ref).max())
+    (Cd_ref interpolated at the times of ``d``), as the cylinder study measures it."""
+    return history_error(list(zip(d["time"], d["drag_coefficient"])),
+                         list(zip(reference["time"], reference["drag_coefficient"])),
+                         start=0.5, relative=True)
 
 
 CAPACITY = load_scene("cylinder-re550").get("domain.capacity")
@@ -171,7 +169,7 @@ def main() -> None:
                  for t, e in m["errors"].items()]
         first = next(iter(results.values()))["history"]
         print(f"| {row} | " + " | ".join(cells) + f" | {100 * m['gap']:.2f}% | "
-              f"{100 * history_error(m['history'], first):.2f}% | "
+              f"{100 * drag_history_error(m['history'], first):.2f}% | "
               f"{m['steps']} | {m['mean_particles']:,.0f} | {m['wall']:.0f} | "
               f"{m['steps'] * m['mean_particles'] / m['wall']:.3g} |", flush=True)
     if args.plot:

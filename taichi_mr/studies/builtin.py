@@ -1,10 +1,11 @@
-"""The built-in studies: perlman, lamb-oseen, taylor-green, elliptical-vortex."""
+"""The built-in studies: perlman, lamb-oseen, taylor-green, elliptical-vortex, cylinder."""
 
 from __future__ import annotations
 
 import math
 
 from ..kernels.registry import Registry
+from ..scenes.loader import LIBRARY, read_toml
 from .study import Method, Study
 
 STUDIES = Registry("study")
@@ -56,3 +57,24 @@ STUDIES.register(Study(
             quick_spacings=[0.2, 0.1, 0.05, 0.025])],
     spacings=[0.08, 0.04, 0.02, 0.01, 0.005], quick_spacings=[0.1, 0.05, 0.025, 0.0125],
     reference="finest", quick_end_time=0.5, history="aspect_ratio"))
+
+# The built-in Re = 550 cylinder (D = 1, U = 1, T = U t / R = 2 t), its Lagrangian CFL
+# at every spacing. Nested: three levels, level 0 four times coarser than the finest
+# spacing, over the same index range as the uniform level's.
+_CYLINDER = read_toml(LIBRARY / "cylinder-re550.toml")
+_NESTED = {"multiresolution.mode": "amr", "multiresolution.levels": 3,
+           "domain.capacity": 1024}    # level 0: 1024 nodes at 4 h, the default 4096 at h
+_FINEST = [1 / 16, 1 / 32, 1 / 64, 1 / 128]
+_QUICK = [1 / 8, 1 / 16, 1 / 32, 1 / 64]
+STUDIES.register(Study(
+    "cylinder",
+    "Impulsively started cylinder at Re = 550 to T = 5: the drag history over T >= 1 "
+    "against the finest run of each method (uniform; 3 nested levels, h = level 0), "
+    "relative to the largest drag, and the vorticity at the end.",
+    _CYLINDER,
+    [Method("uniform", {}, 1.0),
+     Method("nested-3-levels", _NESTED, 1.0, spacings=[4 * h for h in _FINEST],
+            quick_spacings=[4 * h for h in _QUICK])],
+    spacings=_FINEST, quick_spacings=_QUICK, reference="finest", quick_end_time=1.0,
+    history="drag_coefficient", history_start=0.5, history_relative=True,
+    error="error_drag_coefficient"))

@@ -55,6 +55,10 @@ class Study:
     end_time: float | None = None
     quick_end_time: float | None = None
     history: str | None = field(default=None)   # diagnostic compared along the run
+    history_start: float = 0.0      # compared from this time on (an impulsive start's
+    history_relative: bool = False  # singular first instants left out), relative to
+                                    # the reference's largest |value| there if asked
+    error: str = "error_l2"         # the result column the fitted order and figures use
 
 
 def method_scene(study: Study, method: Method, h: float, end: float | None) -> Scene:
@@ -79,10 +83,19 @@ def _self_errors(sim: Simulation, reference: Simulation) -> dict:
             "relative_max": float(np.abs(diff).max() / np.abs(exact).max())}
 
 
-def _history_error(series, reference_series) -> float:
-    times, values = np.array(series).T
-    ref_t, ref_v = np.array(reference_series).T
-    return float(np.abs(values - np.interp(times, ref_t, ref_v)).max())
+def history_error(series, reference_series, start: float = 0.0,
+                  relative: bool = False) -> float:
+    """max |value - reference| over the times of ``series`` (pairs (t, value)) from
+    ``start`` to the end of both, the reference interpolated there; ``relative``: over
+    the reference's largest |value| on those times. NaN where no time is compared."""
+    times, values = np.array(series, dtype=float).T
+    ref_t, ref_v = np.array(reference_series, dtype=float).T
+    compared = (times >= start) & (times <= min(times[-1], ref_t[-1]))
+    if not compared.any():
+        return float("nan")
+    ref = np.interp(times[compared], ref_t, ref_v)
+    error = float(np.abs(values[compared] - ref).max())
+    return error / float(np.abs(ref).max()) if relative else error
 
 
 def _run(scene: Scene, history: str | None):
@@ -102,16 +115,22 @@ def _run(scene: Scene, history: str | None):
     return sim, series
 
 
+#: The most steps a warm-up takes waiting for every level to hold particles (behind a
+#: cylinder the coarse levels may stay empty for the whole run).
+WARM_UP_STEPS = 500
+
+
 def warm_up(scene: Scene) -> None:
     """Compile the kernels and fill the FFT caches that a run of ``scene`` uses: two
     steps, and on nested levels on until every level holds particles (a level's
     kernels compile when it first does: in the elliptical vortex on two levels from
-    h = 0.02 at step 80) or the scene's end."""
+    h = 0.02 at step 80), the scene's end or :data:`WARM_UP_STEPS`."""
     with Simulation(scene) as warm:
         warm.step()
         warm.step()
         counts = getattr(warm.model, "level_particles", None)
-        while counts is not None and min(counts()) == 0 and warm.time < warm.end_time:
+        while counts is not None and min(counts()) == 0 and warm.time < warm.end_time \
+                and warm.step_count < WARM_UP_STEPS:
             warm.step()
 
 
@@ -146,11 +165,13 @@ def run_study(study: Study, quick: bool = False, progress=print) -> list:
                         "particle_steps_per_second": sim.particle_steps / max(sim.wall_time, 1e-12),
                     }
                     if study.history:
-                        row[f"error_{study.history}"] = _history_error(series, reference_series)
+                        row[f"error_{study.history}"] = history_error(
+                            series, reference_series, study.history_start,
+                            study.history_relative)
                 rows.append(row)
                 if progress:
-                    progress(f"{study.name} {method.name} h={h:g}: L2 error {row['error_l2']:.3e}, "
-                             f"{row['wall_time']:.2f} s")
+                    progress(f"{study.name} {method.name} h={h:g}: {study.error} "
+                             f"{row[study.error]:.3e}, {row['wall_time']:.2f} s")
         finally:
             if reference is not None:
                 reference.close()
@@ -158,13 +179,14 @@ def run_study(study: Study, quick: bool = False, progress=print) -> list:
 
 
 def fitted_orders(study: Study, rows: list) -> dict:
-    """Fitted L2 order per method (None with fewer than three resolutions)."""
+    """Fitted order of the study's error per method (None with fewer than three
+    resolutions)."""
     orders = {}
     for method in study.methods:
         mine = [r for r in rows if r["method"] == method.name]
         if len(mine) >= 3:
             orders[method.name] = fitted_order([r["h"] for r in mine],
-                                               [r["error_l2"] for r in mine])
+                                               [r[study.error] for r in mine])
         else:
             orders[method.name] = None
     return orders
@@ -181,18 +203,25 @@ def write_results(study: Study, rows: list, out: Path) -> dict:
         writer.writeheader()
         writer.writerows(rows)
     lines = [f"# Study `{study.name}`", "", study.description, "",
-             "Wall time excludes Taichi compilation (every run is preceded by a warm-up of two steps, on nested levels until every level holds particles).", "",
+             "Wall time excludes Taichi compilation (every run is preceded by a warm-up of two "
+             "steps, on nested levels until every level holds particles or "
+             f"{WARM_UP_STEPS} steps).", "",
              "| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for r in rows:
         lines.append("| " + " | ".join(
             f"{v:.4g}" if isinstance(v, float) else str(v) for v in r.values()) + " |")
-    lines += ["", "| method | fitted L2 order | expected |", "|---|---|---|"]
+    lines += ["", f"| method | fitted order of {study.error} | expected |", "|---|---|---|"]
     for m in study.methods:
         o = orders[m.name]
         lines.append(f"| {m.name} | {'n/a' if o is None else f'{o:.2f}'} | {m.expected_order:g} |")
     (out / "results.md").write_text("\n".join(lines) + "\n")
     _figures(study, rows, orders, out)
     return orders
+
+
+#: The figures' axis label of a study's error column.
+ERROR_LABELS = {"error_l2": "L2 vorticity error",
+                "error_drag_coefficient": "drag history error (of the largest drag)"}
 
 
 def _figures(study: Study, rows: list, orders: dict, out: Path) -> None:
@@ -208,7 +237,7 @@ def _figures(study: Study, rows: list, orders: dict, out: Path) -> None:
         if not mine:
             continue
         h = np.array([r["h"] for r in mine])
-        e = np.array([r["error_l2"] for r in mine])
+        e = np.array([r[study.error] for r in mine])
         t = np.array([r["wall_time"] for r in mine])
         o = orders[method.name]
         label = method.name + ("" if o is None else f" (rate {o:.2f})")
@@ -217,11 +246,12 @@ def _figures(study: Study, rows: list, orders: dict, out: Path) -> None:
         left.loglog(h, slope * h ** method.expected_order, ":", color="grey")
         right.loglog(t, e, "o-", label=method.name)
     left.set_xlabel("spacing h")
-    left.set_ylabel("L2 vorticity error")
+    axis_label = ERROR_LABELS.get(study.error, study.error)
+    left.set_ylabel(axis_label)
     left.set_title(f"{study.name}: error against spacing (dotted: expected slope)")
     left.legend(fontsize=7)
     right.set_xlabel("wall time [s] (compilation excluded)")
-    right.set_ylabel("L2 vorticity error")
+    right.set_ylabel(axis_label)
     right.set_title("work-precision")
     right.legend(fontsize=7)
     fig.tight_layout()

@@ -213,9 +213,23 @@ def restart_run(folder: str, nested: str = "") -> dict:
         return {"expected": expected, "resumed": resumed.diagnostics(energy=False)}
 
 
+def study_run() -> dict:
+    """The cylinder study on a short ladder: finest spacings D/8 and D/16 against D/32,
+    to T = 1, the drag compared from T = 0.5; its result rows."""
+    from dataclasses import replace
+    from taichi_mr.studies.builtin import STUDIES
+    from taichi_mr.studies.study import run_study
+    study = STUDIES["cylinder"]
+    uniform, nested = study.methods
+    short = replace(study, quick_spacings=[1 / 8, 1 / 16, 1 / 32], quick_end_time=0.5,
+                    history_start=0.25,
+                    methods=[uniform, replace(nested, quick_spacings=[0.5, 0.25, 0.125])])
+    return {"rows": run_study(short, quick=True, progress=None)}
+
+
 RUNS = {"stream": stream_run, "cylinder": cylinder_run, "spin": spin_run,
         "restart": restart_run, "nested": nested_run, "window_vortex": window_vortex_run,
-        "window": window_run}
+        "window": window_run, "study": study_run}
 
 
 def measure(name: str, *args) -> dict:

@@ -3,9 +3,14 @@
 import csv
 import math
 
+import numpy as np
+import pytest
+
 from taichi_mr.cli import main
 from taichi_mr.studies.builtin import STUDIES
-from taichi_mr.studies.study import Method, Study, fitted_orders, run_study
+from taichi_mr.studies.study import Method, Study, fitted_orders, history_error, run_study
+
+from ..bodies.runs import measure
 
 COLUMNS = {"study", "method", "h", "reference", "error_l2", "error_max", "wall_time",
            "steps", "peak_particles", "mean_particles", "particle_steps_per_second"}
@@ -53,3 +58,33 @@ def test_a_method_with_its_own_ladder_runs_at_its_spacings():
         ("study-ladder", 0.1), ("study-ladder", 0.05), ("own-ladder", 0.2), ("own-ladder", 0.1)]
     amr = next(m for m in STUDIES["elliptical-vortex"].methods if m.name.startswith("amr"))
     assert amr.overrides["multiresolution.mode"] == "amr" and amr.ladder(study, False)[0] == 0.16
+
+
+def test_the_history_error_is_taken_from_its_start_and_relative_to_the_reference():
+    """A reference 1 + t against a run 1 + t + 0.1 t^2 on [0, 2], off by 1 more at
+    t = 0 (an impulsive start's first instant): from t = 0.5 the largest difference
+    is 0.4 (at t = 2) and the reference's largest value 3."""
+    t = np.linspace(0.0, 2.0, 41)
+    values = 1 + t + 0.1 * t**2
+    values[0] += 1.0
+    run, reference = list(zip(t, values)), list(zip(t[::2], 1 + t[::2]))
+    assert history_error(run, reference) == pytest.approx(1.0)
+    assert history_error(run, reference, start=0.5) == pytest.approx(0.4)
+    assert history_error(run, reference, start=0.5, relative=True) == pytest.approx(0.4 / 3)
+    shorter = reference[:11]            # to t = 1: compared over [0.5, 1] only
+    assert history_error(run, shorter, start=0.5) == pytest.approx(0.1)
+    assert math.isnan(history_error(run, reference, start=3.0))
+
+
+def test_the_cylinder_study_converges_and_nested_levels_cost_no_drag():
+    """The cylinder study's drag-history error on a short ladder (in a child process:
+    :mod:`tests.bodies.runs` says why): it falls with the spacing (0.73 to 0.33
+    measured), and three nested levels give the uniform level's error at the same
+    finest spacing (to 0.13% measured)."""
+    rows = measure("study")["rows"]
+    errors = {(r["method"], r["h"]): r["error_drag_coefficient"] for r in rows}
+    for method, (coarse, fine) in (("uniform", (1 / 8, 1 / 16)),
+                                   ("nested-3-levels", (0.5, 0.25))):
+        assert 0 < errors[method, fine] < 0.6 * errors[method, coarse]
+        assert errors[method, fine] == pytest.approx(errors["uniform", fine / 4 ** (
+            method != "uniform")], rel=0.02)
