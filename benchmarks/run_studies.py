@@ -2,7 +2,8 @@
 
     python benchmarks/run_studies.py [names...]
 
-Expected run time on 2 cores: about ten minutes for all four.
+Expected run time on 2 cores: about ten minutes for the first four, and about 17
+minutes more for the cylinder (998 s, sharing the cores with one other run).
 """
 
 import sys
