@@ -19,6 +19,7 @@ import time as wallclock
 from datetime import datetime
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
 from . import backend
@@ -234,6 +235,10 @@ def _located(err: NumericalError, sim) -> NumericalError:
     return located
 
 
+# NaN and Inf stop a run with one line of their own (NumericalError), so NumPy's
+# floating-point warnings on the way there, or in the last step's outputs, would only
+# repeat it
+@np.errstate(all="ignore")
 def _drive(folder: RunFolder, until: float, quiet: bool, stop: StopSignals | None = None) -> int:
     sim = folder.sim
     progress = Progress(sim, until, enabled=not quiet and sys.stderr.isatty())

@@ -20,6 +20,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import h5py
@@ -103,11 +104,15 @@ def test_nan_stops_the_run_and_keeps_the_last_good_checkpoint(tmp_path, capsys, 
                                                                check_every, value):
     """NaN/Inf injected after step 4: found by the schedule check (every 2 steps), or,
     with the check rarely due, by the guard of the checkpoint written after the step.
-    Either way the checkpoint of step 3 stays and no checkpoint of step 4 is written."""
+    Either way the checkpoint of step 3 stays and no checkpoint of step 4 is written,
+    and the one line is all the user sees (no NumPy warning of the steps between)."""
     after_step(monkeypatch, lambda sim: poison(sim, value) if sim.step_count == 4 else None)
     out = tmp_path / "run"
-    assert main(["run", *EVERY_STEP, "--set", f"output.check_every={check_every}",
-                 "--out", str(out)]) == 2
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert main(["run", *EVERY_STEP, "--set", f"output.check_every={check_every}",
+                     "--out", str(out)]) == 2
+    assert not caught, [str(w.message) for w in caught]
     err = one_line(capsys)
     assert "the vorticity field holds NaN or Inf at step 4, t = " in err
     assert re.search(r"t = \d\.\d+", err)
