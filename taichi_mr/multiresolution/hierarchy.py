@@ -424,17 +424,13 @@ class Hierarchy:
         or beyond it, are therefore not refined by detail (the bodies' required blocks
         still are)."""
         reach = (3 * self.kernel.support + 1) * self.levels[0].h
+        shrunk = [None if b is None else (b[0] + reach, b[1] - reach) for b in window]
         self.measured = []
         for level in self.levels[:-1]:
-            inside = np.ones(level.blocks, dtype=bool)
-            for axis, bounds in enumerate(window):
-                if bounds is None:
-                    continue
-                first = level.origin[axis] + np.arange(level.blocks[axis]) * self.block * level.h
-                last = first + (self.block - 1) * level.h
-                ok = (first - reach >= bounds[0]) & (last + reach <= bounds[1])
-                inside &= ok[:, None] if axis == 0 else ok[None, :]
-            self.measured.append(inside)
+            i0, j0, i1, j1 = support.window_nodes(level, shrunk)
+            rows, cols = (np.arange(n) * self.block for n in level.blocks)
+            self.measured.append(((rows >= i0) & (rows + self.block - 1 <= i1))[:, None]
+                                 & ((cols >= j0) & (cols + self.block - 1 <= j1))[None, :])
 
     def _widen(self, flags: np.ndarray) -> np.ndarray:
         return dilated(flags, self.buffer)

@@ -78,13 +78,14 @@ def test_the_history_error_is_taken_from_its_start_and_relative_to_the_reference
 
 def test_the_cylinder_study_converges_and_nested_levels_cost_no_drag():
     """The cylinder study's drag-history error on a short ladder (in a child process:
-    :mod:`tests.bodies.runs` says why): it falls with the spacing (0.73 to 0.33
+    :mod:`tests.bodies.runs` says why): it falls with the spacing at least at order
+    0.74, the penalization's first order less a margin (0.73 to 0.33, order 1.12,
     measured), and three nested levels give the uniform level's error at the same
     finest spacing (to 0.13% measured)."""
     rows = measure("study")["rows"]
     errors = {(r["method"], r["h"]): r["error_drag_coefficient"] for r in rows}
-    for method, (coarse, fine) in (("uniform", (1 / 8, 1 / 16)),
-                                   ("nested-3-levels", (0.5, 0.25))):
-        assert 0 < errors[method, fine] < 0.6 * errors[method, coarse]
-        assert errors[method, fine] == pytest.approx(errors["uniform", fine / 4 ** (
-            method != "uniform")], rel=0.02)
+    uniform = [errors["uniform", h] for h in (1 / 8, 1 / 16)]
+    nested = [errors["nested-3-levels", h0] for h0 in (0.5, 0.25)]    # finest h0 / 4
+    for coarse, fine in (uniform, nested):
+        assert 0 < fine < 0.6 * coarse
+    assert nested == pytest.approx(uniform, rel=0.02)
