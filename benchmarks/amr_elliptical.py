@@ -2,7 +2,7 @@
 wall time.
 
 Runs the elliptical vortex to ``--end`` three ways: a reference (uniform, half the
-finest spacing, M'6, half the Lagrangian CFL), the uniform run at the finest AMR
+finest spacing, M'6, half the Lagrangian CFL, the ``--scheme`` of remeshing), the uniform run at the finest AMR
 spacing, and the AMR hierarchy at each refine tolerance given. Errors are the
 vorticity at the reference's nodes (every other node) against the reference,
 relative to its max |omega|, in the max norm and in L2. Every configuration first
@@ -10,6 +10,7 @@ runs a few steps to compile its kernels (a hierarchy with all its levels), so th
 times are of the stepping.
 
     python benchmarks/amr_elliptical.py --end 1.5 --tolerances 1e-3,2e-3
+    python benchmarks/amr_elliptical.py --end 1.5 --tolerances 1e-3 --scheme split
     python benchmarks/amr_elliptical.py --h 0.02 --levels 2 --block 8 --tolerances 5e-3
     python benchmarks/amr_elliptical.py --h 0.02 --levels 2 --block 8 --end 0.5 \
         --tolerances 5e-3 --solver auto,schwarz
@@ -32,9 +33,9 @@ def run(overrides: dict, end: float):
     runs of the same scene that compile the kernels (for a hierarchy, one as given and
     one refined everywhere, so that the levels the run starts on and the finest one
     have their kernels compiled before the timed run)."""
-    if "multiresolution.mode" not in overrides:
-        # like with like: the tensor-product remeshing of the nested and mapped levels
-        # (the scene's own is the split scheme)
+    if overrides.get("multiresolution.mode", "uniform") in ("uniform", "amr"):
+        # like with like: the tensor-product remeshing of the mapped levels on the
+        # lattice levels too (the scene's own is the split scheme)
         overrides = {"discretization.remesh_scheme": "tensor", **overrides}
     warms = [{**overrides, "time.end": 0.02}]
     if overrides.get("multiresolution.mode") == "amr":
@@ -72,10 +73,13 @@ def main() -> None:
     parser.add_argument("--end", type=float, default=1.5)
     parser.add_argument("--cfl", type=float, default=0.1)
     parser.add_argument("--kernel", default="mp6")
+    parser.add_argument("--scheme", default="tensor", choices=("tensor", "split"),
+                        help="remeshing of every run, the reference's included")
     parser.add_argument("--solver", default="auto", help="AMR velocity solvers, comma-separated")
     args = parser.parse_args()
     finest = args.h / 2 ** (args.levels - 1)
-    common = {"discretization.remesh_kernel": args.kernel, "time.lagrangian_cfl": args.cfl}
+    common = {"discretization.remesh_kernel": args.kernel, "time.lagrangian_cfl": args.cfl,
+              "discretization.remesh_scheme": args.scheme}
     capacity = 512 * 2 ** (args.levels - 1)
     ref, _ = run({**common, "discretization.h": finest / 2, "domain.capacity": 2 * capacity,
                   "discretization.remesh_kernel": "mp6",
@@ -84,7 +88,8 @@ def main() -> None:
     points = np.stack([x[::2, ::2].ravel(), y[::2, ::2].ravel()], axis=1)
     wanted = w[::2, ::2].ravel()
     ref.close()
-    print(f"elliptical vortex to t = {args.end:g}: {args.kernel}, Lagrangian CFL {args.cfl:g};"
+    print(f"elliptical vortex to t = {args.end:g}: {args.kernel}, {args.scheme} remeshing, "
+          f"Lagrangian CFL {args.cfl:g};"
           f" reference h = {finest / 2:g}")
     print(f"{'run':46s} {'wall s':>7s} {'steps':>5s} {'mean particles':>14s} "
           f"{'max err':>9s} {'L2 err':>9s} {'lambda':>7s} {'schwarz it':>10s}")

@@ -7,7 +7,8 @@ vorticity is the sum of their fields. One step:
    (:class:`~taichi_mr.multiresolution.nested_velocity.NestedVelocity`), or with
    ``velocity.solver = "schwarz"`` from the levels as Schwarz subdomains
    (:class:`~taichi_mr.multiresolution.nested_schwarz.NestedSchwarz`);
-2. the push and remesh of each level on its own lattice;
+2. the push and remesh of each level on its own lattice (tensor product, or the
+   dimension-split sweeps, each level in its own box's midpoint velocity);
 3. diffusion of each level's share with its own operator (diffusion is linear and
    each share is smooth): the heat kernel or PSE, as ``discretization.diffusion``
    says;
@@ -16,7 +17,9 @@ vorticity is the sum of their fields. One step:
    into filaments stays on the coarse level until the next adaptation (on the
    elliptical vortex study of docs/convergence.md the aspect-ratio history error 1.8x
    larger, for 5% less time);
-5. every ``adapt_every`` steps, refinement by multiresolution detail;
+5. every ``adapt_every`` steps, refinement by multiresolution detail, which splits
+   the field for the new flags in place of step 4 (the split keeps the composite
+   field, and the detail is measured on the composite);
 6. release of quiet blocks per level, with the ledger.
 
 All levels take the same step (the Lagrangian CFL step does not depend on h).
@@ -52,8 +55,9 @@ from ..operators.advection import displace_level
 from ..operators.transfer import remesh_through_box, transfer_kernels
 from ..scenes.initial import total_vorticity
 from ..stepping.runge_kutta import get_runge_kutta
+from ..stepping.split import split_transport
 from ..stepping.stages import push_through_stages
-from ..velocity.freespace import FreeSpaceSolver
+from ..velocity.freespace import free_space_energy
 from ..velocity.fmm import blob_velocity
 from .uniform import sample_initial_support, support_box
 from .protocol import ExportGrid
@@ -69,6 +73,9 @@ def check_nested_scene(scene, kernel) -> None:
                          "(free space, level by level) or 'schwarz'; set velocity.solver "
                          "to one of them.")
     if scene.get("velocity.solver") == "schwarz":
+        if scene.get("discretization.remesh_scheme") == "split":
+            raise SceneError("discretization.remesh_scheme 'split' on nested levels needs "
+                             "velocity.solver = 'auto' (free space, level by level).")
         overlap = scene.get("velocity.schwarz_overlap")
         if overlap <= kernel.support:
             raise SceneError(
@@ -103,6 +110,7 @@ class AmrModel(VorticityModel):
         self.scheme = get_runge_kutta(scene.get("time.scheme"))
         self.adapt_every = scene.get("multiresolution.adapt_every")
         check_nested_scene(scene, self.kernel)
+        self.split = scene.get("discretization.remesh_scheme") == "split"
         block = scene.get("discretization.block")
         capacity = int(math.ceil(scene.get("domain.capacity") / block) * block)
         self.hierarchy = Hierarchy(self.h, scene.get("domain.origin"), capacity,
@@ -158,7 +166,7 @@ class AmrModel(VorticityModel):
     def _margin_for(self, speed: float, dt: float, h: float) -> int:
         """Margin in pairs of nodes, not whole blocks: a coarse level's margin, doubled,
         widens every finer box."""
-        return margin_for(speed, dt, h, self.kernel.support, granularity=2)
+        return margin_for(speed, dt, h, self.kernel.support, self.split, granularity=2)
 
     # -- the step -----------------------------------------------------------------------
     def _displace_all(self, coefficients_of, nodes) -> None:
@@ -182,19 +190,21 @@ class AmrModel(VorticityModel):
         (None, None) when no level holds particles."""
         if geometry is None:
             with self.timers("support"):
-                geometry = self.velocity.geometry(extra=self._body_nodes())
+                geometry = self._geometry()
             if geometry is None:
                 return None, None
         self._displace_all(lambda level: [], geometry.nodes)
         return geometry, self.velocity.solve(geometry, 0)
 
-    def _body_nodes(self):
-        """{finest level: the bodies' penalization window}, whose nodes the finest
-        level's boxes hold (the penalization makes particles there); None without
-        bodies."""
-        if self.bodies is None:
-            return None
-        return {len(self.levels) - 1: self.bodies.window(self.levels[-1].block)}
+    def _geometry(self):
+        """The boxes of the step's solves; the finest level's also hold the bodies'
+        penalization window (the penalization makes particles there). The split scheme
+        solves from level 0, so that every level's particles read a box of their own
+        (see :class:`~taichi_mr.multiresolution.nested_velocity.NestedVelocity`)."""
+        extra = None
+        if self.bodies is not None:
+            extra = {len(self.levels) - 1: self.bodies.window(self.levels[-1].block)}
+        return self.velocity.geometry(root=0 if self.split else None, extra=extra)
 
     def rate(self) -> float:
         """||grad u||_inf over every level's velocity box (the first stage's velocity,
@@ -225,32 +235,34 @@ class AmrModel(VorticityModel):
         if margins != velocity.margins and any(m > n for m, n in zip(margins, velocity.margins)):
             velocity.margins = [max(m, n) for m, n in zip(margins, velocity.margins)]
             with self.timers("support"):
-                geometry = velocity.geometry(extra=self._body_nodes())
+                geometry = self._geometry()
             self._step_fields = velocity.solve(geometry, 0)
         fields, self._step_fields = self._step_fields, None
         if self.bodies is not None:
             self._penalize(geometry, fields, dt)
-        push_through_stages(self.scheme,
-                            lambda row: self._displace_all(lambda level: dt / level.h * row,
-                                                           geometry.nodes),
-                            lambda stage: velocity.solve(geometry, stage))
-        with self.timers("remesh"):
-            for l, level in enumerate(self.levels):
-                box = velocity.particle_box(l, geometry.nodes[l])
-                if box is not None:
-                    remesh_through_box(self.transfer, level, velocity.largest[l], box,
-                                       self._remesh_boxes[l].zeroed(box[2:]),
-                                       bounds=geometry.nodes[l])
+        def displace(row):
+            self._displace_all(lambda level: dt / level.h * row, geometry.nodes)
+
+        if self.split:
+            split_transport(self.scheme, displace, lambda: velocity.solve(geometry, 1),
+                            lambda fields, axis, stage: self._line_velocity(
+                                geometry, fields, axis, stage),
+                            lambda axis: self._remesh(geometry, axis))
+        else:
+            push_through_stages(self.scheme, displace,
+                                lambda stage: velocity.solve(geometry, stage))
+            self._remesh(geometry)
         if self.diffusions and dt > 0:
             with self.timers("diffusion"):
                 for diffusion in self.diffusions:
                     diffusion.step(dt)
-        with self.timers("synchronize"):
-            self.hierarchy.synchronize()
         if (self.clock.step + 1) % self.adapt_every == 0:
-            with self.timers("adapt"):
+            with self.timers("adapt"):      # new flags, then the split for them
                 self.hierarchy.adapt(*self._adapt_args)
                 self.adaptations += 1
+        else:
+            with self.timers("synchronize"):
+                self.hierarchy.synchronize()
         with self.timers("support"):
             self.carry_released(dt)
             self._release()
@@ -259,6 +271,28 @@ class AmrModel(VorticityModel):
             with self.timers("bodies"):
                 self.bodies.record_impulse(vorticity_totals(summed_moments(self.levels),
                                                             self.released))
+
+    def _line_velocity(self, geometry, fields, axis: int, stage: int) -> None:
+        """Stage ``stage`` of every level's particles: the component along ``axis`` of
+        its own level's velocity box, interpolated along the line (split sweeps)."""
+        with self.timers("m2p"):
+            for l, level in enumerate(self.levels):
+                if geometry.nodes[l] is not None:
+                    s = level.storage
+                    self.transfer.interpolate_box_to_level_along(
+                        s.omega, s.displacement, s.stage_velocity[stage], fields[l][axis],
+                        *geometry.boxes[l], axis)
+
+    def _remesh(self, geometry, axis: int | None = None) -> None:
+        """Remesh every level's particles through its box (along ``axis`` only in a
+        split sweep, after which the active nodes are the sweep's, not the step's)."""
+        with self.timers("remesh"):
+            for l, level in enumerate(self.levels):
+                box = self.velocity.particle_box(l, geometry.nodes[l])
+                if box is not None:
+                    remesh_through_box(self.transfer, level, self.velocity.largest[l], box,
+                                       self._remesh_boxes[l].zeroed(box[2:]), axis,
+                                       bounds=None if axis is not None else geometry.nodes[l])
 
     def _penalize(self, geometry, fields, dt: float) -> None:
         """Penalize the finest level's first-stage velocity on the bodies (adding the
@@ -416,16 +450,7 @@ class AmrModel(VorticityModel):
 
     def streamfunction_energy(self) -> float:
         """E = 1/2 int psi omega of the composite field (finest-level solve)."""
-        _, _, values = self.composite()
-        if values.size == 0:
-            return 0.0
-        level = self.levels[-1]
-        nx, ny = values.shape
-        solver = FreeSpaceSolver(level.h)
-        work = solver.workspace(nx, ny)
-        work[:] = values
-        psi = solver.streamfunction(work, nx, ny)[:nx, :ny]
-        return 0.5 * float((psi * values).sum()) * level.h**2
+        return free_space_energy(self.composite()[2], self.levels[-1].h)
 
     def diagnostics(self, energy: bool = True) -> dict:
         """The vorticity diagnostics (the energy None unless ``energy``;
@@ -451,33 +476,14 @@ class AmrModel(VorticityModel):
                  "adaptations": self.adaptations,
                  "diffusion_substeps": np.asarray([d.last_substeps for d in self.diffusions],
                                                   dtype=np.int64),
-                 "levels": {}}
+                 "levels": self.hierarchy.state()}
         if self.bodies is not None:
             state["bodies"] = self.bodies.state()
-        state |= self.velocity.state()
-        for l, level in enumerate(self.levels):
-            state["levels"][f"level_{l}"] = support.level_state(level)
-            if l < len(self.hierarchy) - 1:
-                state["levels"][f"level_{l}"]["refined"] = \
-                    self.hierarchy.refined[l].astype(np.uint8)
-        return state
+        return state | self.velocity.state()
 
     def restore(self, state: dict) -> None:
         """Take the state :meth:`state` gave (SceneError when its levels differ)."""
-        count = len(self.hierarchy)
-        if len(state["levels"]) != count:
-            raise SceneError(f"holds {len(state['levels'])} levels, not the {count} its "
-                             "scene builds.")
-        flags = []
-        for l, level in enumerate(self.levels):
-            stored = state["levels"][f"level_{l}"]
-            support.restore_level(level, stored)
-            if l < count - 1:
-                flag = np.asarray(stored["refined"], dtype=bool)
-                if flag.shape != level.blocks:
-                    raise SceneError("its refinement flags do not fit its levels.")
-                flags.append(flag)
-        self.hierarchy.set_refined(flags)
+        self.hierarchy.restore(state["levels"])
         self.velocity.margins = [int(m) for m in state["margins"]]
         self.released = dict(state["released"])
         self.initial = dict(state["initial"])

@@ -40,6 +40,7 @@ from ..operators.advection import displace_level, velocity_bounds
 from ..operators.transfer import interpolate_vorticity, remesh_through_box, transfer_kernels
 from ..scenes.initial import total_vorticity
 from ..stepping.runge_kutta import get_runge_kutta
+from ..stepping.split import split_transport
 from ..stepping.stages import push_through_stages
 from ..velocity.freespace import FreeSpaceSolver, box_size
 from ..velocity.fmm import blob_velocity
@@ -333,31 +334,22 @@ class UniformModel(VorticityModel):
                 self.level, self.level.storage.stage_velocity[0], u, v, *box, 0.0)
 
     def _split_push_and_remesh(self, box, scale: float) -> None:
-        """Dimension-split transport (Magni & Cottet 2012; Cottet et al. 2014): Strang
-        sweeps along x over dt/2, y over dt, x over dt/2, each a 1D push along the axis
-        followed by a 1D remesh onto the lattice, in a velocity frozen over the step.
-        That velocity is the midpoint field u(t + dt/2), solved from the particles moved
-        by half an Euler step (second order in time, like RK2, with two solves)."""
-        self._displace([0.5 * scale])
-        velocity = self._stage_velocity(box, 1)
-        for axis, fraction in ((0, 0.5), (1, 1.0), (0, 0.5)):
-            self._sweep(box, velocity[axis], axis, fraction * scale)
-
-    def _sweep(self, box, component, axis: int, scale: float) -> None:
-        """Push the particles along ``axis`` with the scene's Runge-Kutta scheme in the
-        box velocity ``component`` (interpolated along the line) over scale = dt / h,
-        then remesh them along that axis."""
+        """Dimension-split transport (:mod:`~taichi_mr.stepping.split`) in the velocity
+        box's midpoint field, interpolated along each sweep's lines."""
         s = self.level.storage
 
-        def line_velocity(stage):
+        def line_velocity(velocity, axis: int, stage: int) -> None:
             with self.timers("m2p"):
                 self.transfer.interpolate_box_to_level_along(
-                    s.omega, s.displacement, s.stage_velocity[stage], component, *box, axis)
+                    s.omega, s.displacement, s.stage_velocity[stage], velocity[axis], *box,
+                    axis)
 
-        push_through_stages(self.scheme, lambda row: self._displace(scale * row),
-                            line_velocity, first=0)
-        with self.timers("remesh"):
-            self._remesh(box, axis)
+        def remesh(axis: int) -> None:
+            with self.timers("remesh"):
+                self._remesh(box, axis)
+
+        split_transport(self.scheme, lambda row: self._displace(scale * row),
+                        lambda: self._stage_velocity(box, 1), line_velocity, remesh)
 
     def _remesh(self, box, axis: int | None = None) -> None:
         """Remesh the particles through a dense box on the step's ``box`` (along

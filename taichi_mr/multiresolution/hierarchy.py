@@ -63,17 +63,32 @@ def interpolation_weights(kernel_name: str) -> tuple:
 def upsample(values: np.ndarray, kernel, axis: int) -> np.ndarray:
     """Interpolate ``values`` onto a lattice twice as fine along ``axis`` (even output
     nodes are the input nodes, odd ones the kernel interpolation between them)."""
-    values = np.moveaxis(values, axis, 0)
-    n = values.shape[0]
-    out = np.zeros((2 * n,) + values.shape[1:])
-    out[0::2] = values
-    padded = np.concatenate([np.zeros((kernel.support,) + values.shape[1:]), values,
-                             np.zeros((kernel.support,) + values.shape[1:])])
-    s = kernel.support
-    for m, w in enumerate(interpolation_weights(kernel.name)):
-        # odd node k + 1/2 takes nodes k - m and k + 1 + m
-        out[1::2] += w * (padded[s - m:s - m + n] + padded[s + 1 + m:s + 1 + m + n])
-    return np.moveaxis(out, 0, axis)
+    shape = list(values.shape)
+    shape[axis] *= 2
+    out = np.empty(shape)
+    even, odd = _alternate(out, axis)
+    even[...] = values
+    # odd node k + 1/2 takes nodes k - m and k + 1 + m: offsets 1 - S ... S
+    ndimage.correlate1d(values, _symmetric_weights(kernel.name), axis=axis, output=odd,
+                        mode="constant", origin=-1)
+    return out
+
+
+def _alternate(values: np.ndarray, axis: int):
+    """Views of the even and the odd nodes of ``values`` along ``axis``."""
+    index = [slice(None)] * values.ndim
+    index[axis] = slice(0, None, 2)
+    even = values[tuple(index)]
+    index[axis] = slice(1, None, 2)
+    return even, values[tuple(index)]
+
+
+@functools.lru_cache(maxsize=None)
+def _symmetric_weights(kernel_name: str) -> np.ndarray:
+    """W(S - 1/2), ..., W(1/2), W(1/2), ..., W(S - 1/2): the interpolation weights of
+    the 2 S even nodes around an odd one, in order."""
+    weights = np.array(interpolation_weights(kernel_name))
+    return np.r_[weights[::-1], weights]
 
 
 def lift_restrict(values: np.ndarray, kernel, axis: int) -> np.ndarray:
@@ -246,8 +261,7 @@ class Hierarchy:
         total = coarse + self._restrict(values)
         share = self.taper(l - 1, box) * total
         split = values + self._prolong(coarse - share)
-        kept = np.kron(self._kept[l][i0 // b:i1 // b, j0 // b:j1 // b],
-                       np.ones((b, b), dtype=bool))
+        kept = self._kept[l][i0 // b:i1 // b, j0 // b:j1 // b].repeat(b, 0).repeat(b, 1)
         outside = split * ~kept
         if outside.any():       # most steps carry nothing out (60% on the elliptical vortex)
             share += self._restrict(outside)
@@ -471,6 +485,32 @@ class Hierarchy:
                     f"the vorticity reached the edge of level {level.index}'s index range "
                     f"(domain.capacity = {self.levels[0].shape[0]} nodes per axis at "
                     f"h = {self.levels[0].h:g}); raise domain.capacity.")
+
+    def state(self) -> dict:
+        """Per level ``level_<l>``: its blocks and vorticity, and but on the finest
+        level its refinement flags."""
+        state = {}
+        for l, level in enumerate(self.levels):
+            state[f"level_{l}"] = support.level_state(level)
+            if l < len(self.levels) - 1:
+                state[f"level_{l}"]["refined"] = self.refined[l].astype(np.uint8)
+        return state
+
+    def restore(self, state: dict) -> None:
+        """Take the :meth:`state` given (SceneError when its levels differ)."""
+        count = len(self.levels)
+        if len(state) != count:
+            raise SceneError(f"holds {len(state)} levels, not the {count} its scene builds.")
+        flags = []
+        for l, level in enumerate(self.levels):
+            stored = state[f"level_{l}"]
+            support.restore_level(level, stored)
+            if l < count - 1:
+                flag = np.asarray(stored["refined"], dtype=bool)
+                if flag.shape != level.blocks:
+                    raise SceneError("its refinement flags do not fit its levels.")
+                flags.append(flag)
+        self.set_refined(flags)
 
     def close(self) -> None:
         """Give every level's storage back to the pool."""

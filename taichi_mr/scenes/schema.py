@@ -170,8 +170,9 @@ SCENE_KEYS = [
        choices=("mp4", "lambda22", "mp6", "lambda64")),
     _k("discretization.remesh_scheme", "str", "tensor",
        "Remeshing: tensor product after the 2D push, or split (1D push and remesh per "
-       "axis, Strang-ordered x, y, x; docs/numerics.md).", choices=("tensor", "split"),
-       reads=(VORTICITY, _on("multiresolution.mode", "uniform"))),
+       "axis, Strang-ordered x, y, x; docs/numerics.md), on a uniform level or on every "
+       "nested level.", choices=("tensor", "split"),
+       reads=(VORTICITY, LATTICE_MODES)),
     _k("discretization.block", "int", 16, "Nodes per side of a sparse leaf block.",
        choices=(4, 8, 16, 32),
        reads=(UNBOUNDED, LATTICE_MODES)),

@@ -13,7 +13,9 @@ def exact_vorticity_errors(sim) -> dict:
 
     The exact field is the superposition of the scene's vortices at the current time;
     every vortex must have an exact solution (Lamb-Oseen, Gaussian, Perlman (inviscid),
-    Taylor-Green). The L2 norm is sum (omega - exact)^2 h^2 over the support's box.
+    Taylor-Green). The L2 norm is sqrt(sum (omega - exact)^2 h^2) over the support's
+    box, h the spacing of the nodes the field is given on (the finest level's for nested
+    levels, the reference lattice's for a mapped one).
     """
     for n, vortex in enumerate(sim.model.vortices):
         steady = vortex.kind != "perlman" or sim.model.viscosity == 0
@@ -25,7 +27,9 @@ def exact_vorticity_errors(sim) -> dict:
     x, y, omega = sim.model.lattice_vorticity()
     exact = total_vorticity(sim.model.vortices, x, y, sim.time, sim.model.viscosity)
     diff = omega - exact
-    return {"l2": float(np.sqrt((diff**2).sum()) * sim.model.h),
+    # nested levels give their composite field on the finest level's nodes
+    h = sim.model.levels[-1].h if hasattr(sim.model, "levels") else sim.model.h
+    return {"l2": float(np.sqrt((diff**2).sum()) * h),
             "max": float(np.abs(diff).max()),
             "relative_max": float(np.abs(diff).max() / np.abs(exact).max())}
 

@@ -215,3 +215,16 @@ class FreeSpaceSolver:
         """psi for the box vorticity ``work`` (nx, ny): an array whose [:nx, :ny] is the box."""
         kernels = self._kernels(nx, ny, ("psi",))
         return self._inverse(self._forward(work, nx, ny), kernels["psi"], nx, ny)
+
+
+def free_space_energy(values: np.ndarray, h: float) -> float:
+    """E = 1/2 int psi omega of the vorticity ``values`` on a box of spacing ``h`` in
+    free space (0 for an empty box)."""
+    if values.size == 0:
+        return 0.0
+    nx, ny = values.shape
+    solver = FreeSpaceSolver(h)
+    work = solver.workspace(nx, ny)
+    work[:] = values
+    psi = solver.streamfunction(work, nx, ny)[:nx, :ny]
+    return 0.5 * float((psi * values).sum()) * h**2

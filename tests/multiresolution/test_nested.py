@@ -258,6 +258,8 @@ def test_detail_vanishes_on_cubics():
     ({"multiresolution.coarsen_tolerance": 2e-3}, "coarsen_tolerance"),
     ({"multiresolution.levels": 6, "domain.capacity": 4096}, "levels"),
     ({"domain.kind": "periodic"}, "unbounded"),
+    ({"discretization.remesh_scheme": "split", "velocity.solver": "schwarz"},
+     "remesh_scheme 'split' on nested levels needs velocity.solver"),
 ])
 def test_bad_hierarchies_are_refused_before_any_work(overrides, message):
     with pytest.raises(tm.SceneError, match=message):

@@ -4,9 +4,10 @@ A line remesh (particles displaced along one axis, 1D kernel along it) conserves
 moments 0..m of the kernel along that axis and every moment of the other coordinate;
 it equals the tensor product for such particles (the other factor is W(0) = 1), and its
 pass over tile colours (no atomics) equals the atomic one. The split scheme
-(``discretization.remesh_scheme = "split"``) conserves circulation and linear impulse
-and converges on the inviscid Taylor-Green cell at the order it delivers at a fixed
-Lagrangian CFL (docs/convergence.md, "Dimension-split remeshing").
+(``discretization.remesh_scheme = "split"``) conserves circulation, its linear
+impulse error is second order in time, and it converges on the inviscid Taylor-Green
+cell at the order it delivers at a fixed Lagrangian CFL (docs/convergence.md,
+"Dimension-split remeshing").
 """
 
 import math
@@ -117,10 +118,10 @@ def test_line_remesh_refuses_an_unknown_axis():
                                                             False, 2)
 
 
-def test_split_scheme_is_opt_in_and_conserves_circulation_and_impulse():
+def test_split_scheme_is_opt_in_and_conserves_circulation():
     """Default 'tensor' (the elliptical vortex's scene asks for 'split'); a split run of
-    the elliptical vortex keeps circulation and linear impulse to round-off and a zero
-    step is the identity."""
+    the elliptical vortex keeps circulation to round-off and a zero step is the
+    identity."""
     assert load_scene("perlman").get("discretization.remesh_scheme") == "tensor"
     scene = load_scene("elliptical-vortex", overrides={
         "discretization.h": 0.08, "discretization.remesh_kernel": "mp4"})
@@ -136,9 +137,42 @@ def test_split_scheme_is_opt_in_and_conserves_circulation_and_impulse():
         end = sim.diagnostics()
     gamma = start["circulation"]
     assert abs(end["circulation"] - gamma) <= 1e-12 * abs(gamma)
-    for key in ("linear_impulse_x", "linear_impulse_y"):
-        assert abs(end[key] - start[key]) <= 1e-12 * abs(gamma)
     assert abs(end["max_vorticity"] / start["max_vorticity"] - 1) < 0.05
+
+
+UNEQUAL_PAIR = {
+    "time": {"end": 0.3}, "flow": {"viscosity": 0.0},
+    "discretization": {"h": 0.02, "remesh_kernel": "mp6"}, "domain": {"capacity": 512},
+    "initial": {"vortex": [
+        {"kind": "gaussian", "center": [0.0, 0.0], "core": 0.1, "circulation": 1.0},
+        {"kind": "gaussian", "center": [0.6, 0.1], "core": 0.2, "circulation": 2.0}]},
+}
+
+
+def impulse_drift(scheme: str, cfl: float) -> float:
+    """|change of the linear impulse| / circulation of the unequal pair at t = 0.3."""
+    scene = {**UNEQUAL_PAIR, "time": {"end": 0.3, "lagrangian_cfl": cfl},
+             "discretization": {**UNEQUAL_PAIR["discretization"], "remesh_scheme": scheme}}
+    with Simulation(scene) as sim:
+        start = sim.diagnostics()
+        sim.run()
+        end = sim.diagnostics()
+    return max(abs(end[k] - start[k]) for k in ("linear_impulse_x", "linear_impulse_y")) \
+        / abs(start["circulation"])
+
+
+def test_split_schemes_impulse_error_is_second_order_in_time():
+    """The tensor product keeps the linear impulse to round-off: each stage reads the
+    velocity at the positions its deposit used, and the Biot-Savart kernel is
+    antisymmetric. The split sweeps read the frozen midpoint field at other positions,
+    so in a flow without symmetry (two unequal vortices; the elliptical vortex's
+    central symmetry hides it) the impulse drifts by a time error: measured 1.19e-5,
+    2.98e-6 and 7.43e-7 of the circulation at Lagrangian CFL 0.1, 0.05, 0.025
+    (4.0x a halving)."""
+    assert impulse_drift("tensor", 0.1) <= 1e-12
+    coarse, fine = impulse_drift("split", 0.1), impulse_drift("split", 0.05)
+    assert coarse > 1e-7
+    assert coarse / fine >= 3.5, (coarse, fine)
 
 
 def taylor_green_errors(scheme: str, sizes=(16, 32, 64)) -> list:
