@@ -69,6 +69,11 @@ class BodyForcing:
         return lambda x, y, reach: np.min([b.signed_distance(x, y) for b in bodies],
                                           axis=0) < pad + reach
 
+    @property
+    def penalization_interval(self) -> float:
+        """The interval the last penalization covered (NaN before the first step)."""
+        return self._interval
+
     def rate(self, u, v, box) -> float:
         """The gradient bound of the penalized velocity on the bodies' window."""
         return self.penalization.rate(u, v, box)

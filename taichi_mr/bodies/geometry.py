@@ -52,6 +52,17 @@ class Circle:
         (cx, cy), r = self.center, self.radius + pad
         return cx - r, cy - r, cx + r, cy + r
 
+    def outline(self, count: int, offset: float = 0.0):
+        """(points, normals, ds, angles) of ``count`` equally spaced points on the wall
+        moved ``offset`` outwards, counterclockwise from the +x axis: the outward
+        normals, the arc length each point stands for, and the polar angles in
+        degrees."""
+        theta = 2 * math.pi * np.arange(count) / count
+        normals = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+        radius = self.radius + offset
+        points = np.asarray(self.center) + radius * normals
+        return points, normals, 2 * math.pi * radius / count, np.degrees(theta)
+
     def mollified_area(self, eps: float) -> float:
         """The exact integral of the mollified characteristic function."""
         return math.pi * self.radius**2 + 2 * math.pi * eps**2 * (1 / 6 - 1 / math.pi**2)

@@ -55,6 +55,7 @@ class Penalization:
         self.moving = any(b.velocity != (0.0, 0.0) for b in self.bodies)
         self.window = None
         self._placed_at = None
+        self.force_density = None   # (f_x, f_y) on the window of the last apply
 
     def place(self, time: float) -> None:
         """The window, chi and the body velocity u_s on it for the bodies at ``time``
@@ -86,6 +87,11 @@ class Penalization:
                                    for owned, b in zip(self._owned, bodies))
                                for axis in (0, 1)]
 
+    @property
+    def body_velocity(self) -> list:
+        """The bodies' velocity u_s on the window, one array per component."""
+        return self._body_velocity
+
     def _window_slices(self, box):
         i0, j0, i1, j1 = self.window
         return (slice(i0 - box[0], i1 - box[0]), slice(j0 - box[1], j1 - box[1]))
@@ -102,13 +108,15 @@ class Penalization:
     def apply(self, level, u, v, box, dt: float) -> np.ndarray:
         """Penalize the velocity (u, v) on the dense ``box`` (the total velocity, changed
         in place to u_lambda = (u + lambda dt chi u_s) / (1 + lambda dt chi)) over an
-        interval ``dt``, add the curl of the change to the level's vorticity, and return
+        interval ``dt``, add the curl of the change to the level's vorticity, keep the
+        change over dt as ``force_density`` (the forcing f on the fluid), and return
         the force and torque on each body, (n_bodies, 3): Fx, Fy, M."""
         a = self._window_slices(box)
         weight = self.factor * dt * self.chi / (1.0 + self.factor * dt * self.chi)
         du, dv = (weight * (us - w[a]) for w, us in zip((u, v), self._body_velocity))
         u[a] += du
         v[a] += dv
+        self.force_density = (du / dt, dv / dt)
         curl = central_difference(dv, 0, self.h) - central_difference(du, 1, self.h)
         support.add_dense(level, curl, self.window[0], self.window[1])
         fx, fy = -du * (self.h**2 / dt), -dv * (self.h**2 / dt)

@@ -12,6 +12,8 @@ next one starts in a new file ``<stem>-2.xdmf``, ``<stem>-3.xdmf``, ...
 1D (Burgers) runs: one VTU polyline of the nodes per export (``fields_<step>.vtu``,
 listed in ``fields.pvd``), since their nodes move with the map.
 
+Bodies: their wall distributions at every field export, ``surface_<step>.csv``.
+
 Particles: one VTU point cloud per snapshot (``particles_<step>.vtu``, with the
 circulation and vorticity of every particle), listed with their times in
 ``particles.pvd`` so that ParaView plays them against simulated time.
@@ -27,7 +29,8 @@ import h5py
 import meshio
 import numpy as np
 
-from .files import ensure_free_space, replacing
+from ..bodies.surface import wall_distributions
+from .files import atomic_write_text, ensure_free_space, replacing
 
 
 class _SeriesWriter(meshio.xdmf.TimeSeriesWriter):
@@ -212,13 +215,42 @@ def write_line_fields(sim, path) -> None:
         mesh.write(partial, file_format="vtu")
 
 
+class SurfaceSeries:
+    """The bodies' wall distributions at every field export: ``surface_<step>.csv``,
+    one row per outline point of every body (:mod:`~taichi_mr.bodies.surface`)."""
+
+    COLUMNS = ("angle", "arc_length", "x", "y", "vorticity", "pressure_coefficient",
+               "skin_friction_coefficient")
+
+    def __init__(self, folder):
+        self.folder = Path(folder)
+
+    def write(self, sim) -> Path:
+        """Write the distributions of ``sim`` now; returns the CSV path."""
+        lines = [",".join(("body", "time") + self.COLUMNS)]
+        for body in wall_distributions(sim.model):
+            rows = np.column_stack([body[c] for c in self.COLUMNS])
+            lines += [",".join([body["name"], repr(sim.time)] + [repr(float(v)) for v in row])
+                      for row in rows]
+        path = self.folder / f"surface_{sim.step_count:05d}.csv"
+        atomic_write_text(path, "\n".join(lines) + "\n")
+        return path
+
+    def close(self) -> None:
+        """Nothing stays open between exports."""
+
+
 def field_series(folder, sim, until: float | None = None) -> list:
     """The field exports of ``sim`` into ``folder``: an XDMF series per export grid in
-    2D, VTU polylines (``fields.pvd``) in 1D; ``until`` as in :class:`SnapshotSeries`."""
+    2D (and the bodies' wall distributions where the scene has bodies), VTU polylines
+    (``fields.pvd``) in 1D; ``until`` as in :class:`SnapshotSeries`."""
     if sim.dimension == 1:
         return [SnapshotSeries(folder, "fields", write_line_fields, until)]
-    return [FieldSeries(folder, f"fields{grid.suffix}", grid=k)
-            for k, grid in enumerate(sim.model.export_grids())]
+    series = [FieldSeries(folder, f"fields{grid.suffix}", grid=k)
+              for k, grid in enumerate(sim.model.export_grids())]
+    if getattr(sim.model, "bodies", None) is not None:
+        series.append(SurfaceSeries(folder))
+    return series
 
 
 def write_particles(sim, path) -> None:

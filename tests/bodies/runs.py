@@ -227,7 +227,30 @@ def study_run() -> dict:
     return {"rows": run_study(short, quick=True, progress=None)}
 
 
-RUNS = {"stream": stream_run, "cylinder": cylinder_run, "spin": spin_run,
+def surface_run(spacings: str = "64", cfl: str = "0.05", end: str = "1.0") -> dict:
+    """The cylinder at D / h = ``spacings`` and Lagrangian CFL ``cfl``: at t = end / 4,
+    end / 2 and ``end``, the penalization's drag and the integrals of the wall
+    distributions (pressure and friction)."""
+    from taichi_mr import Simulation, load_scene
+    from taichi_mr.bodies.surface import wall_distributions
+    out = []
+    scene = load_scene("cylinder-re550", {"discretization.h": 1 / float(spacings),
+                                          "time.lagrangian_cfl": float(cfl),
+                                          "time.end": float(end)})
+    with Simulation(scene) as sim:
+        for t in (float(end) / 4, float(end) / 2, float(end)):
+            sim.run(until=t)
+            wall = wall_distributions(sim.model)[0]
+            out.append({"time": sim.time,
+                        "drag": sim.diagnostics(energy=False)["drag_coefficient"],
+                        "pressure_drag": wall["pressure_drag"],
+                        "friction_drag": wall["friction_drag"],
+                        "upper_front_vorticity": float(wall["vorticity"][
+                            (wall["angle"] > 100) & (wall["angle"] < 170)].max())})
+    return {"rows": out}
+
+
+RUNS = {"surface": surface_run, "stream": stream_run, "cylinder": cylinder_run, "spin": spin_run,
         "restart": restart_run, "nested": nested_run, "window_vortex": window_vortex_run,
         "window": window_run, "study": study_run}
 

@@ -245,5 +245,24 @@ def test_a_body_run_folder_has_its_forces_and_documents_them(tmp_path, scene, ch
         columns = next(csv.reader(f))
     assert {"drag_coefficient", "drag_coefficient_impulse"} <= set(columns)
     levels = [re.sub(r"_level_\d+$", "_level_l", c) for c in columns]   # one per level
-    for name in [p.name for p in out.iterdir()] + levels:
+    files = [re.sub(r"_\d{5}\.csv$", "_NNNNN.csv", p.name) for p in out.iterdir()]
+    for name in files + levels:
         assert f"`{name}`" in text, name
+    check_wall_distributions(sorted(out.glob("surface_*.csv"))[-1])
+
+
+def check_wall_distributions(path):
+    """The last export's wall distributions: the documented columns, those of a flow
+    symmetric about the stream's axis (the pressure even in the angle, the vorticity
+    odd), and the most pressure at the front."""
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert set(rows[0]) == {"body", "time", "angle", "arc_length", "x", "y", "vorticity",
+                            "pressure_coefficient", "skin_friction_coefficient"}
+    angle = np.array([float(r["angle"]) for r in rows])
+    cp = np.array([float(r["pressure_coefficient"]) for r in rows])
+    omega = np.array([float(r["vorticity"]) for r in rows])
+    mirror = (-np.arange(len(rows))) % len(rows)        # the point at -angle
+    assert np.abs(cp - cp[mirror]).max() <= 1e-8 * np.abs(cp).max()
+    assert np.abs(omega + omega[mirror]).max() <= 1e-8 * np.abs(omega).max()
+    assert abs(angle[np.argmax(cp)] - 180) < 1
