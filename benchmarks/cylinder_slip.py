@@ -9,8 +9,10 @@ the drag at the end (penalization estimate). The velocity is the field after the
 step's transport and diffusion, before the next penalization.
 
     python benchmarks/cylinder_slip.py --rows 1e4,2 1e6,2 1e8,2 1e8,1 1e8,3
+    python benchmarks/cylinder_slip.py --rows 1e8,2,1 1e8,2,2 1e8,2,3 1e8,2,4
 
-A row is ``lambda,eps/h``. Figures, never pass/fail. About 20 s a row at the defaults
+A row is ``lambda,eps/h`` or ``lambda,eps/h,iterations`` (``bodies.penalization_iterations``,
+1 by default). Figures, never pass/fail. About 20 s a row at the defaults
 on two idle cores.
 """
 
@@ -39,22 +41,24 @@ def main() -> None:
     args = parser.parse_args()
     h = 1 / args.spacings
     print(f"cylinder-re550, D/h = {args.spacings:g}, CFL {args.cfl}, T = {args.end:g}")
-    print("| lambda | eps / h | max \\|u\\| at r = R | r.m.s. | max \\|u\\| at r = R - eps | "
-          "r.m.s. | Cd |")
-    print("|---|---|---|---|---|---|---|")
+    print("| lambda | eps / h | iterations | max \\|u\\| at r = R | r.m.s. | "
+          "max \\|u\\| at r = R - eps | r.m.s. | Cd | stepping s |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for row in args.rows:
-        factor, width = (float(x) for x in row.split(","))
+        factor, width, *more = (float(x) for x in row.split(","))
+        iterations = int(more[0]) if more else 1
         scene = load_scene("cylinder-re550", {
             "discretization.h": h, "time.lagrangian_cfl": args.cfl,
             "time.end": args.end / 2, "bodies.penalization": factor,
-            "bodies.mollification": width})
+            "bodies.mollification": width, "bodies.penalization_iterations": iterations})
         with Simulation(scene) as sim:
             sim.run()
             wall = slip(sim, 0.5)
             inner = slip(sim, 0.5 - width * h)
             drag = sim.diagnostics(energy=False)["drag_coefficient"]
-        print(f"| {factor:g} | {width:g} | {wall[0]:.4f} | {wall[1]:.4f} | {inner[0]:.4f} | "
-              f"{inner[1]:.4f} | {drag:.4f} |", flush=True)
+        print(f"| {factor:g} | {width:g} | {iterations} | {wall[0]:.4f} | {wall[1]:.4f} | "
+              f"{inner[0]:.4f} | {inner[1]:.4f} | {drag:.4f} | {sim.wall_time:.1f} |",
+              flush=True)
 
 
 if __name__ == "__main__":

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import CapacityError, SceneError
 from .forces import ImpulseForce, angular_impulse, force_coefficients
-from .geometry import build_bodies
+from .geometry import Circle, build_bodies
 from .penalization import WINDOW_PAD, Penalization
 from .statistics import shedding_statistics
 from .wake import drag_change, recirculation_length
@@ -37,7 +37,8 @@ class BodyForcing:
         self.clock = clock
         self.penalization = Penalization(
             self.bodies, scene.get("bodies.penalization"),
-            scene.get("bodies.mollification") * level.h, level)
+            scene.get("bodies.mollification") * level.h, level,
+            scene.get("bodies.penalization_iterations"))
         try:
             self.penalization.place(clock.time)
         except CapacityError as err:      # at the start: the scene's lattice is too small
@@ -137,11 +138,13 @@ class BodyForcing:
         """Per body name at rest in a ``stream``: its drag's relative change over the
         last unit of time of ``history`` and, once that is below ``tolerance``, the
         steady drag and the recirculation length of the field ``velocity_at``
-        (:mod:`~taichi_mr.bodies.wake`; None for a moving body or with no stream)."""
+        (:mod:`~taichi_mr.bodies.wake`; None for a moving body, one not a circle, or
+        with no stream)."""
         out = {}
         for body in self.bodies:
-            if body.velocity != (0.0, 0.0) or stream is None or not any(stream):
-                out[body.name] = None
+            if (not isinstance(body, Circle) or body.velocity != (0.0, 0.0) or stream is None
+                    or not any(stream)):
+                out[body.name] = None       # the recirculation length is a circle's
                 continue
             drag = history[f"drag_coefficient{self._suffix(body)}"]
             change = drag_change(history["time"], drag)

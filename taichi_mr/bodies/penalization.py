@@ -24,6 +24,7 @@ import numpy as np
 from ..errors import CapacityError
 from ..lattice import support
 from ..operators.advection import velocity_bounds
+from ..velocity.freespace import FreeSpaceSolver
 from .geometry import mollified_characteristic
 
 #: Nodes beyond the mollified band in the window: the curl's stencil reach (2) and one.
@@ -43,19 +44,22 @@ def central_difference(f: np.ndarray, axis: int, h: float) -> np.ndarray:
 
 class Penalization:
     """The penalization of ``bodies`` (:mod:`.geometry`) on ``level``, with factor
-    ``factor`` (lambda) and mollification half-width ``half_width`` (physical units).
+    ``factor`` (lambda), mollification half-width ``half_width`` (physical units) and
+    ``iterations`` penalizations a step (:meth:`apply`).
     :meth:`place` puts the bodies where they are at a time (once for bodies at rest)."""
 
-    def __init__(self, bodies, factor: float, half_width: float, level):
+    def __init__(self, bodies, factor: float, half_width: float, level, iterations: int = 1):
         self.bodies = list(bodies)
         self.factor = factor
+        self.iterations = iterations
+        self._solver = None         # the window's free-space solver, for iterations > 1
         self.half_width = half_width
         self.level = level
         self.h = level.h
         self.moving = any(b.velocity != (0.0, 0.0) for b in self.bodies)
         self.window = None
         self._placed_at = None
-        self.force_density = None   # (f_x, f_y) on the window of the last apply
+        self.force_density = None   # (window, f_x, f_y) of the last apply
 
     def place(self, time: float) -> None:
         """The window, chi and the body velocity u_s on it for the bodies at ``time``
@@ -87,6 +91,16 @@ class Penalization:
                                    for owned, b in zip(self._owned, bodies))
                                for axis in (0, 1)]
 
+    def _induced(self, vorticity: np.ndarray) -> list:
+        """The velocity (u, v) that ``vorticity`` on the window induces on it (free
+        space)."""
+        nx, ny = vorticity.shape
+        if self._solver is None:
+            self._solver = FreeSpaceSolver(self.h)
+        work = self._solver.workspace(nx, ny)
+        work[:] = vorticity
+        return [np.ascontiguousarray(c[:nx, :ny]) for c in self._solver.velocity(work, nx, ny)]
+
     @property
     def body_velocity(self) -> list:
         """The bodies' velocity u_s on the window, one array per component."""
@@ -109,16 +123,32 @@ class Penalization:
         """Penalize the velocity (u, v) on the dense ``box`` (the total velocity, changed
         in place to u_lambda = (u + lambda dt chi u_s) / (1 + lambda dt chi)) over an
         interval ``dt``, add the curl of the change to the level's vorticity, keep the
-        change over dt as ``force_density`` (the forcing f on the fluid), and return
-        the force and torque on each body, (n_bodies, 3): Fx, Fy, M."""
+        change over dt as ``force_density`` (the window and the forcing f on the fluid
+        there), and return
+        the force and torque on each body, (n_bodies, 3): Fx, Fy, M.
+
+        With ``iterations`` > 1 (Hejlesen, Koumoutsakos, Leonard & Walther 2015) the
+        velocity the new vorticity induces replaces the penalized one and is
+        penalized again, so that the divergence-free velocity of the vorticity itself
+        approaches the bodies' inside them: u_{k+1} = u_k + K curl(du_k), each K the
+        free-space solve of the curl on the window (which holds it), the changes
+        summed into the vorticity, the forcing and the force."""
         a = self._window_slices(box)
         weight = self.factor * dt * self.chi / (1.0 + self.factor * dt * self.chi)
-        du, dv = (weight * (us - w[a]) for w, us in zip((u, v), self._body_velocity))
-        u[a] += du
-        v[a] += dv
-        self.force_density = (du / dt, dv / dt)
-        curl = central_difference(dv, 0, self.h) - central_difference(du, 1, self.h)
-        support.add_dense(level, curl, self.window[0], self.window[1])
+        window = [np.array(w[a]) for w in (u, v)]
+        du, dv = np.zeros_like(window[0]), np.zeros_like(window[1])
+        for k in range(self.iterations):
+            step = [weight * (us - w) for w, us in zip(window, self._body_velocity)]
+            curl = (central_difference(step[1], 0, self.h)
+                    - central_difference(step[0], 1, self.h))
+            support.add_dense(level, curl, self.window[0], self.window[1])
+            du += step[0]
+            dv += step[1]
+            if k + 1 < self.iterations:
+                window = [w + c for w, c in zip(window, self._induced(curl))]
+        u[a] = window[0] + step[0]
+        v[a] = window[1] + step[1]
+        self.force_density = (self.window, du / dt, dv / dt)
         fx, fy = -du * (self.h**2 / dt), -dv * (self.h**2 / dt)
         return np.array([[fx[owned].sum(), fy[owned].sum(),
                           (rx * fy - ry * fx)[owned].sum()]

@@ -72,12 +72,14 @@ def wall_distributions(model, count: int = OUTLINE_POINTS) -> list:
     u, v = (np.ascontiguousarray(c[:nx, :ny]) + s for c, s in
             zip(solver.velocity(work, nx, ny), stream))
     fx, fy = np.zeros_like(u), np.zeros_like(v)
-    if penalization.force_density is not None:
-        a = (slice(penalization.window[0] - i0, penalization.window[2] - i0),
-             slice(penalization.window[1] - j0, penalization.window[3] - j0))
-        fx[a], fy[a] = penalization.force_density
-        for w, us in zip((u, v), penalization.body_velocity):
-            w[a] += penalization.chi * (us - w[a])      # the penalized velocity's limit
+    if penalization.force_density is not None:   # where the last step penalized
+        (f0, g0, f1, g1), force_x, force_y = penalization.force_density
+        fx[f0 - i0:f1 - i0, g0 - j0:g1 - j0] = force_x
+        fy[f0 - i0:f1 - i0, g0 - j0:g1 - j0] = force_y
+    a = (slice(penalization.window[0] - i0, penalization.window[2] - i0),
+         slice(penalization.window[1] - j0, penalization.window[3] - j0))
+    for w, us in zip((u, v), penalization.body_velocity):
+        w[a] += penalization.chi * (us - w[a])          # the penalized velocity's limit
     pressure = total_head(omega, u, v, fx, fy, h) + 0.5 * (stream @ stream - u**2 - v**2)
     length, speed = forcing.reference
     dynamic = 0.5 * speed**2

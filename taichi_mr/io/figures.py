@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..bodies.geometry import build_bodies
 from ..errors import SceneError
 from .diagnostics_file import read_diagnostics
 from .files import replacing, write_failure
@@ -45,9 +46,9 @@ def save_vorticity_png(sim, path, title: str | None = None, window=None) -> Path
         ax.legend(loc="upper right", fontsize="small")
     for line_x, line_y in (lines() if lines else ()):
         ax.plot(line_x, line_y, color="0.35", linewidth=0.3)
-    for body in sim.scene.bodies:
-        ax.add_patch(plt.Circle(body["center"], body["radius"], fill=False, color="k",
-                                linewidth=0.8))
+    for body in build_bodies(sim.scene.bodies):
+        ax.add_patch(plt.Polygon(body.at(sim.time).outline(256)[0], closed=True,
+                                 fill=False, color="k", linewidth=0.8))
     if window is not None:
         ax.set_xlim(*window[0])
         ax.set_ylim(*window[1])

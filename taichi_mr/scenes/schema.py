@@ -322,6 +322,11 @@ SCENE_KEYS = [
        "Brinkman penalization factor lambda of the bodies (implicit, stable for any "
        "lambda dt; docs/bodies.md). Read where the scene has [[body]] entries.",
        minimum=0.0, exclusive_minimum=True, reads=(VORTICITY, UNBOUNDED, LATTICE_MODES)),
+    _k("bodies.penalization_iterations", "int", 1,
+       "Penalizations a step: 1, or more for the iterative penalization (Hejlesen et al. "
+       "2015), each penalizing the velocity the previous one's vorticity induces "
+       "(docs/bodies.md).", minimum=1, maximum=16,
+       reads=(VORTICITY, UNBOUNDED, LATTICE_MODES)),
     _k("bodies.mollification", "float", 2.0,
        "Half-width eps / h of the band over which a body's characteristic function "
        "falls from 1 to 0 across its wall.", minimum=0.5, maximum=8.0,
@@ -383,6 +388,7 @@ VORTEX_KEYS = {
 
 BODY_KINDS = {
     "circle": ("name", "center", "radius", "velocity"),
+    "naca": ("name", "code", "chord", "angle_of_attack", "center", "velocity"),
 }
 
 BODY_KEYS = {
@@ -395,6 +401,15 @@ BODY_KEYS = {
                  exclusive_minimum=True),
     "velocity": _k("velocity", "vector2", [0.0, 0.0],
                    "Constant velocity of the body, from t = 0 (an impulsive start)."),
+    "code": _k("code", "str", "0012",
+               "NACA 4-digit code: camber %, its position in tenths of the chord, "
+               "thickness %."),
+    "chord": _k("chord", "float", 1.0, "Chord of a NACA profile.", minimum=0.0,
+                exclusive_minimum=True),
+    "angle_of_attack": _k("angle_of_attack", "float", 0.0,
+                          "Nose-up angle of a NACA profile against a stream along +x, in "
+                          "degrees, about its quarter-chord point (its center).",
+                          minimum=-90.0, maximum=90.0),
 }
 #: Spacings a body must span across (its diameter over discretization.h).
 BODY_SPACINGS = 8
@@ -583,13 +598,27 @@ def _resolve_bodies(out: dict, data: dict, lenient: bool) -> None:
             "the finest level's spacing"
     h = out["discretization"]["h"] / ratio
     for n, body in enumerate(bodies):
-        across = 2 * body["radius"] / h
+        thickness = _body_thickness(body, f"body[{n}]")
+        across = thickness / h
         if across < BODY_SPACINGS:
             raise SceneError(
                 f"body[{n}] ({body['name']!r}) spans {across:.3g} spacings of "
-                f"{spacing} = {h:g}; at least {BODY_SPACINGS} are needed "
-                f"(discretization.h <= {2 * body['radius'] / BODY_SPACINGS * ratio:g}).")
+                f"{spacing} = {h:g} across its thickness; at least {BODY_SPACINGS} are "
+                f"needed (discretization.h <= {thickness / BODY_SPACINGS * ratio:g}).")
     out["body"] = bodies
+
+
+def _body_thickness(body: dict, where: str) -> float:
+    """A body's narrowest extent (a circle's diameter, a NACA profile's thickness);
+    SceneError for a NACA code that is not one."""
+    if body["kind"] == "circle":
+        return 2 * body["radius"]
+    code = body["code"]
+    if not (len(code) == 4 and code.isdigit() and int(code[2:]) > 0
+            and (code[0] == "0") == (code[1] == "0")):
+        raise SceneError(f"{where}.code must be a NACA 4-digit code with a thickness and, "
+                         f"with camber, its position (e.g. '0012', '2412'), not {code!r}.")
+    return int(code[2:]) / 100 * body["chord"]
 
 
 def _check_equation(scene: dict) -> None:

@@ -250,7 +250,59 @@ def surface_run(spacings: str = "64", cfl: str = "0.05", end: str = "1.0") -> di
     return {"rows": out}
 
 
-RUNS = {"surface": surface_run, "stream": stream_run, "cylinder": cylinder_run, "spin": spin_run,
+def penalization_run() -> dict:
+    """A cylinder (D = 1, D / h = 32) in a uniform stream U = (1, 0) with no vorticity
+    yet, penalized once with 1 to 4 iterations: per count, the largest and r.m.s.
+    speed, over the nodes where chi = 1, of the velocity the new vorticity induces
+    with the stream, and the force."""
+    from taichi_mr.bodies.geometry import Circle
+    from taichi_mr.bodies.penalization import Penalization
+    from taichi_mr.lattice import support
+    from taichi_mr.lattice.level import Level
+    from taichi_mr.velocity.freespace import FreeSpaceSolver
+    h, n = 1 / 32, 256
+    out = []
+    for iterations in (1, 2, 3, 4):
+        level = Level(h, (-n // 2 * h, -n // 2 * h), (n, n))
+        try:
+            body = Penalization([Circle("cylinder", (0.0, 0.0), 0.5)], 1e8, 2 * h, level,
+                                iterations)
+            body.place(0.0)
+            u, v = np.ones((n, n)), np.zeros((n, n))
+            force = body.apply(level, u, v, (0, 0, n, n), 1e-3)[0]
+            solver = FreeSpaceSolver(h)
+            work = solver.workspace(n, n)
+            work[:] = support.read_dense(level, 0, 0, n, n)
+            iu, iv = (c[:n, :n] for c in solver.velocity(work, n, n))
+            i0, j0, i1, j1 = body.window
+            inside = body.chi == 1.0
+            speed = np.hypot(1.0 + iu[i0:i1, j0:j1], iv[i0:i1, j0:j1])[inside]
+            out.append({"iterations": iterations, "max": float(speed.max()),
+                        "rms": float(np.sqrt((speed**2).mean())), "force": force.tolist()})
+        finally:
+            level.close()
+    return {"rows": out}
+
+
+def naca_run() -> dict:
+    """A NACA 0012 profile (chord 1, D / h = 100, nu = 1e-3) in a stream U = (1, 0) to
+    t = 0.25, at 0 and 10 degrees: the last diagnostics of each."""
+    from taichi_mr import Simulation
+    from taichi_mr.scenes.schema import Scene
+    out = {}
+    for angle in (0.0, 10.0):
+        scene = Scene.from_dict({
+            "time": {"end": 0.25, "lagrangian_cfl": 0.1},
+            "flow": {"viscosity": 1e-3, "free_stream": [1.0, 0.0]},
+            "discretization": {"h": 0.01}, "domain": {"capacity": 1024},
+            "body": [{"kind": "naca", "code": "0012", "angle_of_attack": angle}]})
+        with Simulation(scene) as sim:
+            sim.run()
+            out[str(angle)] = sim.diagnostics(energy=False)
+    return out
+
+
+RUNS = {"naca": naca_run, "penalization": penalization_run, "surface": surface_run, "stream": stream_run, "cylinder": cylinder_run, "spin": spin_run,
         "restart": restart_run, "nested": nested_run, "window_vortex": window_vortex_run,
         "window": window_run, "study": study_run}
 

@@ -187,8 +187,8 @@ def body_scene(**changes):
     ({"multiresolution.mode": "amr", "body.0.velocity": [-1.0, 0.0]},
      "a moving body needs multiresolution.mode 'uniform'"),
     ({"multiresolution.mode": "amr", "discretization.h": 1.0},
-     "spans 4 spacings of the finest level's spacing = 0.25; at least 8 are needed "
-     "(discretization.h <= 0.5)"),
+     "spans 4 spacings of the finest level's spacing = 0.25 across its thickness; at "
+     "least 8 are needed (discretization.h <= 0.5)"),
     ({"body.0.kind": "square"}, "body[0].kind must be one of 'circle'"),
     ({"body.0.raduis": 0.5}, "Did you mean 'radius'?"),
 ])
