@@ -124,8 +124,7 @@ class Penalization:
         in place to u_lambda = (u + lambda dt chi u_s) / (1 + lambda dt chi)) over an
         interval ``dt``, add the curl of the change to the level's vorticity, keep the
         change over dt as ``force_density`` (the window and the forcing f on the fluid
-        there), and return
-        the force and torque on each body, (n_bodies, 3): Fx, Fy, M.
+        there), and return the force and torque on each body, (n_bodies, 3): Fx, Fy, M.
 
         With ``iterations`` > 1 (Hejlesen, Koumoutsakos, Leonard & Walther 2015) the
         velocity the new vorticity induces replaces the penalized one and is

@@ -396,7 +396,8 @@ BODY_KEYS = {
     "name": _k("name", "str", None,
                "Name of the body in the diagnostics (default body<index>).",
                optional=True),
-    "center": _k("center", "vector2", [0.0, 0.0], "Centre of the body."),
+    "center": _k("center", "vector2", [0.0, 0.0],
+                 "Centre of the body (of a NACA profile, its quarter-chord point)."),
     "radius": _k("radius", "float", 0.5, "Radius of a circle.", minimum=0.0,
                  exclusive_minimum=True),
     "velocity": _k("velocity", "vector2", [0.0, 0.0],
@@ -411,7 +412,8 @@ BODY_KEYS = {
                           "degrees, about its quarter-chord point (its center).",
                           minimum=-90.0, maximum=90.0),
 }
-#: Spacings a body must span across (its diameter over discretization.h).
+#: Spacings a body must span across its thickness (a circle's diameter, a NACA
+#: profile's largest thickness) at the finest spacing.
 BODY_SPACINGS = 8
 
 PROFILE_KINDS = {
