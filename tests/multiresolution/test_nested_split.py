@@ -69,7 +69,7 @@ def test_split_holds_a_steady_vortex_better_than_the_tensor_product(steady, mode
 
 def test_nested_split_has_the_uniform_error_where_the_finest_level_holds_the_core(steady):
     """The finest level holds the whole core: the nested run's errors (its L2 on the
-    finest nodes) are the uniform run's at that spacing (measured equal to 1e-9)."""
+    finest nodes) are the uniform run's at that spacing (measured equal to 1e-10)."""
     for norm in ("l2", "max"):
         ratio = steady["split", "nested"][norm] / steady["split", "uniform"][norm]
         assert abs(ratio - 1) <= 0.05, (norm, ratio)
