@@ -69,11 +69,6 @@ class Circle:
         return math.pi * self.radius**2 + 2 * math.pi * eps**2 * (1 / 6 - 1 / math.pi**2)
 
 
-    def thickness(self) -> float:
-        """The narrowest extent of the body: its diameter."""
-        return 2 * self.radius
-
-
 @dataclass(frozen=True)
 class Polygon:
     """A polygonal body: its ``name``, its ``vertices`` (counterclockwise, at t = 0),
@@ -135,13 +130,6 @@ class Polygon:
         c = np.asarray(self.center)
         angles = np.degrees(np.arctan2(points[:, 1] - c[1], points[:, 0] - c[0])) % 360
         return points, normals, perimeter / count, angles
-
-    def thickness(self, samples: int = 200) -> float:
-        """The narrowest extent: twice the largest distance from the edges inside
-        (sampled on a grid of ``samples`` per side of the bounding box)."""
-        x0, y0, x1, y1 = self.bounds(0.0)
-        x, y = np.meshgrid(np.linspace(x0, x1, samples), np.linspace(y0, y1, samples))
-        return float(2 * max(-self.signed_distance(x, y).min(), 0.0))
 
 
 def naca_vertices(code: str, chord: float, angle_of_attack: float, center,

@@ -40,13 +40,14 @@ PAD = 8
 OUTLINE_POINTS = 720
 
 
-def total_head(omega, u, v, fx, fy, h: float) -> np.ndarray:
+def total_head(omega, u, v, fx, fy, solver: FreeSpaceSolver) -> np.ndarray:
     """H - H_inf on a dense box from its vorticity, (penalized) velocity and body force
-    (see the module docstring)."""
+    (see the module docstring), by ``solver`` (the box's free-space solver, whose
+    kernels for the box's shape the velocity solve may already hold)."""
+    h = solver.h
     source = (central_difference(omega * v, 0, h) - central_difference(omega * u, 1, h)
               + central_difference(fx, 0, h) + central_difference(fy, 1, h))
     nx, ny = omega.shape
-    solver = FreeSpaceSolver(h)
     work = solver.workspace(nx, ny)
     work[:] = -source           # the solver's streamfunction solves lap psi = -work
     return solver.streamfunction(work, nx, ny)[:nx, :ny]
@@ -80,7 +81,7 @@ def wall_distributions(model, count: int = OUTLINE_POINTS) -> list:
          slice(penalization.window[1] - j0, penalization.window[3] - j0))
     for w, us in zip((u, v), penalization.body_velocity):
         w[a] += penalization.chi * (us - w[a])          # the penalized velocity's limit
-    pressure = total_head(omega, u, v, fx, fy, h) + 0.5 * (stream @ stream - u**2 - v**2)
+    pressure = total_head(omega, u, v, fx, fy, solver) + 0.5 * (stream @ stream - u**2 - v**2)
     length, speed = forcing.reference
     dynamic = 0.5 * speed**2
     out = []
@@ -118,4 +119,3 @@ def _box_with_window(level, x, y, values, window):
         a, b = first - lo
         omega[a:a + values.shape[0], b:b + values.shape[1]] = values
     return int(lo[0]), int(lo[1]), omega
-

@@ -487,8 +487,8 @@ class Hierarchy:
                     f"h = {self.levels[0].h:g}); raise domain.capacity.")
 
     def state(self) -> dict:
-        """Per level ``level_<l>``: its blocks and vorticity, and but on the finest
-        level its refinement flags."""
+        """Per level ``level_<l>``: its blocks and vorticity, and, on every level but
+        the finest, its refinement flags."""
         state = {}
         for l, level in enumerate(self.levels):
             state[f"level_{l}"] = support.level_state(level)

@@ -66,8 +66,8 @@ def test_bad_profiles_are_refused(entry, message):
 def test_a_profile_in_a_stream_lifts_only_at_an_angle():
     """At 0 degrees no lift (to 1e-9 of the drag: the lattice and the profile are
     symmetric about the stream's axis); at 10 degrees a positive lift on which the
-    penalization and impulse estimates agree (measured 0.6188 and 0.6189 at t = 0.5,
-    D / h = 128)."""
+    penalization and impulse estimates agree (measured 0.5680 and 0.5681 in this run,
+    t = 0.25, D / h = 100)."""
     runs = measure("naca")
     level, angled = runs["0.0"], runs["10.0"]
     assert abs(level["lift_coefficient"]) <= 1e-9 * level["drag_coefficient"]

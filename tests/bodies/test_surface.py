@@ -44,7 +44,7 @@ def vortex_pressure_error(h: float) -> float:
     work[:] = omega
     u, v = (np.ascontiguousarray(c[:n, :n]) for c in solver.velocity(work, n, n))
     zero = np.zeros_like(u)
-    pressure = total_head(omega, u, v, zero, zero, h) - 0.5 * (u**2 + v**2)
+    pressure = total_head(omega, u, v, zero, zero, solver) - 0.5 * (u**2 + v**2)
     r = np.hypot(X, Y)
     near = np.nonzero(r < 0.8)
     pick = tuple(k[::23] for k in near)

@@ -72,7 +72,7 @@ def test_nested_split_has_the_uniform_error_where_the_finest_level_holds_the_cor
     finest nodes) are the uniform run's at that spacing (measured equal to 1e-10)."""
     for norm in ("l2", "max"):
         ratio = steady["split", "nested"][norm] / steady["split", "uniform"][norm]
-        assert abs(ratio - 1) <= 0.05, (norm, ratio)
+        assert abs(ratio - 1) <= 1e-6, (norm, ratio)
 
 
 def finest_field(sim) -> tuple:
@@ -115,7 +115,7 @@ def test_nested_split_is_the_uniform_split_scheme(pair):
     """The field within 1.5e-3 of the peak of the uniform split run at the finest
     spacing (measured 8.1e-4; the tensor product on both: 7.0e-4), and the linear
     impulse's drift (a time error of the split scheme, 1.1e-5 of the circulation
-    here) the uniform run's within 1% (measured 1e-5 of it): both solve the same
+    here) the uniform run's within 1% (measured 5e-5 of it): both solve the same
     frozen midpoint field."""
     difference = largest_difference(pair["nested"][2], pair["uniform"][2])
     assert difference <= 1.5e-3, difference
