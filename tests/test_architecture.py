@@ -21,7 +21,7 @@ PACKAGE = Path(tm.__file__).resolve().parent
 LAYERS = [
     ["errors", "versions", "backend", "timing"],
     ["kernels"],
-    ["lattice"],
+    ["lattice", "bodies.geometry"],
     ["scenes"],
     ["operators", "stepping", "diagnostics"],
     ["velocity"],

@@ -7,9 +7,10 @@ angular impulse about a point c, L = -1/2 int |x - c|^2 omega, of all the vortic
 (the released vorticity's included), the force the fluid exerts on bodies at rest or
 in steady translation is F = -dI/dt (Wu 1981; Koumoutsakos & Leonard 1995; an
 accelerating body adds the rate of change of the momentum of the fluid it displaces),
-and the torque about c on a body at rest M = -dL/dt - 2 nu Gamma: viscosity alone
-spreads a circulation Gamma, d(int |x - c|^2 omega)/dt = 4 nu Gamma, with no body to
-turn (Gamma = 0 for a body started in fluid at rest).
+and the torque about c on a body at rest in a stream U
+M = -dL/dt - U . int (x - c) omega - 2 nu Gamma: the stream carries L along, and
+viscosity alone spreads a circulation Gamma, d(int |x - c|^2 omega)/dt = 4 nu Gamma,
+with no body to turn (Gamma = 0 for a body started in fluid at rest).
 """
 
 from __future__ import annotations

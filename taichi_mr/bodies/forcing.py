@@ -44,10 +44,13 @@ class BodyForcing:
         except CapacityError as err:      # at the start: the scene's lattice is too small
             raise SceneError(str(err)) from None
         self.viscosity = scene.get("flow.viscosity")
+        stream = scene.get("flow.free_stream")
+        self.stream = None if stream is None else np.asarray(stream, dtype=float)
         self.reference = (scene.get("bodies.reference_length"),
                           scene.get("bodies.reference_speed"))
         self.forces = np.full((len(self.bodies), 3), math.nan)     # Fx, Fy, M per body
         self.impulse_force = np.full(3, math.nan)
+        self._inertia = np.zeros((len(self.bodies), 3))
         self._impulse = ImpulseForce()
         self._previous_dt = None        # the last step's length
         self._interval = math.nan       # the interval the last penalization covered
@@ -87,25 +90,51 @@ class BodyForcing:
         if not interval > 0:
             return
         self._interval = interval
-        self.forces = self.penalization.apply(level, u, v, box, interval)
+        self._inertia = self._body_inertia(self.clock.time, interval)
+        self.forces = self.penalization.apply(level, u, v, box, interval) + self._inertia
+
+    def _body_inertia(self, time: float, interval: float) -> np.ndarray:
+        """Per body (Fx, Fy, M): the rate of change of the momentum and the angular
+        momentum of the fluid it displaces (unit density), A dV/dt and J dOmega/dt
+        over the ``interval`` before ``time``, with A and J the area and the polar
+        moment of its share of chi. The penalization takes the momentum of all the
+        fluid, the displaced included, so the force of the fluid outside on a body is
+        the penalization's plus this (and likewise -dI/dt plus this)."""
+        if not self.penalization.moving:
+            return np.zeros((len(self.bodies), 3))
+        self.penalization.place(time)
+        change = np.array([b.motion.rigid_velocity(time) - b.motion.rigid_velocity(time - interval)
+                           for b in self.bodies]) / interval
+        area, polar = self.penalization.inertia.T
+        return change * np.stack([area, area, polar], axis=1)
 
     def record_impulse(self, totals: dict) -> None:
         """Take the totals of all the vorticity (released included: ``circulation``,
         ``linear_impulse_x``, ``linear_impulse_y``, ``angular_impulse``) after the step:
         the change of the linear impulse and of the angular impulse about the body's
         centre since the last step, over the interval the penalization covered, is the
-        impulse estimate of the force and torque (the torque NaN for a moving body).
-        The torque is -dL/dt less the viscous spreading of the circulation Gamma over
-        the step, d(int |x - c|^2 omega)/dt = 4 nu Gamma without any body (the
-        Laplacian of |x - c|^2 is 4; that of x and y vanishes, so the force has no such
-        term)."""
+        impulse estimate of the force and torque, with the displaced fluid's inertia
+        of :meth:`_body_inertia` (the torque NaN for a body whose centre moves).
+        The torque is -dL/dt less what changes L with no torque on anything over the
+        step: the free stream U carrying the vorticity, dL/dt = -U . int (x - c) omega
+        (the middle of the step's), and the viscous spreading of the circulation
+        Gamma, d(int |x - c|^2 omega)/dt = 4 nu Gamma (the Laplacian of |x - c|^2 is
+        4; that of x and y vanishes, so the force has no such term)."""
         body = self.bodies[0].at(self.clock.time)
-        angular = math.nan if self.penalization.moving else angular_impulse(totals,
-                                                                            body.center)
+        angular = (math.nan if body.motion.translates
+                   else angular_impulse(totals, body.center))
         impulse = (totals["linear_impulse_x"], totals["linear_impulse_y"], angular)
-        self.impulse_force = self._impulse.update(impulse, self._interval)
-        self.impulse_force[2] -= (2 * self.viscosity * totals["circulation"]
-                                  * self._previous_dt / self._interval)
+        previous = self._impulse.previous
+        self.impulse_force = self._impulse.update(impulse, self._interval) + self._inertia[0]
+        gamma = totals["circulation"]
+        spread = 2 * self.viscosity * gamma
+        if self.stream is not None and previous is not None:
+            # int (x - c) omega = (-I_y - c_x Gamma, I_x - c_y Gamma), over the step
+            cx, cy = body.center
+            dipole = 0.5 * np.array([-impulse[1] - previous[1] - 2 * cx * gamma,
+                                     impulse[0] + previous[0] - 2 * cy * gamma])
+            spread += float(self.stream @ dipole)
+        self.impulse_force[2] -= spread * self._previous_dt / self._interval
 
     def diagnostics(self) -> dict:
         """Drag, lift and torque coefficients, by the penalization (per body, suffixed by
@@ -142,7 +171,7 @@ class BodyForcing:
         with no stream)."""
         out = {}
         for body in self.bodies:
-            if (not isinstance(body, Circle) or body.velocity != (0.0, 0.0) or stream is None
+            if (not isinstance(body, Circle) or not body.motion.at_rest or stream is None
                     or not any(stream)):
                 out[body.name] = None       # the recirculation length is a circle's
                 continue

@@ -46,7 +46,9 @@ class Penalization:
     """The penalization of ``bodies`` (:mod:`.geometry`) on ``level``, with factor
     ``factor`` (lambda), mollification half-width ``half_width`` (physical units) and
     ``iterations`` penalizations a step (:meth:`apply`).
-    :meth:`place` puts the bodies where they are at a time (once for bodies at rest)."""
+    :meth:`place` puts the bodies where they are at a time, with their wall velocity
+    then (once for bodies at rest), and their ``inertia``: per body the area and the
+    polar moment about its centre of its share of chi, (n_bodies, 2)."""
 
     def __init__(self, bodies, factor: float, half_width: float, level, iterations: int = 1):
         self.bodies = list(bodies)
@@ -56,7 +58,11 @@ class Penalization:
         self.half_width = half_width
         self.level = level
         self.h = level.h
-        self.moving = any(b.velocity != (0.0, 0.0) for b in self.bodies)
+        self.moving = any(not b.motion.at_rest for b in self.bodies)
+        # a motion that changes in time bounds the step by its whole course from the
+        # start (at t = 0 a ramp or a sine is at rest)
+        self.motion_rate = max([b.largest_rate(half_width) for b in self.bodies
+                                if b.motion.profile != "impulsive"], default=0.0)
         self.window = None
         self._placed_at = None
         self.force_density = None   # (window, f_x, f_y) of the last apply
@@ -87,9 +93,14 @@ class Penalization:
         owner = np.argmax(chi_of, axis=0)
         self._owned = [(owner == n) & (self.chi > 0) for n in range(len(bodies))]
         self._levers = [(x - b.center[0], y - b.center[1]) for b in bodies]
-        self._body_velocity = [sum(np.where(owned, b.velocity[axis], 0.0)
-                                   for owned, b in zip(self._owned, bodies))
+        walls = [body.wall_velocity(x, y, time) for body in self.bodies]
+        self._body_velocity = [sum(np.where(owned, wall[axis], 0.0)
+                                   for owned, wall in zip(self._owned, walls))
                                for axis in (0, 1)]
+        h2 = self.h**2
+        self.inertia = np.array([[(self.chi * owned).sum() * h2,
+                                  (self.chi * owned * (rx * rx + ry * ry)).sum() * h2]
+                                 for owned, (rx, ry) in zip(self._owned, self._levers)])
 
     def _induced(self, vorticity: np.ndarray) -> list:
         """The velocity (u, v) that ``vorticity`` on the window induces on it (free
@@ -113,11 +124,13 @@ class Penalization:
     def rate(self, u, v, box) -> float:
         """||grad u||_inf on the window once the velocity in the bodies is replaced by
         theirs (u (1 - chi) + chi u_s, the limit lambda dt -> inf): the gradient the
-        penalization makes, which bounds the step like the flow's own."""
+        penalization makes, which bounds the step like the flow's own; at least the
+        ``motion_rate`` of bodies whose motion changes in time."""
         a = self._window_slices(box)
         hard = [np.ascontiguousarray(w[a] * (1 - self.chi) + self.chi * us)
                 for w, us in zip((u, v), self._body_velocity)]
-        return velocity_bounds(*hard, *self.chi.shape, self.h, False)[0]
+        return max(velocity_bounds(*hard, *self.chi.shape, self.h, False)[0],
+                   self.motion_rate)
 
     def apply(self, level, u, v, box, dt: float) -> np.ndarray:
         """Penalize the velocity (u, v) on the dense ``box`` (the total velocity, changed

@@ -18,9 +18,10 @@ The wall the flow sees is not the outline (where chi = 1/2) but lies beyond the
 mollified band: the velocity vanishes across the band, and the vorticity the
 penalization makes peaks just outside it. The distributions are therefore sampled
 one spacing beyond the band, at R + eps + h along the outline's normals (bilinear
-interpolation of the nodes). There, for a body at rest, the shear stress is
-nu omega along the counterclockwise tangent, so the skin friction coefficient is
-C_f = 2 nu omega / U_ref^2, and the pressure coefficient is C_p = 2 p / U_ref^2. Their
+interpolation of the nodes). There the shear stress is nu (omega - 2 Omega) along
+the counterclockwise tangent for a wall turning at Omega (a rigid rotation has
+vorticity 2 Omega and no strain), so the skin friction coefficient is
+C_f = 2 nu (omega - 2 Omega) / U_ref^2, and the pressure coefficient is C_p = 2 p / U_ref^2. Their
 integrals around that contour are the pressure and friction parts of the force,
 which the penalization's estimate checks (docs/bodies.md, "Wall distributions").
 """
@@ -92,7 +93,8 @@ def wall_distributions(model, count: int = OUTLINE_POINTS) -> list:
         wall = [ndimage.map_coordinates(f, where, order=1, mode="nearest")
                 for f in (omega, pressure)]
         cp = wall[1] / dynamic
-        cf = model.viscosity * wall[0] / dynamic
+        spin = body.motion.rigid_velocity(model.clock.time)[2]
+        cf = model.viscosity * (wall[0] - 2 * spin) / dynamic
         tangents = np.stack([-normals[:, 1], normals[:, 0]], axis=1)
         pressure_force = -(cp[:, None] * normals).sum(axis=0) * ds / length
         friction_force = (cf[:, None] * tangents).sum(axis=0) * ds / length

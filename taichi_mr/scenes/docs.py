@@ -60,7 +60,7 @@ Bounds every scene obeys besides each key's range (refused with one sentence, ex
 
 def _type(key: Key) -> str:
     return {"float": "number", "int": "integer", "bool": "true/false", "str": "string",
-            "vector2": "[x, y]"}[key.kind]
+            "vector2": "[x, y]", "points": "[[x, y], ...]"}[key.kind]
 
 
 def _default(key: Key) -> str:
@@ -129,9 +129,11 @@ def render() -> str:
                     "\"burgers\"`, `domain.kind = \"interval\"`), which must vanish at "
                     "both walls:", PROFILE_KINDS, PROFILE_KEYS)
     lines += _kinds("[[body]]",
-                    "Each entry adds one solid body, at rest or in steady translation, "
-                    "made no-slip by Brinkman penalization (docs/bodies.md) on one "
-                    "uniform level or on the finest of nested levels (at rest there) of "
+                    "Each entry adds one solid body, at rest or in a prescribed rigid "
+                    "motion (its velocity and angular velocity times one profile of "
+                    "time), made no-slip by Brinkman penalization (docs/bodies.md) on "
+                    "one uniform level or on the finest of nested levels (at rest or "
+                    "spinning in place there: circles) of "
                     "an unbounded viscous scene; the `[bodies]` table is read only where "
                     f"there are bodies. A body spans at least {BODY_SPACINGS} (finest) "
                     "spacings across and "

@@ -19,6 +19,7 @@ import sys
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..bodies.geometry import MOTION_PROFILES, build_bodies, crossing_edges, inscribed_diameter
 from ..errors import SceneError
 
 REQUIRED = object()
@@ -105,7 +106,7 @@ class Key:
     """One scene key."""
 
     path: str
-    kind: str                 # "float", "int", "bool", "str", "vector2", "vector2|float"
+    kind: str                 # "float", "int", "bool", "str", "vector2", "points"
     default: Any
     doc: str
     minimum: float | None = None
@@ -386,9 +387,14 @@ VORTEX_KEYS = {
                      minimum=0.0, exclusive_minimum=True),
 }
 
+#: The keys of a body's prescribed motion, read for every shape.
+MOTION = ("velocity", "angular_velocity", "motion", "motion_duration")
+
 BODY_KINDS = {
-    "circle": ("name", "center", "radius", "velocity"),
-    "naca": ("name", "code", "chord", "angle_of_attack", "center", "velocity"),
+    "circle": ("name", "center", "radius") + MOTION,
+    "ellipse": ("name", "center", "semi_axes", "angle") + MOTION,
+    "polygon": ("name", "points") + MOTION,
+    "naca": ("name", "code", "chord", "angle_of_attack", "center") + MOTION,
 }
 
 BODY_KEYS = {
@@ -397,11 +403,33 @@ BODY_KEYS = {
                "Name of the body in the diagnostics (default body<index>).",
                optional=True),
     "center": _k("center", "vector2", [0.0, 0.0],
-                 "Centre of the body (of a NACA profile, its quarter-chord point)."),
+                 "Centre of a circle or an ellipse; a NACA profile's quarter-chord point "
+                 "(a polygon turns about its centroid)."),
+    "semi_axes": _k("semi_axes", "vector2", [0.5, 0.25],
+                    "Semi-axes (a, b) of an ellipse, a along its major axis's angle.",
+                    minimum=0.0, exclusive_minimum=True),
+    "angle": _k("angle", "float", 0.0,
+                "Angle of an ellipse's first semi-axis, counterclockwise from +x, in "
+                "degrees.", minimum=-360.0, maximum=360.0),
+    "points": _k("points", "points", REQUIRED,
+                 "Vertices [[x, y], ...] of a simple polygon, in either order (at least "
+                 "3; at t = 0)."),
     "radius": _k("radius", "float", 0.5, "Radius of a circle.", minimum=0.0,
                  exclusive_minimum=True),
     "velocity": _k("velocity", "vector2", [0.0, 0.0],
-                   "Constant velocity of the body, from t = 0 (an impulsive start)."),
+                   "Velocity V of the body's centre, times the motion profile g(t)."),
+    "angular_velocity": _k("angular_velocity", "float", 0.0,
+                           "Angular velocity Omega of the body about its centre, "
+                           "counterclockwise, in radians per unit time, times the motion "
+                           "profile g(t)."),
+    "motion": _k("motion", "str", "impulsive",
+                 "Profile g(t) of the velocity and angular velocity: 'impulsive' (g = 1 "
+                 "from t = 0), 'ramp' (g = t / motion_duration, then 1), 'sine' (g = "
+                 "sin(2 pi t / motion_duration), an oscillation from rest).",
+                 choices=MOTION_PROFILES),
+    "motion_duration": _k("motion_duration", "float", 1.0,
+                          "The ramp's duration, or the sine's period (read for motion "
+                          "'ramp' and 'sine').", minimum=0.0, exclusive_minimum=True),
     "code": _k("code", "str", "0012",
                "NACA 4-digit code: camber %, its position in tenths of the chord, "
                "thickness %."),
@@ -491,6 +519,13 @@ def check_value(key: Key, value, where: str):
         if any(abs(v) > LARGEST for v in value):
             raise SceneError(f"{where} must hold numbers within +-{LARGEST:g}, not "
                              f"{show(value)}.")
+    elif kind == "points":
+        if (not isinstance(value, (list, tuple)) or len(value) < 3
+                or not all(isinstance(p, (list, tuple)) for p in value)):
+            raise SceneError(f"{where} must list at least 3 points [[x, y], ...], not "
+                             f"{show(value)}.")
+        point = Key(key.path, "vector2", None, key.doc)
+        return [check_value(point, p, f"{where}[{n}]") for n, p in enumerate(value)]
     if key.choices and value not in key.choices:
         choices = ", ".join(repr(c) for c in key.choices)
         hint = suggest(value, key.choices) if isinstance(value, str) else ""
@@ -525,6 +560,8 @@ def _resolve_entry(entry, where: str, kinds: dict, keys: dict, noun: str) -> dic
                 f"{', '.join(allowed)}).{suggest(name, allowed)}")
     for name in kinds[kind]:
         key = keys[name]
+        if key.default is REQUIRED and name not in entry:
+            raise SceneError(f"{where} needs {name!r} for a {kind!r} {noun}.")
         value = check_value(key, entry.get(name, copy.deepcopy(key.default)), f"{where}.{name}")
         if value is not None:
             out[name] = value
@@ -572,8 +609,15 @@ def _resolve_bodies(out: dict, data: dict, lenient: bool) -> None:
         return
     bodies = [_resolve_entry(e, f"body[{n}]", BODY_KINDS, BODY_KEYS, "body")
               for n, e in enumerate(entries)]
-    for n, body in enumerate(bodies):
+    for n, (body, entry) in enumerate(zip(bodies, entries)):
         body.setdefault("name", f"body{n}")
+        if body["motion"] == "impulsive":
+            if "motion_duration" in entry:
+                raise SceneError(f"body[{n}].motion_duration is read for motion 'ramp' "
+                                 "or 'sine'; remove it or choose a profile.")
+            del body["motion_duration"]
+        if body["kind"] == "polygon":
+            _check_polygon(body["points"], f"body[{n}]")
     names = [b["name"] for b in bodies]
     repeated = next((name for name in names if names.count(name) > 1), None)
     if repeated is not None:
@@ -588,9 +632,12 @@ def _resolve_bodies(out: dict, data: dict, lenient: bool) -> None:
     if mode == "amr" and out["velocity"]["solver"] == "schwarz":
         raise SceneError("bodies on nested levels take the velocity level by level; set "
                          "velocity.solver to 'auto' (Schwarz does not carry them yet).")
-    if mode == "amr" and any(tuple(b["velocity"]) != (0.0, 0.0) for b in bodies):
-        raise SceneError("a moving body needs multiresolution.mode 'uniform' (nested "
-                         "levels keep the region around bodies at rest refined).")
+    if mode == "amr" and any(tuple(b["velocity"]) != (0.0, 0.0) or
+                             (b["angular_velocity"] != 0 and b["kind"] != "circle")
+                             for b in bodies):
+        raise SceneError("a body that moves through the lattice needs "
+                         "multiresolution.mode 'uniform' (nested levels keep the region "
+                         "around a body in place refined; a circle may spin there).")
     if not out["flow"]["viscosity"] > 0:
         raise SceneError("a scene with bodies needs flow.viscosity > 0 (no-slip walls make "
                          "boundary layers of thickness sqrt(nu t)).")
@@ -611,16 +658,36 @@ def _resolve_bodies(out: dict, data: dict, lenient: bool) -> None:
 
 
 def _body_thickness(body: dict, where: str) -> float:
-    """A body's narrowest extent (a circle's diameter, a NACA profile's thickness);
-    SceneError for a NACA code that is not one."""
+    """A body's narrowest extent (a circle's diameter, an ellipse's minor axis, a NACA
+    profile's thickness, a polygon's largest inscribed circle); SceneError for a NACA
+    code that is not one."""
     if body["kind"] == "circle":
         return 2 * body["radius"]
+    if body["kind"] == "ellipse":
+        return 2 * min(body["semi_axes"])
+    if body["kind"] == "polygon":
+        return inscribed_diameter(build_bodies([body])[0])
     code = body["code"]
     if not (len(code) == 4 and code.isdigit() and int(code[2:]) > 0
             and (code[0] == "0") == (code[1] == "0")):
         raise SceneError(f"{where}.code must be a NACA 4-digit code with a thickness and, "
                          f"with camber, its position (e.g. '0012', '2412'), not {code!r}.")
     return int(code[2:]) / 100 * body["chord"]
+
+
+def _check_polygon(points, where: str) -> None:
+    """Refuse a polygon with repeated consecutive points or crossing edges."""
+    p = [tuple(q) for q in points]
+    repeated = next((n for n in range(len(p)) if p[n] == p[(n + 1) % len(p)]), None)
+    if repeated is not None:
+        raise SceneError(f"{where}.points repeats the point {list(p[repeated])} "
+                         f"(points {repeated} and {(repeated + 1) % len(p)}); remove one.")
+    crossing = crossing_edges(p)
+    if crossing is not None:
+        m, n = crossing
+        raise SceneError(
+            f"{where}.points is not a simple polygon: its edge from point {m} to "
+            f"{(m + 1) % len(p)} meets the edge from point {n} to {(n + 1) % len(p)}.")
 
 
 def _check_equation(scene: dict) -> None:
@@ -698,7 +765,8 @@ def _check_scales(scene: dict) -> None:
 
 def _check_window(scene: dict) -> None:
     """Refuse an outflow window that is empty or does not hold every body with its wall
-    band (mollification + 4 finest spacings beyond the wall, from t = 0 to the end time)
+    band (mollification + 4 finest spacings beyond the wall, wherever its motion takes
+    it from t = 0 to the end time)
     and every initial vortex's centre (one sentence each)."""
     end = scene["time"]["end"]
     if scene.get("body"):
@@ -706,6 +774,7 @@ def _check_window(scene: dict) -> None:
         if scene["multiresolution"]["mode"] == "amr":
             finest /= 2 ** (scene["multiresolution"]["levels"] - 1)
         band = (scene["bodies"]["mollification"] + 4) * finest
+        swept = [b.swept_bounds(band, end) for b in build_bodies(scene["body"])]
     for axis, name in enumerate("xy"):
         bounds = scene["domain"].get(f"window_{name}")
         if bounds is None:
@@ -715,14 +784,12 @@ def _check_window(scene: dict) -> None:
             raise SceneError(f"domain.window_{name} must be [lo, hi] with lo < hi, not "
                              f"{[lo, hi]}.")
         for n, body in enumerate(scene.get("body", [])):
-            start = body["center"][axis]
-            path = (start, start + body["velocity"][axis] * end)
-            reach = body["radius"] + band
-            if not (lo <= min(path) - reach and max(path) + reach <= hi):
+            reach = (swept[n][axis], swept[n][axis + 2])
+            if not (lo <= reach[0] and reach[1] <= hi):
                 raise SceneError(
                     f"domain.window_{name} {[lo, hi]} must hold body[{n}] "
-                    f"({body['name']!r}) and its wall band, from {min(path) - reach:g} to "
-                    f"{max(path) + reach:g}.")
+                    f"({body['name']!r}) and its wall band, from {reach[0]:g} to "
+                    f"{reach[1]:g}.")
         for n, vortex in enumerate(scene["initial"].get("vortex", [])):
             c = vortex["center"][axis] if "center" in vortex else lo    # Taylor-Green
             if not lo <= c <= hi:

@@ -302,7 +302,57 @@ def naca_run() -> dict:
     return out
 
 
-RUNS = {"naca": naca_run, "penalization": penalization_run, "surface": surface_run, "stream": stream_run, "cylinder": cylinder_run, "spin": spin_run,
+#: A cylinder in fluid at rest ramped from rest to velocity (-1, 0) over 0.2: a
+#: constant acceleration of 5, at a viscosity too small to matter before t = 0.15.
+ACCELERATING = {"flow.free_stream": [0.0, 0.0], "flow.viscosity": 1e-5, "time.end": 0.15,
+                "body": [{"kind": "circle", "radius": 0.5, "velocity": [-1.0, 0.0],
+                          "motion": "ramp", "motion_duration": 0.2}]}
+
+
+def accelerating_run(spacings: str = "64,128") -> dict:
+    """Per D / h of ``spacings``, the accelerating cylinder's (:data:`ACCELERATING`)
+    two drag estimates, averaged over 0.05 <= t <= 0.15."""
+    from taichi_mr import Simulation, load_scene
+    from taichi_mr.simulation import Callback
+    out = {}
+    for n in spacings.split(","):
+        rows = []
+        scene = load_scene("cylinder-re550", {**COARSE, **ACCELERATING,
+                                              "discretization.h": 1 / int(n)})
+        with Simulation(scene) as sim:
+            sim.run(callbacks=[Callback(lambda s: rows.append(s.diagnostics(energy=False)))])
+        kept = [r for r in rows if r["time"] >= 0.05]
+        out[n] = {name: float(np.mean([r[name] for r in kept]))
+                  for name in ("drag_coefficient", "drag_coefficient_impulse")}
+    return out
+
+
+def spinning_run(nested: str = "") -> dict:
+    """A cylinder spun impulsively at angular velocity 2 in fluid at rest (nu = 0.01),
+    D / 64 (on two nested levels where ``nested``), to t = 0.2: every step's
+    diagnostics, the vorticity at two points inside, and at the end the torque
+    coefficient of the wall distributions' friction (2 sum tau r ds, with the shear
+    stress tau = C_f / 2 at unit speed, on the contour of radius r they sample)."""
+    from taichi_mr import Simulation, load_scene
+    from taichi_mr.bodies.surface import wall_distributions
+    from taichi_mr.simulation import Callback
+    over = {**COARSE, "discretization.h": 1 / 64, "flow.free_stream": [0.0, 0.0],
+            "flow.viscosity": 0.01, "time.end": 0.2,
+            "body": [{"kind": "circle", "radius": 0.5, "angular_velocity": 2.0}]}
+    if nested:
+        over.update({"multiresolution.mode": "amr", "multiresolution.levels": 2,
+                     "discretization.h": 1 / 32, "domain.capacity": 512})
+    rows = []
+    with Simulation(load_scene("cylinder-re550", over)) as sim:
+        sim.run(callbacks=[Callback(lambda s: rows.append(s.diagnostics(energy=False)))])
+        inside = sim.vorticity_at(np.array([[0.0, 0.0], [0.2, 0.1]]))
+        wall = wall_distributions(sim.model)[0]
+    radius = float(np.hypot(wall["x"][0], wall["y"][0]))
+    friction = float((wall["skin_friction_coefficient"] * radius).sum() * wall["arc_length"][1])
+    return {"rows": rows, "inside": inside.tolist(), "friction_torque": friction}
+
+
+RUNS = {"accelerating": accelerating_run, "spinning": spinning_run, "naca": naca_run, "penalization": penalization_run, "surface": surface_run, "stream": stream_run, "cylinder": cylinder_run, "spin": spin_run,
         "restart": restart_run, "nested": nested_run, "window_vortex": window_vortex_run,
         "window": window_run, "study": study_run}
 

@@ -163,6 +163,10 @@ def test_a_cylinder_restart_continues_bit_for_bit(tmp_path, nested):
 
 
 def body_scene(**changes):
+    """A small cylinder scene with ``changes`` (dotted paths; None removes a key, and
+    a body of another kind drops the circle's radius)."""
+    if changes.get("body.0.kind", "circle") != "circle":
+        changes = {"body.0.radius": None, **changes}
     data = {"flow": {"viscosity": 0.01, "free_stream": [1.0, 0.0]},
             "discretization": {"h": 0.05},
             "body": [{"kind": "circle", "radius": 0.5}]}
@@ -171,7 +175,10 @@ def body_scene(**changes):
         *parents, leaf = path.split(".")
         for part in parents:
             node = node[int(part)] if isinstance(node, list) else node.setdefault(part, {})
-        node[leaf] = value
+        if value is None:
+            node.pop(leaf)
+        else:
+            node[leaf] = value
     return data
 
 
@@ -185,7 +192,34 @@ def body_scene(**changes):
     ({"multiresolution.mode": "amr", "velocity.solver": "schwarz"},
      "set velocity.solver to 'auto'"),
     ({"multiresolution.mode": "amr", "body.0.velocity": [-1.0, 0.0]},
-     "a moving body needs multiresolution.mode 'uniform'"),
+     "a body that moves through the lattice needs multiresolution.mode 'uniform'"),
+    ({"multiresolution.mode": "amr", "body.0.kind": "ellipse", "body.0.angular_velocity": 1.0},
+     "a body that moves through the lattice needs multiresolution.mode 'uniform'"),
+    ({"body.0.kind": "polygon", "body.0.points": [[0, 0], [1, 1], [1, 0], [0, 1]]},
+     "body[0].points is not a simple polygon: its edge from point 0 to 1 meets the edge "
+     "from point 2 to 3"),
+    ({"body.0.kind": "polygon", "body.0.points": [[0, 0], [1, 1]]},
+     "body[0].points must list at least 3 points"),
+    ({"body.0.kind": "polygon", "body.0.points": [[0, 0], [1, 0], [1, 0], [0, 1]]},
+     "body[0].points repeats the point [1.0, 0.0] (points 1 and 2)"),
+    ({"body.0.kind": "polygon"}, "body[0] needs 'points' for a 'polygon' body"),
+    ({"body.0.kind": "polygon", "body.0.points": [[0, 0], [2, 0], [2, 0.3], [0, 0.3]]},
+     "spans 6 spacings of discretization.h = 0.05 across its thickness"),
+    ({"body.0.kind": "ellipse", "body.0.semi_axes": [1.0, 0.15]},
+     "spans 6 spacings of discretization.h = 0.05 across its thickness"),
+    ({"body.0.kind": "ellipse", "body.0.semi_axes": [1.0, 0.0]},
+     "each number of body[0].semi_axes must be > 0"),
+    ({"body.0.motion_duration": 0.5}, "body[0].motion_duration is read for motion 'ramp'"),
+    ({"body.0.motion": "sine", "body.0.motion_duration": 0.0},
+     "body[0].motion_duration must be > 0"),
+    ({"body.0.motion": "rampe"}, "Did you mean 'ramp'?"),
+    ({"body.0.kind": "naca", "body.0.chord": 5.0, "domain.window_x": [-1.0, 10.0]},
+     "domain.window_x [-1.0, 10.0] must hold body[0] ('body0') and its wall band, from "
+     "-1.55 to 4.05"),
+    ({"body.0.velocity": [0.0, 2.0], "body.0.motion": "sine", "time.end": 1.0,
+      "domain.window_y": [-3.0, 1.0]},
+     "domain.window_y [-3.0, 1.0] must hold body[0] ('body0') and its wall band, from "
+     "-0.8 to 1.43662"),
     ({"multiresolution.mode": "amr", "discretization.h": 1.0},
      "spans 4 spacings of the finest level's spacing = 0.25 across its thickness; at "
      "least 8 are needed (discretization.h <= 0.5)"),
