@@ -63,12 +63,15 @@ class BodyForcing:
         return (i0 // block * block, j0 // block * block,
                 -(-i1 // block) * block, -(-j1 // block) * block)
 
-    def near(self, band: float):
+    def near(self, band: float, ahead: float = 0.0):
         """The predicate ``near(x, y, reach)`` of the points within ``reach`` of the
         region a nested hierarchy keeps on its finest level: the bodies' penalization
-        window (their band and the curl's stencils) and ``band`` beyond it."""
+        window (their band and the curl's stencils) where they are now, ``band`` beyond
+        it, and twice the way the fastest wall can travel in the time ``ahead`` (until
+        the region is moved again)."""
         p = self.penalization
-        pad = p.half_width + WINDOW_PAD * p.h + band
+        speed = max(b.largest_speed() for b in self.bodies)
+        pad = p.half_width + WINDOW_PAD * p.h + band + 2 * ahead * speed
         bodies = [b.at(self.clock.time) for b in self.bodies]
         return lambda x, y, reach: np.min([b.signed_distance(x, y) for b in bodies],
                                           axis=0) < pad + reach

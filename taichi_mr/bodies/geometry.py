@@ -106,14 +106,18 @@ class RigidBody:
         points = points - np.asarray(self.center)
         return float(np.hypot(points[:, 0], points[:, 1]).max()) + ds / 2
 
+    def largest_speed(self) -> float:
+        """A bound on the speed of any wall point over the whole motion."""
+        m = self.motion
+        return math.hypot(*m.velocity) + abs(m.angular_velocity) * self.reach()
+
     def largest_rate(self, half_width: float) -> float:
         """A bound on the velocity gradient that the motion makes over its whole course,
         for a wall band of ``half_width``: the largest wall speed across the band, and
         the profile's own rate (a ramp's 1 / duration, a sine's 2 pi / period)."""
         m = self.motion
-        speed = math.hypot(*m.velocity) + abs(m.angular_velocity) * self.reach()
         profile = {"ramp": 1.0, "sine": 2 * math.pi}.get(m.profile, 0.0) / m.duration
-        return max(speed / half_width, profile)
+        return max(self.largest_speed() / half_width, profile)
 
     def swept_bounds(self, pad: float, end: float):
         """(x0, y0, x1, y1) of a rectangle that holds the body and ``pad`` around it

@@ -144,8 +144,8 @@ class AmrModel(VorticityModel):
         self._step_fields = None
         if scene.bodies:
             self.bodies = BodyForcing(scene, levels[-1], self.clock)
-            band = scene.get("bodies.refine_band") * levels[-1].h
-            self.hierarchy.require(self.bodies.near(band))
+            self._body_band = scene.get("bodies.refine_band") * levels[-1].h
+            self.hierarchy.require(self.bodies.near(self._body_band))
         if self.window is not None:
             self.hierarchy.measure_inside(self.window)
         if self.vortices:
@@ -258,6 +258,9 @@ class AmrModel(VorticityModel):
                     diffusion.step(dt)
         if (self.clock.step + 1) % self.adapt_every == 0:
             with self.timers("adapt"):      # new flags, then the split for them
+                if self.bodies is not None and self.bodies.penalization.moving:
+                    self.hierarchy.require(self.bodies.near(self._body_band,
+                                                            self.adapt_every * dt))
                 self.hierarchy.adapt(*self._adapt_args)
                 self.adaptations += 1
         else:

@@ -632,12 +632,6 @@ def _resolve_bodies(out: dict, data: dict, lenient: bool) -> None:
     if mode == "amr" and out["velocity"]["solver"] == "schwarz":
         raise SceneError("bodies on nested levels take the velocity level by level; set "
                          "velocity.solver to 'auto' (Schwarz does not carry them yet).")
-    if mode == "amr" and any(tuple(b["velocity"]) != (0.0, 0.0) or
-                             (b["angular_velocity"] != 0 and b["kind"] != "circle")
-                             for b in bodies):
-        raise SceneError("a body that moves through the lattice needs "
-                         "multiresolution.mode 'uniform' (nested levels keep the region "
-                         "around a body in place refined; a circle may spin there).")
     if not out["flow"]["viscosity"] > 0:
         raise SceneError("a scene with bodies needs flow.viscosity > 0 (no-slip walls make "
                          "boundary layers of thickness sqrt(nu t)).")

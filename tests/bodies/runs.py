@@ -122,6 +122,37 @@ def nested_run(end: str = "1.0") -> dict:
     return out
 
 
+#: The coarse cylinder towed at (-1, 0) through fluid at rest, with small blocks.
+TOWED = {**COARSE, **SMALL_BLOCKS, "flow.free_stream": [0.0, 0.0], "time.end": 1.5,
+         "body": [{"kind": "circle", "radius": 0.5, "velocity": [-1.0, 0.0]}]}
+
+
+def towed_nested_run() -> dict:
+    """The towed cylinder (:data:`TOWED`) on one uniform level and on :data:`NESTED`
+    levels of the same finest spacing: every step's diagnostics of each, and per
+    coarser level of the nested run at the end, whether every block within R of the
+    body's centre then stays refined whatever its detail."""
+    from taichi_mr import Simulation, load_scene
+    from taichi_mr.simulation import Callback
+    out = {}
+    for name, overrides in (("uniform", {}), ("nested", NESTED)):
+        rows = []
+        with Simulation(load_scene("cylinder-re550", {**TOWED, **overrides})) as sim:
+            sim.run(callbacks=[Callback(lambda s: rows.append(s.diagnostics(energy=False)))])
+            out[name] = rows
+            if name == "nested":
+                body = sim.model.bodies.bodies[0].at(sim.time)
+                out["kept_at_body"] = []
+                for level, required in zip(sim.model.levels, sim.model.hierarchy.required):
+                    b = level.block
+                    bi, bj = np.meshgrid(np.arange(level.blocks[0]), np.arange(level.blocks[1]),
+                                         indexing="ij")
+                    x, y = level.node_positions((bi + 0.5) * b - 0.5, (bj + 0.5) * b - 0.5)
+                    inside = body.signed_distance(x, y) < 0
+                    out["kept_at_body"].append(bool(required[inside].all()))
+    return out
+
+
 #: A weak Lamb-Oseen vortex carried by a stream across the outflow window's edge x = 0.8
 #: (no body): its self-induced velocity moves its centroid by little, the stream by much.
 WINDOW_STREAM = [1.0, 0.25]
@@ -352,7 +383,7 @@ def spinning_run(nested: str = "") -> dict:
     return {"rows": rows, "inside": inside.tolist(), "friction_torque": friction}
 
 
-RUNS = {"accelerating": accelerating_run, "spinning": spinning_run, "naca": naca_run, "penalization": penalization_run, "surface": surface_run, "stream": stream_run, "cylinder": cylinder_run, "spin": spin_run,
+RUNS = {"towed_nested": towed_nested_run, "accelerating": accelerating_run, "spinning": spinning_run, "naca": naca_run, "penalization": penalization_run, "surface": surface_run, "stream": stream_run, "cylinder": cylinder_run, "spin": spin_run,
         "restart": restart_run, "nested": nested_run, "window_vortex": window_vortex_run,
         "window": window_run, "study": study_run}
 

@@ -191,10 +191,6 @@ def body_scene(**changes):
     ({"multiresolution.mode": "mapped"}, "bodies run on a uniform level or nested levels"),
     ({"multiresolution.mode": "amr", "velocity.solver": "schwarz"},
      "set velocity.solver to 'auto'"),
-    ({"multiresolution.mode": "amr", "body.0.velocity": [-1.0, 0.0]},
-     "a body that moves through the lattice needs multiresolution.mode 'uniform'"),
-    ({"multiresolution.mode": "amr", "body.0.kind": "ellipse", "body.0.angular_velocity": 1.0},
-     "a body that moves through the lattice needs multiresolution.mode 'uniform'"),
     ({"body.0.kind": "polygon", "body.0.points": [[0, 0], [1, 1], [1, 0], [0, 1]]},
      "body[0].points is not a simple polygon: its edge from point 0 to 1 meets the edge "
      "from point 2 to 3"),

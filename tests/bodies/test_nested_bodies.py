@@ -63,3 +63,22 @@ def test_the_two_force_estimates_agree_on_nested_levels(nested):
     impulse = np.array([r["drag_coefficient_impulse"] for r in late])
     assert np.abs(impulse / penalization - 1).max() < 1e-2        # 2.9e-3 measured
     assert penalization.min() > 0.5
+
+
+def test_a_towed_body_keeps_the_finest_level_with_it():
+    """A cylinder towed 1.5 D through fluid at rest on three nested levels: the region
+    kept on the finest level whatever the detail moves with it (every coarser block
+    inside the body at the end is kept; none is when the region stays where it
+    started), and the drag is the uniform run's of the same finest spacing (8e-12
+    measured) while the coarser levels hold up to 256 particles of the wake left
+    behind; no net circulation."""
+    run = measure("towed_nested")
+    assert run["kept_at_body"] == [True, True]
+    uniform, nested = run["uniform"], run["nested"]
+    assert len(uniform) == len(nested)
+    assert max(r["particles_level_0"] + r["particles_level_1"] for r in nested) >= 128
+    assert max(abs(u["drag_coefficient"] - n["drag_coefficient"])
+               for u, n in zip(uniform, nested)) < 1e-9
+    last = nested[-1]
+    assert abs(last["drag_coefficient_impulse"] / last["drag_coefficient"] - 1) < 1e-2
+    assert abs(last["circulation"] + last["released_circulation"]) < 1e-13
