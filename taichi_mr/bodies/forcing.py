@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from ..errors import CapacityError, SceneError
+from ..stepping.stream import FreeStream
 from .forces import ImpulseForce, angular_impulse, force_coefficients
 from .geometry import Circle, build_bodies
 from .penalization import WINDOW_PAD, Penalization
@@ -44,8 +45,7 @@ class BodyForcing:
         except CapacityError as err:      # at the start: the scene's lattice is too small
             raise SceneError(str(err)) from None
         self.viscosity = scene.get("flow.viscosity")
-        stream = scene.get("flow.free_stream")
-        self.stream = None if stream is None else np.asarray(stream, dtype=float)
+        self.stream = FreeStream.of(scene)
         self.reference = (scene.get("bodies.reference_length"),
                           scene.get("bodies.reference_speed"))
         self.forces = np.full((len(self.bodies), 3), math.nan)     # Fx, Fy, M per body
@@ -136,7 +136,8 @@ class BodyForcing:
             cx, cy = body.center
             dipole = 0.5 * np.array([-impulse[1] - previous[1] - 2 * cx * gamma,
                                      impulse[0] + previous[0] - 2 * cy * gamma])
-            spread += float(self.stream @ dipole)
+            stream = self.stream.at(self.clock.time + self._previous_dt / 2)
+            spread += float(np.asarray(stream) @ dipole)
         self.impulse_force[2] -= spread * self._previous_dt / self._interval
 
     def diagnostics(self) -> dict:

@@ -66,6 +66,7 @@ def wall_distributions(model, count: int = OUTLINE_POINTS) -> list:
     penalization.place(model.clock.time)
     x, y, values = model.lattice_vorticity()
     i0, j0, omega = _box_with_window(level, x, y, values, penalization.window)
+    model.stream_at(model.clock.time)
     stream = np.zeros(2) if model.free_stream is None else np.asarray(model.free_stream)
     nx, ny = omega.shape
     solver = FreeSpaceSolver(h)

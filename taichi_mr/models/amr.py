@@ -139,7 +139,7 @@ class AmrModel(VorticityModel):
                             scene.get("multiresolution.coarsen_tolerance"),
                             scene.get("multiresolution.indicator"))
         self.released = support.empty_ledger()
-        self.velocity.free_stream = self.free_stream
+        self.velocity.stream = self.stream
         self.bodies = None
         self._step_fields = None
         if scene.bodies:
@@ -164,8 +164,7 @@ class AmrModel(VorticityModel):
         return self.hierarchy.levels
 
     def _margin_for(self, speed: float, dt: float, h: float) -> int:
-        """Margin in pairs of nodes, not whole blocks: a coarse level's margin, doubled,
-        widens every finer box."""
+        """Margin in pairs of nodes (a coarse level's, doubled, widens every finer box)."""
         return margin_for(speed, dt, h, self.kernel.support, self.split, granularity=2)
 
     # -- the step -----------------------------------------------------------------------
@@ -187,7 +186,8 @@ class AmrModel(VorticityModel):
         """(geometry, fields): the velocity of the particles on their nodes (the first
         stage of a step) from the solves of ``geometry`` (default: the current one),
         kept as every level's first stage velocity; ``fields`` the velocity boxes.
-        (None, None) when no level holds particles."""
+        (None, None) when no level holds particles. The free stream: at the clock's time."""
+        self.stream_at(self.clock.time)
         if geometry is None:
             with self.timers("support"):
                 geometry = self._geometry()
@@ -236,7 +236,7 @@ class AmrModel(VorticityModel):
             velocity.margins = [max(m, n) for m, n in zip(margins, velocity.margins)]
             with self.timers("support"):
                 geometry = self._geometry()
-            self._step_fields = velocity.solve(geometry, 0)
+            self._step_fields = self.nodal_velocity(geometry)[1]
         fields, self._step_fields = self._step_fields, None
         if self.bodies is not None:
             self._penalize(geometry, fields, dt)
@@ -244,13 +244,14 @@ class AmrModel(VorticityModel):
             self._displace_all(lambda level: dt / level.h * row, geometry.nodes)
 
         if self.split:
-            split_transport(self.scheme, displace, lambda: velocity.solve(geometry, 1),
+            split_transport(self.scheme, displace,
+                            self.staged(lambda: velocity.solve(geometry, 1), dt, 0.5),
                             lambda fields, axis, stage: self._line_velocity(
                                 geometry, fields, axis, stage),
                             lambda axis: self._remesh(geometry, axis))
         else:
             push_through_stages(self.scheme, displace,
-                                lambda stage: velocity.solve(geometry, stage))
+                                self.staged(lambda stage: velocity.solve(geometry, stage), dt))
             self._remesh(geometry)
         if self.diffusions and dt > 0:
             with self.timers("diffusion"):
@@ -330,8 +331,7 @@ class AmrModel(VorticityModel):
     def _finest_box(self):
         """(level index, box) of the finest level's dense box holding all vorticity."""
         l = len(self.hierarchy) - 1
-        # wide enough for the prolonged field of the coarsest level (its kernel reaches
-        # support * 2^l nodes of the finest level beyond its blocks)
+        # wide enough for the coarsest level's prolonged field (support * 2^l nodes)
         reach = self.kernel.support * 2**l
         return l, self.hierarchy.block_box(l, margin_blocks=1 + reach // self.levels[0].block)
 
@@ -431,7 +431,7 @@ class AmrModel(VorticityModel):
         geometry, fields = self.nodal_velocity()
         out = np.zeros((len(points), 2))
         if geometry is None:
-            return out + (self.velocity.free_stream or 0.0)
+            return out + (self.free_stream or 0.0)
         done = np.zeros(len(points), dtype=bool)
         for l, box, (u, v) in reversed(list(velocity.boxes(geometry, fields))):
             p = self.levels[l].to_index_units(points)
@@ -447,8 +447,8 @@ class AmrModel(VorticityModel):
         if not done.all():
             positions, gamma = self.particles()
             out[~done] = blob_velocity(positions, gamma, self.h, points[~done])
-            if self.velocity.free_stream is not None:
-                out[~done] += self.velocity.free_stream
+            if self.free_stream is not None:
+                out[~done] += self.free_stream
         return out
 
     def streamfunction_energy(self) -> float:

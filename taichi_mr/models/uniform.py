@@ -301,15 +301,17 @@ class UniformModel(VorticityModel):
                 self.margin = margin
                 with self.timers("support"):
                     box = self.support_box()
+                self.stream_at(self.clock.time)
                 self._step_velocity = self._stage_velocity(box, 0)
         if self.bodies is not None:
             self._penalize(box, dt)
         scale = dt / self.h
         if self.split:
-            self._split_push_and_remesh(box, scale)
+            self._split_push_and_remesh(box, scale, dt)
         else:
             push_through_stages(self.scheme, lambda row: self._displace(scale * row),
-                                lambda stage: self._stage_velocity(box, stage))
+                                self.staged(lambda stage: self._stage_velocity(box, stage),
+                                            dt))
             with self.timers("remesh"):
                 self._remesh(box)
         if self.diffusion is not None and dt > 0:
@@ -333,9 +335,10 @@ class UniformModel(VorticityModel):
             self.transfer.interpolate_box_to_level(
                 self.level, self.level.storage.stage_velocity[0], u, v, *box, 0.0)
 
-    def _split_push_and_remesh(self, box, scale: float) -> None:
+    def _split_push_and_remesh(self, box, scale: float, dt: float) -> None:
         """Dimension-split transport (:mod:`~taichi_mr.stepping.split`) in the velocity
-        box's midpoint field, interpolated along each sweep's lines."""
+        box's midpoint field (the stream's at t + dt / 2), interpolated along each
+        sweep's lines."""
         s = self.level.storage
 
         def line_velocity(velocity, axis: int, stage: int) -> None:
@@ -349,7 +352,8 @@ class UniformModel(VorticityModel):
                 self._remesh(box, axis)
 
         split_transport(self.scheme, lambda row: self._displace(scale * row),
-                        lambda: self._stage_velocity(box, 1), line_velocity, remesh)
+                        self.staged(lambda: self._stage_velocity(box, 1), dt, 0.5),
+                        line_velocity, remesh)
 
     def _remesh(self, box, axis: int | None = None) -> None:
         """Remesh the particles through a dense box on the step's ``box`` (along
@@ -422,7 +426,8 @@ class UniformModel(VorticityModel):
         return self._with_stream(out)
 
     def _with_stream(self, velocity):
-        """The vortices' velocity (n, 2) plus the free stream."""
+        """The vortices' velocity (n, 2) plus the free stream at the clock's time."""
+        self.stream_at(self.clock.time)
         if self.free_stream is not None:
             velocity += self.free_stream
         return velocity

@@ -11,6 +11,7 @@ from ..lattice import support
 from ..operators.diffusion import IsotropicPSE
 from ..operators.heat_kernel import HeatKernelDiffusion
 from ..scenes.initial import build_vortices
+from ..stepping.stream import FreeStream
 from ..timing import StageTimers
 
 
@@ -34,7 +35,7 @@ class VorticityModel:
         self.kernel = get_remesh_kernel(scene.get("discretization.remesh_kernel"))
         self.threshold = scene.get("discretization.support_threshold")
         self.vortices = build_vortices(scene.vortices)
-        self.free_stream = scene.get("flow.free_stream")
+        self.stream = FreeStream.of(scene)
         window = (scene.get("domain.window_x"), scene.get("domain.window_y"))
         self.window = window if any(window) else None
 
@@ -45,12 +46,36 @@ class VorticityModel:
         self.rate_source = "walls" if walls > gradient else "field"
         return max(gradient, walls)
 
+    @property
+    def free_stream(self):
+        """The free stream (U, V) at the time last set by :meth:`stream_at`, or None."""
+        return None if self.stream is None else self.stream.now
+
+    def stream_at(self, time: float) -> None:
+        """Set the free stream's time (nothing without one)."""
+        if self.stream is not None:
+            self.stream.set(time)
+
+    def staged(self, solve, dt: float, fraction=None):
+        """``solve(stage)`` with the free stream at the time of each Runge-Kutta stage
+        of the step of ``dt`` from the clock's time (t + c_s dt), or at t + fraction dt
+        for every stage."""
+        start = self.clock.time
+
+        def at_stage(stage=None):
+            c = fraction if fraction is not None else self.scheme.c[stage]
+            self.stream_at(start + c * dt)
+            return solve() if stage is None else solve(stage)
+
+        return at_stage
+
     def carry_released(self, dt: float) -> None:
         """Move the released vorticity (the ``released`` ledger) with the free stream
-        over a step ``dt``."""
-        if self.free_stream is not None and dt > 0:
-            support.carry_released(self.released, (self.free_stream[0] * dt,
-                                                   self.free_stream[1] * dt))
+        over a step ``dt`` from the clock's time (its exact displacement)."""
+        if self.stream is not None and dt > 0:
+            support.carry_released(self.released,
+                                   self.stream.travelled(self.clock.time,
+                                                         self.clock.time + dt))
 
     def lattice_pse(self, scene) -> bool:
         """Whether the lattice levels diffuse by PSE (they keep its rates)."""

@@ -101,7 +101,7 @@ class NestedVelocity:
         self.interlevel = interlevel_kernels(self.kernel.name, 2 ** (len(levels) - 1))
         self.margins = [0] * len(levels)
         self.largest = [0.0] * len(levels)
-        self.free_stream = None     # (U, V) added to every level's velocity, or None
+        self.stream = None          # the FreeStream added to every level's velocity, or None
         self._build_solvers()
 
     def _build_solvers(self) -> None:
@@ -210,11 +210,11 @@ class NestedVelocity:
         stream included; returns the velocity (u, v) of every level's box (None for the
         levels without one)."""
         fields = self._fields(geometry)
-        if self.free_stream is not None:
+        if self.stream is not None:
             for field in fields:
                 if field is not None:
-                    field[0][...] += self.free_stream[0]
-                    field[1][...] += self.free_stream[1]
+                    field[0][...] += self.stream.now[0]
+                    field[1][...] += self.stream.now[1]
         root = geometry.root
         with self.timers("m2p"):
             for l, level in enumerate(self.hierarchy.levels):

@@ -139,8 +139,12 @@ SCENE_KEYS = [
     _k("flow.viscosity", "float", 0.0, "Kinematic viscosity nu.", minimum=0.0),
     _k("flow.free_stream", "vector2", None,
        "Velocity U of a uniform stream added to the vortices' (absent: none); bodies at "
-       "rest in it start impulsively at t = 0.", optional=True,
-       reads=(VORTICITY, UNBOUNDED, LATTICE_MODES)),
+       "rest in it start impulsively at t = 0, or on flow.free_stream_ramp.",
+       optional=True, reads=(VORTICITY, UNBOUNDED, LATTICE_MODES)),
+    _k("flow.free_stream_ramp", "float", None,
+       "Duration of a linear ramp of the free stream from rest at t = 0 to U (absent: "
+       "an impulsive start); needs flow.free_stream.", minimum=0.0,
+       exclusive_minimum=True, optional=True, reads=(VORTICITY, UNBOUNDED, LATTICE_MODES)),
     _k("domain.kind", "str", "unbounded",
        "Unbounded plane, periodic box, or (Burgers) an interval with walls.",
        choices=("unbounded", "periodic", "interval")),
@@ -928,6 +932,9 @@ def resolve(data: dict, before: dict | None = None, lenient: bool = False) -> tu
     out["initial"] = _resolve_initial(data.get("initial", {}), out["flow"]["equation"],
                                       bool(data.get("body")))
     _check_equation(out)
+    if out["flow"].get("free_stream_ramp") is not None and out["flow"].get("free_stream") is None:
+        raise SceneError("flow.free_stream_ramp ramps the free stream; give "
+                         "flow.free_stream or remove the ramp.")
     _resolve_bodies(out, data, lenient)
     left_out = _drop_unread(out, data, before, lenient)
     _check_scales(out)

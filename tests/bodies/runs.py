@@ -338,17 +338,24 @@ def naca_run() -> dict:
 ACCELERATING = {"flow.free_stream": [0.0, 0.0], "flow.viscosity": 1e-5, "time.end": 0.15,
                 "body": [{"kind": "circle", "radius": 0.5, "velocity": [-1.0, 0.0],
                           "motion": "ramp", "motion_duration": 0.2}]}
+#: The same flow seen from the body: the cylinder at rest in a stream ramped from rest
+#: to (1, 0) over 0.2.
+ACCELERATING_STREAM = {**ACCELERATING, "flow.free_stream": [1.0, 0.0],
+                       "flow.free_stream_ramp": 0.2,
+                       "body": [{"kind": "circle", "radius": 0.5}]}
 
 
-def accelerating_run(spacings: str = "64,128") -> dict:
-    """Per D / h of ``spacings``, the accelerating cylinder's (:data:`ACCELERATING`)
-    two drag estimates, averaged over 0.05 <= t <= 0.15."""
+def accelerating_run(spacings: str = "64,128", frame: str = "fluid") -> dict:
+    """Per D / h of ``spacings``, the two drag estimates of the accelerating cylinder
+    (:data:`ACCELERATING`; in the body's ``frame``, :data:`ACCELERATING_STREAM`),
+    averaged over 0.05 <= t <= 0.15."""
     from taichi_mr import Simulation, load_scene
     from taichi_mr.simulation import Callback
     out = {}
     for n in spacings.split(","):
         rows = []
-        scene = load_scene("cylinder-re550", {**COARSE, **ACCELERATING,
+        flow = ACCELERATING if frame == "fluid" else ACCELERATING_STREAM
+        scene = load_scene("cylinder-re550", {**COARSE, **flow,
                                               "discretization.h": 1 / int(n)})
         with Simulation(scene) as sim:
             sim.run(callbacks=[Callback(lambda s: rows.append(s.diagnostics(energy=False)))])

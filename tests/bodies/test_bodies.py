@@ -209,6 +209,9 @@ def body_scene(**changes):
     ({"body.0.motion": "sine", "body.0.motion_duration": 0.0},
      "body[0].motion_duration must be > 0"),
     ({"body.0.motion": "rampe"}, "Did you mean 'ramp'?"),
+    ({"flow.free_stream": None, "flow.free_stream_ramp": 0.5},
+     "flow.free_stream_ramp ramps the free stream; give flow.free_stream"),
+    ({"flow.free_stream_ramp": -0.5}, "flow.free_stream_ramp must be > 0"),
     ({"body.0.kind": "naca", "body.0.chord": 5.0, "domain.window_x": [-1.0, 10.0]},
      "domain.window_x [-1.0, 10.0] must hold body[0] ('body0') and its wall band, from "
      "-1.55 to 4.05"),

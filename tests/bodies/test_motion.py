@@ -1,17 +1,34 @@
-"""Prescribed body motion (taichi_mr/bodies/geometry.py: Motion, RigidBody): the
-profiles against quadrature, the placement and wall velocity against each other, and
-in flows (child processes, tests/bodies/runs.py) the added mass of an accelerating
-cylinder and the rigid rotation a spinning one imposes."""
+"""Prescribed body motion (taichi_mr/bodies/geometry.py: Motion, RigidBody) and a
+ramped free stream: the profiles against quadrature, the placement and wall velocity
+against each other, and in flows (child processes, tests/bodies/runs.py) the added
+mass of an accelerating cylinder, the inertia force of an accelerating stream, and the
+rigid rotation a spinning cylinder imposes."""
 
 import math
+import re
+import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.integrate import quad
 
 from taichi_mr.bodies.geometry import Motion, Polygon
+from taichi_mr.scenes.schema import Scene
 
 from .runs import measure
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_the_documented_moving_body_scene_loads():
+    """docs/bodies.md's complete scene (the TOML block with a description) resolves:
+    an ellipse heaving on a sine in a ramped stream."""
+    blocks = re.findall(r"```toml\n(.*?)```", (ROOT / "docs" / "bodies.md").read_text(), re.S)
+    scene = Scene.from_dict(tomllib.loads(next(b for b in blocks if "description" in b)))
+    body, = scene.bodies
+    assert (body["kind"], body["motion"]) == ("ellipse", "sine")
+    assert scene.get("flow.free_stream_ramp") == 0.25
 
 
 @pytest.mark.parametrize("profile", ["impulsive", "ramp", "sine"])
@@ -45,23 +62,52 @@ def test_a_wall_point_moves_at_the_wall_velocity():
                        rtol=0, atol=1e-15)
 
 
-def test_an_accelerating_cylinder_feels_its_added_mass():
+#: The added mass of a circular cylinder of radius 1/2, pi R^2 (Lamb, Hydrodynamics,
+#: Sec. 68), times the acceleration 5 of the runs, as a drag coefficient 2 F.
+ADDED_MASS = 2 * math.pi * 0.25 * 5.0
+
+
+@pytest.fixture(scope="module")
+def accelerating():
+    """The accelerating cylinder at D/64 and D/128 in the fluid's frame and in the
+    body's (tests/bodies/runs.py)."""
+    return {frame: measure("accelerating", "64,128", frame) for frame in ("fluid", "body")}
+
+
+def test_an_accelerating_cylinder_feels_its_added_mass(accelerating):
     """A cylinder ramped from rest at acceleration a = 5 through fluid at rest: in
     potential flow the fluid pushes back with its added mass, F = pi R^2 a (the
-    displaced fluid's mass; Lamb, Hydrodynamics, Sec. 68), drag coefficient 2 F =
-    7.854; the viscous part, 8 sqrt(nu t / pi) / R of it on a Stokes layer, is below
-    0.7% here. Both estimates carry the body's own inertia term: without it they give
-    twice the added mass. The penalization's excess falls at first order in the
-    spacing (measured +35.5% at D/64 and +18.6% at D/128 in this test; +69.3% at
-    D/32 and +9.8% at D/256, 1.9x a halving, extrapolating to +0.1%); the two
-    estimates agree to 1e-4."""
-    added = 2 * math.pi * 0.25 * 5.0
-    runs = measure("accelerating", "64,128")
-    excess = {n: run["drag_coefficient"] / added - 1 for n, run in runs.items()}
+    displaced fluid's mass), drag coefficient 2 F = 7.854; the viscous part, 8 sqrt(nu
+    t / pi) / R of it on a Stokes layer, is below 0.7% here. Both estimates carry the
+    body's own inertia term: without it they give twice the added mass. The
+    penalization's excess falls at first order in the spacing (measured +35.5% at
+    D/64 and +18.6% at D/128 in this test; +69.3% at D/32 and +9.8% at D/256, 1.9x a
+    halving, extrapolating to +0.1%); the two estimates agree to 1e-4."""
+    runs = accelerating["fluid"]
+    excess = {n: run["drag_coefficient"] / ADDED_MASS - 1 for n, run in runs.items()}
     for run in runs.values():
         assert abs(run["drag_coefficient_impulse"] / run["drag_coefficient"] - 1) <= 1e-3
     assert 0 < excess["128"] <= 0.25
     assert excess["64"] / excess["128"] >= 1.7
+
+
+def test_a_cylinder_in_an_accelerating_stream_feels_twice_its_added_mass(accelerating):
+    """The same flow seen from the body: the cylinder at rest in a stream ramped from
+    rest (flow.free_stream_ramp). The pressure gradient that accelerates the stream
+    pushes on the body as on the fluid it displaces (the Froude-Krylov force, pi R^2 a),
+    on top of the added mass: the inertia coefficient of Morison's equation, 2 for a
+    circular cylinder, drag coefficient 15.708. Measured +20.1% at D/64 and +10.2% at
+    D/128 (+35.8% at D/32, +4.9% at D/256: first order); the difference between the
+    two frames is the Froude-Krylov force, 7.854, within 1.9% at D/128 (-0.08% at
+    D/256)."""
+    fluid, body = accelerating["fluid"], accelerating["body"]
+    excess = {n: run["drag_coefficient"] / (2 * ADDED_MASS) - 1 for n, run in body.items()}
+    for run in body.values():
+        assert abs(run["drag_coefficient_impulse"] / run["drag_coefficient"] - 1) <= 1e-3
+    assert 0 < excess["128"] <= 0.15
+    assert excess["64"] / excess["128"] >= 1.7
+    froude_krylov = body["128"]["drag_coefficient"] - fluid["128"]["drag_coefficient"]
+    assert abs(froude_krylov / ADDED_MASS - 1) <= 0.03
 
 
 @pytest.mark.parametrize("nested", ["", "nested"])
