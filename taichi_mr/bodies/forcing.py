@@ -115,27 +115,33 @@ class BodyForcing:
         """Take the totals of all the vorticity (released included: ``circulation``,
         ``linear_impulse_x``, ``linear_impulse_y``, ``angular_impulse``) after the step:
         the change of the linear impulse and of the angular impulse about the body's
-        centre since the last step, over the interval the penalization covered, is the
-        impulse estimate of the force and torque, with the displaced fluid's inertia
-        of :meth:`_body_inertia` (the torque NaN for a body whose centre moves).
-        The torque is -dL/dt less what changes L with no torque on anything over the
-        step: the free stream U carrying the vorticity, dL/dt = -U . int (x - c) omega
-        (the middle of the step's), and the viscous spreading of the circulation
-        Gamma, d(int |x - c|^2 omega)/dt = 4 nu Gamma (the Laplacian of |x - c|^2 is
+        centre at t = 0 (the pivot p) since the last step, over the interval the
+        penalization covered, is the impulse estimate of the force and torque, with the
+        displaced fluid's inertia of :meth:`_body_inertia`. The torque about the body's
+        centre c now is that about p less (c - p) x F, F = -dI/dt (for a body whose
+        centre moves: the torque about a fixed point, -dL/dt, holds for bodies in any
+        motion once the displaced fluid's angular momentum is booked, and its change,
+        A (c - p) x dV/dt, cancels against the moment of the displaced fluid's
+        force). -dL/dt is taken less what changes L with no torque on anything over
+        the step: the free stream U carrying the vorticity, dL/dt = -U . int (x - p)
+        omega (the middle of the step's), and the viscous spreading of the circulation
+        Gamma, d(int |x - p|^2 omega)/dt = 4 nu Gamma (the Laplacian of |x - p|^2 is
         4; that of x and y vanishes, so the force has no such term)."""
-        body = self.bodies[0].at(self.clock.time)
-        angular = (math.nan if body.motion.translates
-                   else angular_impulse(totals, body.center))
-        impulse = (totals["linear_impulse_x"], totals["linear_impulse_y"], angular)
+        pivot = self.bodies[0].center
+        impulse = (totals["linear_impulse_x"], totals["linear_impulse_y"],
+                   angular_impulse(totals, pivot))
         previous = self._impulse.previous
-        self.impulse_force = self._impulse.update(impulse, self._interval) + self._inertia[0]
+        force = self._impulse.update(impulse, self._interval)
+        lever = np.subtract(self.bodies[0].at(self.clock.time).center, pivot)
+        force[2] -= lever[0] * force[1] - lever[1] * force[0]
+        self.impulse_force = force + self._inertia[0]
         gamma = totals["circulation"]
         spread = 2 * self.viscosity * gamma
         if self.stream is not None and previous is not None:
-            # int (x - c) omega = (-I_y - c_x Gamma, I_x - c_y Gamma), over the step
-            cx, cy = body.center
-            dipole = 0.5 * np.array([-impulse[1] - previous[1] - 2 * cx * gamma,
-                                     impulse[0] + previous[0] - 2 * cy * gamma])
+            # int (x - p) omega = (-I_y - p_x Gamma, I_x - p_y Gamma), over the step
+            px, py = pivot
+            dipole = 0.5 * np.array([-impulse[1] - previous[1] - 2 * px * gamma,
+                                     impulse[0] + previous[0] - 2 * py * gamma])
             stream = self.stream.at(self.clock.time + self._previous_dt / 2)
             spread += float(np.asarray(stream) @ dipole)
         self.impulse_force[2] -= spread * self._previous_dt / self._interval

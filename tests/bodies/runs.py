@@ -365,9 +365,10 @@ def accelerating_run(spacings: str = "64,128", frame: str = "fluid") -> dict:
     return out
 
 
-def spinning_run(nested: str = "") -> dict:
+def spinning_run(nested: str = "", towed: str = "") -> dict:
     """A cylinder spun impulsively at angular velocity 2 in fluid at rest (nu = 0.01),
-    D / 64 (on two nested levels where ``nested``), to t = 0.2: every step's
+    D / 64 (on two nested levels where ``nested``; towed at (-1, 0) as well where
+    ``towed``), to t = 0.2: every step's
     diagnostics, the vorticity at two points inside, and at the end the torque
     coefficient of the wall distributions' friction (2 sum tau r ds, with the shear
     stress tau = C_f / 2 at unit speed, on the contour of radius r they sample)."""
@@ -376,7 +377,8 @@ def spinning_run(nested: str = "") -> dict:
     from taichi_mr.simulation import Callback
     over = {**COARSE, "discretization.h": 1 / 64, "flow.free_stream": [0.0, 0.0],
             "flow.viscosity": 0.01, "time.end": 0.2,
-            "body": [{"kind": "circle", "radius": 0.5, "angular_velocity": 2.0}]}
+            "body": [{"kind": "circle", "radius": 0.5, "angular_velocity": 2.0,
+                      "velocity": [-1.0, 0.0] if towed else [0.0, 0.0]}]}
     if nested:
         over.update({"multiresolution.mode": "amr", "multiresolution.levels": 2,
                      "discretization.h": 1 / 32, "domain.capacity": 512})

@@ -112,9 +112,8 @@ def test_no_lift_and_no_torque_in_a_stream_along_the_symmetry_axis(cylinder):
     drag = np.abs([r["drag_coefficient"] for r in cylinder["rows"]]).max()
     for name in ("lift_coefficient", "torque_coefficient"):
         assert np.abs([r[name] for r in cylinder["rows"]]).max() < 1e-9 * drag, name
-    if not cylinder["body_velocity"][0]:    # the impulse torque is for bodies at rest
-        late = [r["torque_coefficient_impulse"] for r in cylinder["rows"][1:]]
-        assert np.abs(late).max() < 1e-9 * drag
+    late = [r["torque_coefficient_impulse"] for r in cylinder["rows"][1:]]
+    assert np.abs(late).max() < 1e-9 * drag
 
 
 @pytest.fixture(scope="module")

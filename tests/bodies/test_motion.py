@@ -130,3 +130,20 @@ def test_a_spinning_cylinder_turns_its_inside_rigidly_and_feels_a_braking_torque
         assert max(abs(r["drag_coefficient"]), abs(r["lift_coefficient"])) <= 1e-9 * abs(torque)
         assert abs(r["circulation"]) <= 1e-10 * 2 * 2.0 * math.pi * 0.25
     assert abs(run["friction_torque"] / rows[-1]["torque_coefficient"] - 1) <= 0.03
+
+
+def test_a_towed_spinning_cylinder_has_one_torque_and_one_lift_by_both_estimates():
+    """Spun at Omega = 2 and towed at (-1, 0): the Magnus lift (downwards, -0.72 at
+    t = 0.2) and the braking torque (-0.583) by the penalization and by the impulses
+    agree, the torque taken about the moving centre: the fixed pivot's torque less
+    (c - p) x F (without that shift the impulse torque is -0.438 at t = 0.2, 25% off).
+    Measured from t = 0.05: torques within 1.2e-3; lifts within 0.6% of the largest
+    (the lift crosses zero near t = 0.06)."""
+    rows = [r for r in measure("spinning", "", "towed")["rows"] if r["time"] >= 0.05]
+    largest_lift = max(abs(r["lift_coefficient"]) for r in rows)
+    assert rows[-1]["lift_coefficient"] < -0.5
+    for r in rows:
+        torque = r["torque_coefficient"]
+        assert torque < 0
+        assert abs(r["torque_coefficient_impulse"] / torque - 1) <= 5e-3
+        assert abs(r["lift_coefficient_impulse"] - r["lift_coefficient"]) <= 0.01 * largest_lift
