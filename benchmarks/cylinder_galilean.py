@@ -11,7 +11,7 @@ window.
     python benchmarks/cylinder_galilean.py --rows 32,0.1 64,0.05 128,0.025
 
 A row is ``D/h,cfl``; ``--penalization`` sets lambda, ``--kernel`` the remeshing
-kernel. Figures, never pass/fail.
+kernel, ``--scheme`` the remeshing scheme (tensor or split). Figures, never pass/fail.
 About 3 minutes for the D/128 row on two idle cores.
 """
 
@@ -41,9 +41,12 @@ def main() -> None:
     parser.add_argument("--end", type=float, default=2.0, help="final T = U t / R")
     parser.add_argument("--penalization", type=float, default=1e8)
     parser.add_argument("--kernel", default="mp4", help="discretization.remesh_kernel")
+    parser.add_argument("--scheme", default="tensor", choices=("tensor", "split"),
+                        help="discretization.remesh_scheme")
     args = parser.parse_args()
     times = [float(T) for T in range(1, int(args.end) + 1)]
-    print(f"remeshing kernel {args.kernel}, lambda = {args.penalization:g}")
+    print(f"remeshing kernel {args.kernel}, {args.scheme} remeshing, "
+          f"lambda = {args.penalization:g}")
     print("| D/h, CFL | T | fixed | towed | difference | towed spread |")
     print("|---|---|---|---|---|---|")
     for row in args.rows:
@@ -51,7 +54,8 @@ def main() -> None:
         h = 1 / spacings
         base = {"discretization.h": h, "time.lagrangian_cfl": cfl, "time.end": args.end / 2,
                 "output.diagnostics_every": 1, "bodies.penalization": args.penalization,
-                "discretization.remesh_kernel": args.kernel}
+                "discretization.remesh_kernel": args.kernel,
+                "discretization.remesh_scheme": args.scheme}
         fixed, towed = history(base), history({**base, **TOWED})
         for T in times:
             a = window_mean(*fixed, T / 2, h)

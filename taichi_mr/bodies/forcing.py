@@ -23,7 +23,7 @@ import numpy as np
 from ..errors import CapacityError, SceneError
 from ..stepping.stream import FreeStream
 from .forces import ImpulseForce, angular_impulse, force_coefficients
-from .geometry import Circle, build_bodies
+from .geometry import Circle, build_bodies, mollified_characteristic
 from .penalization import WINDOW_PAD, Penalization
 from .statistics import shedding_statistics
 from .wake import drag_change, recirculation_length
@@ -75,6 +75,21 @@ class BodyForcing:
         bodies = [b.at(self.clock.time) for b in self.bodies]
         return lambda x, y, reach: np.min([b.signed_distance(x, y) for b in bodies],
                                           axis=0) < pad + reach
+
+    def characteristic(self, points) -> np.ndarray:
+        """chi of the bodies where they are now at ``points`` (n, 2): their mollified
+        characteristic functions summed, at most 1 (evaluated only within the bodies'
+        bounds and band)."""
+        points = np.asarray(points, dtype=float)
+        chi = np.zeros(len(points))
+        eps = self.penalization.half_width
+        for body in (b.at(self.clock.time) for b in self.bodies):
+            x0, y0, x1, y1 = body.bounds(eps)
+            near = ((points[:, 0] >= x0) & (points[:, 0] <= x1)
+                    & (points[:, 1] >= y0) & (points[:, 1] <= y1))
+            chi[near] += mollified_characteristic(
+                body.signed_distance(points[near, 0], points[near, 1]), eps)
+        return np.minimum(chi, 1.0)
 
     @property
     def penalization_interval(self) -> float:

@@ -78,11 +78,16 @@ def box_mesh(level, box):
 
 def box_fields(sim, box, points, grid: int = 0) -> dict:
     """Vorticity (n,) and velocity (n, 3) of ``sim`` on the box nodes ``points`` of its
-    export grid ``grid`` (see ``Simulation.export_grids``)."""
+    export grid ``grid`` (see ``Simulation.export_grids``), and with bodies their
+    characteristic function chi (n,)."""
     velocity = np.zeros((len(points), 3))
     velocity[:, :2] = sim.velocity_at(points[:, :2])
-    return {"vorticity": sim.model.export_grids()[grid].vorticity(box).ravel(),
-            "velocity": velocity}
+    out = {"vorticity": sim.model.export_grids()[grid].vorticity(box).ravel(),
+           "velocity": velocity}
+    bodies = getattr(sim.model, "bodies", None)
+    if bodies is not None:
+        out["characteristic_function"] = bodies.characteristic(points[:, :2])
+    return out
 
 
 def _contains(outer, inner) -> bool:
@@ -149,9 +154,10 @@ class FieldSeries:
 
     def _ensure_space(self, path: Path, mesh: bool) -> None:
         """Refuse an export the disk has no room for (before HDF5 writes any of it):
-        vorticity and velocity (4 values a node), with the mesh (3 + 4) for a new file."""
+        vorticity, velocity and chi (5 values a node), with the mesh (3 + 4) for a new
+        file."""
         nodes = self._box[2] * self._box[3]
-        ensure_free_space(path, 8 * nodes * (4 + 7 * mesh), "the field export")
+        ensure_free_space(path, 8 * nodes * (5 + 7 * mesh), "the field export")
 
     def close(self) -> None:
         """Finish the current file, if any."""

@@ -19,6 +19,7 @@ import re
 import subprocess
 import sys
 
+import meshio
 import numpy as np
 import pytest
 
@@ -281,6 +282,21 @@ def test_a_body_run_folder_has_its_forces_and_documents_them(tmp_path, scene, ch
     for name in files + levels:
         assert f"`{name}`" in text, name
     check_wall_distributions(sorted(out.glob("surface_*.csv"))[-1])
+    check_characteristic_function(sorted(out.glob("fields*.xdmf")))
+
+
+def check_characteristic_function(paths):
+    """Every field file's last export has the bodies' chi: 1 inside the cylinder (well
+    within its band), 0 beyond it, between the two on the band."""
+    assert paths
+    for path in paths:
+        with meshio.xdmf.TimeSeriesReader(path) as reader:
+            points, _ = reader.read_points_cells()
+            chi = reader.read_data(reader.num_steps - 1)[1]["characteristic_function"]
+        r = np.hypot(points[:, 0], points[:, 1])
+        assert (chi[r < 0.25] == 1).all() and (chi[r > 0.75] == 0).all()
+        assert chi.min() >= 0 and chi.max() <= 1
+        assert ((chi > 0) & (chi < 1)).any()
 
 
 def check_wall_distributions(path):
