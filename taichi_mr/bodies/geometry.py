@@ -364,24 +364,29 @@ def counterclockwise(points) -> tuple:
     return tuple((float(x), float(y)) for x, y in (p if area > 0 else p[::-1]))
 
 
-def crossing_edges(points):
+def crossing_edges(points, rows: int = 256):
     """(m, n), the first pair of edges of the closed polygon ``points`` that are not
-    neighbours and touch or cross, or None for a simple polygon."""
+    neighbours and touch or cross, or None for a simple polygon (``rows`` edges
+    against all the others at a time)."""
     p = np.asarray(points, dtype=float)
     a, b = p, np.roll(p, -1, axis=0)
+    n = len(p)
 
     def side(o, q, r):        # the sign of the cross product (q - o) x (r - o)
         return np.sign((q[..., 0] - o[..., 0]) * (r[..., 1] - o[..., 1])
                        - (q[..., 1] - o[..., 1]) * (r[..., 0] - o[..., 0]))
 
-    A, B, C, D = a[:, None], b[:, None], a[None, :], b[None, :]
-    touch = ((side(A, B, C) * side(A, B, D) <= 0) & (side(C, D, A) * side(C, D, B) <= 0))
-    n = len(p)
-    m = np.arange(n)
-    gap = (m[None, :] - m[:, None]) % n
-    touch &= (gap > 1) & (gap < n - 1)            # neighbours share a vertex
-    hits = np.argwhere(touch)
-    return None if len(hits) == 0 else tuple(int(k) for k in hits[0])
+    C, D = a[None, :], b[None, :]
+    for first in range(0, n, rows):
+        m = np.arange(first, min(first + rows, n))
+        A, B = a[m, None], b[m, None]
+        touch = (side(A, B, C) * side(A, B, D) <= 0) & (side(C, D, A) * side(C, D, B) <= 0)
+        gap = (np.arange(n)[None, :] - m[:, None]) % n
+        touch &= (gap > 1) & (gap < n - 1)        # neighbours share a vertex
+        hits = np.argwhere(touch)
+        if len(hits):
+            return int(m[hits[0, 0]]), int(hits[0, 1])
+    return None
 
 
 def inscribed_diameter(body, samples: int = 128) -> float:
