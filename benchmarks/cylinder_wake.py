@@ -11,7 +11,7 @@ stepping wall time of the run.
     python benchmarks/cylinder_wake.py --folders runs/re40 --resume-steps 100
 
 ``--resume-steps N`` also times N steps resumed from each folder's checkpoint, one
-folder after the other in this process (after one step that compiles the kernels),
+folder after the other in this process (after the steps that compile the kernels),
 and prints the particle-steps per second of each: a cost per particle measured on
 the run's late state with nothing else stepping. Figures, never pass/fail.
 """
@@ -63,9 +63,11 @@ def report(folder: Path) -> str:
 
 def resumed_cost(folder: Path, steps: int) -> tuple:
     """(particle-steps per second, mean particles) of ``steps`` steps resumed from the
-    folder's checkpoint, after one compiling step."""
+    folder's checkpoint, after compiling steps: one, or on nested levels as many as
+    reach the next adaptation (its transfers compile there)."""
     with Simulation.from_checkpoint(folder / "checkpoint.h5") as sim:
-        sim.step()
+        for _ in range(getattr(sim.model, "adapt_every", 1)):
+            sim.step()
         particle_steps, started = sim.particle_steps, time.perf_counter()
         for _ in range(steps):
             sim.step()

@@ -231,6 +231,7 @@ def _figures(study: Study, rows: list, orders: dict, out: Path) -> None:
         return
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib import ticker
     fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4), dpi=100)
     for method in study.methods:
         mine = [r for r in rows if r["method"] == method.name]
@@ -254,6 +255,15 @@ def _figures(study: Study, rows: list, orders: dict, out: Path) -> None:
     right.set_ylabel(axis_label)
     right.set_title("work-precision")
     right.legend(fontsize=7)
+    for axis, limits in ((left.xaxis, left.get_xlim()), (left.yaxis, left.get_ylim()),
+                         (right.xaxis, right.get_xlim()), (right.yaxis, right.get_ylim())):
+        # plain numbers, at 1, 2 and 5 per decade over two decades or less, where the
+        # default labels every minor tick in scientific notation, over each other
+        decades = np.log10(max(limits) / min(limits))
+        subs = (1.0, 2.0, 5.0) if decades <= 2 else (1.0,)
+        axis.set_major_locator(ticker.LogLocator(base=10, subs=subs))
+        axis.set_major_formatter(ticker.FuncFormatter(lambda value, _: f"{value:g}"))
+        axis.set_minor_formatter(ticker.NullFormatter())
     fig.tight_layout()
     fig.savefig(out / f"{study.name}.png")
     plt.close(fig)
