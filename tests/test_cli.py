@@ -194,7 +194,8 @@ def test_scenes_lists_every_builtin(capsys):
     assert main(["scenes"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert [line.split()[0] for line in lines] == [
-        "burgers-agm", "cylinder-re100", "cylinder-re40", "cylinder-re550", "elliptical-vortex",
+        "burgers-agm", "cylinder-re100", "cylinder-re3000", "cylinder-re40", "cylinder-re550",
+        "cylinder-re9500", "elliptical-vortex",
         "elliptical-vortex-agm", "elliptical-vortex-amr",
         "elliptical-vortex-quartic", "lamb-oseen", "lamb-oseen-mapped",
         "perlman", "taylor-green"]

@@ -57,6 +57,22 @@ def test_elliptical_vortex_is_the_koumoutsakos_case():
         "lambda64", "split", "rk2", 0.15)
 
 
+@pytest.mark.parametrize("name, reynolds, finest, end", [
+    ("cylinder-re3000", 3000, 256, 6.0), ("cylinder-re9500", 9500, 1024, 3.0)])
+def test_the_fast_cylinders_are_koumoutsakos_and_leonards_cases(name, reynolds, finest, end):
+    """D = 1 and U = 1 started impulsively, at the Reynolds number, finest spacing and
+    final T = U t / R that docs/bodies.md gives, on nested levels."""
+    scene = load_scene(name)
+    (body,) = scene.bodies
+    assert (body["radius"], body["velocity"], scene.get("flow.free_stream")) == (
+        0.5, [0.0, 0.0], [1.0, 0.0])
+    assert 1 / scene.get("flow.viscosity") == pytest.approx(reynolds, rel=1e-12)
+    assert scene.get("multiresolution.mode") == "amr"
+    levels = scene.get("multiresolution.levels")
+    assert scene.get("discretization.h") / 2 ** (levels - 1) == pytest.approx(1 / finest)
+    assert 2 * scene.get("time.end") == end
+
+
 def test_taylor_green_is_a_viscous_periodic_box_of_two_pi():
     scene = load_scene("taylor-green")
     assert scene.get("domain.kind") == "periodic"
