@@ -77,12 +77,12 @@ def accelerating():
 def test_an_accelerating_cylinder_feels_its_added_mass(accelerating):
     """A cylinder ramped from rest at acceleration a = 5 through fluid at rest: in
     potential flow the fluid pushes back with its added mass, F = pi R^2 a (the
-    displaced fluid's mass), drag coefficient 2 F = 7.854; the viscous part, 8 sqrt(nu
-    t / pi) / R of it on a Stokes layer, is below 0.7% here. Both estimates carry the
-    body's own inertia term: without it they give twice the added mass. The
-    penalization's excess falls at first order in the spacing (measured +35.5% at
-    D/64 and +18.6% at D/128 in this test; +69.3% at D/32 and +9.8% at D/256, 1.9x a
-    halving, extrapolating to +0.1%); the two estimates agree to 1e-4."""
+    displaced fluid's mass), drag coefficient 2 F = 7.854; viscosity adds below 0.7%
+    here (a rough bound, docs/bodies.md). Both estimates carry the body's own inertia
+    term: without it they also hold the displaced fluid's mass (2.36 added masses at
+    D/64). The penalization's excess falls at first order in the spacing (measured
+    +35.5% at D/64 and +18.6% at D/128 in this test; +69.3% at D/32 and +9.8% at
+    D/256, 1.9x a halving, extrapolating to +0.1%); the two estimates agree to 1e-4."""
     runs = accelerating["fluid"]
     excess = {n: run["drag_coefficient"] / ADDED_MASS - 1 for n, run in runs.items()}
     for run in runs.values():
