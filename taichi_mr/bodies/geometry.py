@@ -51,11 +51,6 @@ class Motion:
     def at_rest(self) -> bool:
         return self.velocity == (0.0, 0.0) and self.angular_velocity == 0.0
 
-    @property
-    def translates(self) -> bool:
-        """Whether the centre moves."""
-        return self.velocity != (0.0, 0.0)
-
     def factor(self, time: float) -> float:
         """g(t) (a ramp or a sine is at rest before t = 0)."""
         time = max(time, 0.0) if self.profile != "impulsive" else time

@@ -20,8 +20,7 @@ class FreeStream:
     def __init__(self, velocity, ramp: float | None = None):
         self.motion = Motion(tuple(velocity), 0.0, "impulsive" if ramp is None else "ramp",
                              1.0 if ramp is None else ramp)
-        self.velocity = tuple(velocity)
-        self.now = self.velocity
+        self.now = self.motion.velocity
 
     @classmethod
     def of(cls, scene):
@@ -31,8 +30,9 @@ class FreeStream:
 
     def at(self, time: float) -> tuple:
         """(U, V) at ``time``."""
+        u, v = self.motion.velocity
         g = self.motion.factor(time)
-        return (self.velocity[0] * g, self.velocity[1] * g)
+        return (u * g, v * g)
 
     def set(self, time: float) -> tuple:
         """Make ``now`` the stream at ``time``, and return it."""
@@ -41,5 +41,6 @@ class FreeStream:
 
     def travelled(self, start: float, end: float) -> tuple:
         """The displacement the stream gives from ``start`` to ``end``."""
+        u, v = self.motion.velocity
         d = self.motion.travelled(end) - self.motion.travelled(start)
-        return (self.velocity[0] * d, self.velocity[1] * d)
+        return (u * d, v * d)
