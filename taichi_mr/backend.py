@@ -52,11 +52,29 @@ _settings: BackendSettings | None = None
 
 
 def default_threads() -> int:
-    """Number of CPU threads: the cores this process may use."""
+    """Number of CPU threads: those Taichi was initialised with, else
+    ``TAICHI_MR_THREADS`` where it is set, else the cores this process may use,
+    shared with the other MPI ranks on the machine unless the launcher bound each
+    rank to its own cores."""
+    if _settings is not None:
+        return _settings.threads
+    if os.environ.get("TAICHI_MR_THREADS", "").isdigit():
+        return max(int(os.environ["TAICHI_MR_THREADS"]), 1)
     try:
-        return len(os.sched_getaffinity(0))
+        cores = len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - non-Linux
-        return os.cpu_count() or 1
+        cores = os.cpu_count() or 1
+    if cores == os.cpu_count():
+        cores //= local_ranks()
+    return max(cores, 1)
+
+
+def local_ranks() -> int:
+    """The MPI ranks on this machine, as the launcher says (1 without one)."""
+    for name in ("OMPI_COMM_WORLD_LOCAL_SIZE", "MPI_LOCALNRANKS", "PMI_LOCAL_SIZE"):
+        if os.environ.get(name, "").isdigit():
+            return max(int(os.environ[name]), 1)
+    return 1
 
 
 def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,

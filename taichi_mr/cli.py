@@ -23,8 +23,10 @@ import numpy as np
 from tqdm import tqdm
 
 from . import backend
-from .errors import NumericalError, TaichiMRError
+from .errors import NumericalError, SceneError, TaichiMRError
+from .io.checkpoint import read_checkpoint
 from .io.run_folder import Interrupted, RunFolder
+from .parallel.world import mpi_available, world
 from .scenes.loader import list_scenes, load_scene, parse_override
 from .simulation import Callback, Simulation
 from .versions import versions
@@ -54,6 +56,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="run folder (default: runs/<scene>-<timestamp>)")
     run.add_argument("--arch", choices=backend.ARCHS, help="override backend.arch")
     run.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
+    run.add_argument("--threads", type=_positive, help=THREADS_HELP)
     run.set_defaults(main=_run)
 
     resume = commands.add_parser("resume", help="continue a run from its checkpoint")
@@ -61,6 +64,7 @@ def _parser() -> argparse.ArgumentParser:
     resume.add_argument("--until", type=float, help="final time (default: the scene's time.end)")
     resume.add_argument("--out", help="run folder (default: the checkpoint's folder)")
     resume.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
+    resume.add_argument("--threads", type=_positive, help=THREADS_HELP)
     resume.set_defaults(main=_resume)
 
     commands.add_parser("info", help="versions, architecture and threads").set_defaults(
@@ -78,6 +82,22 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+THREADS_HELP = ("CPU threads of this process (default: its cores, shared between the MPI "
+                "ranks on one machine)")
+
+
+def _positive(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive whole number, not {text!r}")
+    return int(text)
+
+
+def _threads(scene, threads: int | None) -> None:
+    """Initialise the backend with ``threads`` (the scene's arch and precision)."""
+    if threads is not None:
+        backend.init(scene.get("backend.arch"), scene.get("backend.precision"), threads)
+
+
 # -- commands -------------------------------------------------------------------
 def _scenes(args) -> int:
     scenes = list_scenes()
@@ -93,6 +113,7 @@ def _run(args) -> int:
         if args.arch:
             overrides["backend.arch"] = args.arch
         scene = load_scene(args.scene, overrides)
+        _threads(scene, args.threads)
         out = Path(args.out) if args.out else default_folder(scene.name)
         with Simulation(scene) as sim:
             stop.check()
@@ -101,6 +122,8 @@ def _run(args) -> int:
 
 def _resume(args) -> int:
     with StopSignals() as stop:
+        if args.threads is not None:
+            _threads(read_checkpoint(args.checkpoint)[0], args.threads)
         with Simulation.from_checkpoint(args.checkpoint) as sim:
             until = sim.end_time if args.until is None else args.until
             if not until > sim.time:
@@ -121,6 +144,8 @@ def _info(args) -> int:
     cuda = "available" if ti.lang.misc.is_arch_supported(ti.cuda) else "not available"
     print(f"arch: cpu (default); gpu: CUDA {cuda}")
     print(f"threads: {backend.default_threads()}")
+    mpi = "available" if mpi_available() else "not available (pip install '.[mpi]')"
+    print(f"MPI: {mpi}; ranks: {world().size}")
     return 0
 
 
@@ -215,9 +240,11 @@ class StopSignals:
         self.received = signum
 
     def check(self, sim=None) -> None:
-        """Raise Interrupted when a signal has arrived (call between steps)."""
-        if self.received is not None:
-            raise Interrupted(self.received)
+        """Raise Interrupted when a signal has arrived (call between steps); on many
+        ranks, on every rank once one has it, so that all stop after the same step."""
+        received = int(world().max(float(self.received or 0)))
+        if received:
+            raise Interrupted(received)
 
 
 def _located(err: NumericalError, sim) -> NumericalError:
@@ -241,6 +268,7 @@ def _located(err: NumericalError, sim) -> NumericalError:
 @np.errstate(all="ignore")
 def _drive(folder: RunFolder, until: float, quiet: bool, stop: StopSignals | None = None) -> int:
     sim = folder.sim
+    quiet = quiet or not world().root
     progress = Progress(sim, until, enabled=not quiet and sys.stderr.isatty())
     callbacks = folder.callbacks() + [Callback(progress.update, 1)]
     if stop is not None:
@@ -268,8 +296,13 @@ def main(argv=None) -> int:
     try:
         args = _parser().parse_args(argv)
         return args.main(args)
+    except (SceneError, UsageError, NumericalError) as err:   # every rank's: printed once
+        if world().root:
+            print(f"{PROG}: error: {err}", file=sys.stderr)
+        return 2
     except TaichiMRError as err:
         print(f"{PROG}: error: {err}", file=sys.stderr)
+        world().abort(2)            # this rank alone may have stopped: stop the others
         return 2
     except OSError as err:
         print(f"{PROG}: error: {err}", file=sys.stderr)

@@ -52,6 +52,14 @@ def _moment_rows(pointer: ti.template(), omega: ti.template(), block: ti.templat
         rows[r, 9] = count
 
 
+def combine_index_moments(world, moments: np.ndarray) -> np.ndarray:
+    """The index moments of the ranks' parts of a level combined: sums summed, the
+    largest and smallest value reduced."""
+    return np.concatenate([world.sum(moments[:7]), [world.max(moments[7]),
+                                                    world.min(moments[8]),
+                                                    world.sum(moments[9])]])
+
+
 def _index_moments(level) -> np.ndarray:
     """(sum w, w i, w j, w i^2, w i j, w j^2, w^2, max w, min w, nodes) in index
     units about the lattice centre, summed in a fixed order."""
@@ -66,11 +74,14 @@ def _index_moments(level) -> np.ndarray:
                                                       rows[:, 9].sum()]])
 
 
-def level_moments(level) -> dict:
-    """Physical moments of the level's vorticity (see the module docstring)."""
+def level_moments(level, combine=None) -> dict:
+    """Physical moments of the level's vorticity (see the module docstring);
+    ``combine`` maps the index moments of :func:`_index_moments` to those of the whole
+    field where ranks hold parts of the level (:func:`combine_index_moments`)."""
     ic, jc = level.shape[0] // 2, level.shape[1] // 2
+    raw = _index_moments(level)
     m0, ma, mb, maa, mab, mbb, ens, wmax, wmin, count = (
-        float(x) for x in _index_moments(level))
+        float(x) for x in (raw if combine is None else combine(raw)))
     h = level.h
     area = h * h
     xc0 = level.origin[0] + ic * h

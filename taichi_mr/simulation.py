@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import time as wallclock
+from pathlib import Path
 from dataclasses import dataclass
 from typing import Callable
 
@@ -27,6 +28,7 @@ from . import backend
 from .errors import NumericalError, SceneError
 from .io.checkpoint import checkpoint_errors, read_checkpoint, write_checkpoint
 from .models import build_model
+from .parallel.world import world
 from .scenes.schema import Scene
 from .stepping.clock import Clock
 from .stepping.timestep import check_lagrangian_cfl, scene_dt, scene_step
@@ -204,8 +206,11 @@ class Simulation:
 
     def save_checkpoint(self, path):
         """Write the scene and the state to an HDF5 checkpoint (atomically); returns its
-        path."""
-        return write_checkpoint(path, self.scene, self.state())
+        path. On many ranks every rank gathers the state and rank 0 writes it."""
+        state = self.state()
+        if not world().root:
+            return Path(path)
+        return write_checkpoint(path, self.scene, state)
 
     @classmethod
     def from_checkpoint(cls, path) -> "Simulation":

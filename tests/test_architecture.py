@@ -19,12 +19,13 @@ PACKAGE = Path(tm.__file__).resolve().parent
 # The import order of docs/architecture.md, lowest first: a module may import from its
 # own layer and the layers before it, never from a later one.
 LAYERS = [
-    ["errors", "versions", "backend", "timing"],
+    ["errors", "versions", "backend", "timing", "parallel.world"],
     ["kernels"],
     ["lattice", "bodies.geometry"],
     ["scenes"],
     ["operators", "stepping", "diagnostics"],
     ["velocity"],
+    ["parallel"],
     ["bodies"],
     ["multiresolution"],
     ["models"],

@@ -151,6 +151,7 @@ def test_resume_into_another_folder_starts_a_new_record(tmp_path):
     (["runn"], "invalid choice"),
     ([], "required"),
     (["resume", "nowhere/checkpoint.h5"], "does not exist"),
+    (["run", "perlman", "--threads", "0"], "positive whole number"),
 ])
 def test_bad_input_is_one_line_and_exit_code_2(argv, fragment, capsys):
     assert main(argv) == 2
@@ -225,6 +226,8 @@ def test_info_reports_versions_arch_and_threads():
     for name in ("taichi_mr", "taichi", "numpy", "scipy", "meshio", "h5py"):
         assert re.search(rf"^{name} \S+$", out, re.M), name
     assert "arch: cpu" in out and re.search(r"^threads: \d+$", out, re.M)
+    assert re.search(r"^MPI: (available|not available \(pip install '\.\[mpi\]'\)); "
+                     r"ranks: 1$", out, re.M)
 
 
 # -- docs -------------------------------------------------------------------------------

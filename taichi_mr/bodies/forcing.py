@@ -100,16 +100,18 @@ class BodyForcing:
         """The gradient bound of the penalized velocity on the bodies' window."""
         return self.penalization.rate(u, v, box)
 
-    def apply(self, level, u, v, box, dt: float) -> None:
+    def apply(self, level, u, v, box, dt: float, rows=None) -> None:
         """Penalize the step's first velocity (u, v) on ``box`` (in place) and add the
-        curl of the change to ``level``; ``dt`` is the coming step's length."""
+        curl of the change to ``level`` (on its ``rows`` only, where ranks hold slabs
+        of it); ``dt`` is the coming step's length."""
         interval = dt if self._previous_dt is None else self._previous_dt
         self._previous_dt = dt
         if not interval > 0:
             return
         self._interval = interval
         self._inertia = self._body_inertia(self.clock.time, interval)
-        self.forces = self.penalization.apply(level, u, v, box, interval) + self._inertia
+        self.forces = self.penalization.apply(level, u, v, box, interval, rows) \
+            + self._inertia
 
     def _body_inertia(self, time: float, interval: float) -> np.ndarray:
         """Per body (Fx, Fy, M): the rate of change of the momentum and the angular

@@ -117,6 +117,15 @@ class Penalization:
         """The bodies' velocity u_s on the window, one array per component."""
         return self._body_velocity
 
+    def _add_curl(self, level, curl: np.ndarray, rows) -> None:
+        """Add the window's ``curl`` to the level's vorticity (on ``rows`` only)."""
+        i0, j0 = self.window[:2]
+        first, end = (i0, i0 + len(curl)) if rows is None else (
+            max(rows[0], i0), min(rows[1], i0 + len(curl)))
+        if end > first:
+            support.add_dense(level, np.ascontiguousarray(curl[first - i0:end - i0]),
+                              first, j0)
+
     def _window_slices(self, box):
         i0, j0, i1, j1 = self.window
         return (slice(i0 - box[0], i1 - box[0]), slice(j0 - box[1], j1 - box[1]))
@@ -132,7 +141,7 @@ class Penalization:
         return max(velocity_bounds(*hard, *self.chi.shape, self.h, False)[0],
                    self.motion_rate)
 
-    def apply(self, level, u, v, box, dt: float) -> np.ndarray:
+    def apply(self, level, u, v, box, dt: float, rows=None) -> np.ndarray:
         """Penalize the velocity (u, v) on the dense ``box`` (the total velocity, changed
         in place to u_lambda = (u + lambda dt chi u_s) / (1 + lambda dt chi)) over an
         interval ``dt``, add the curl of the change to the level's vorticity, keep the
@@ -144,7 +153,9 @@ class Penalization:
         penalized again, so that the divergence-free velocity of the vorticity itself
         approaches the bodies' inside them: u_{k+1} = u_k + K curl(du_k), each K the
         free-space solve of the curl on the window (which holds it), the changes
-        summed into the vorticity, the forcing and the force."""
+        summed into the vorticity, the forcing and the force. ``rows`` (first, end):
+        the level rows this process adds the curl to, where ranks hold slabs of the
+        level (each computes the whole window)."""
         a = self._window_slices(box)
         weight = self.factor * dt * self.chi / (1.0 + self.factor * dt * self.chi)
         window = [np.array(w[a]) for w in (u, v)]
@@ -153,7 +164,7 @@ class Penalization:
             step = [weight * (us - w) for w, us in zip(window, self._body_velocity)]
             curl = (central_difference(step[1], 0, self.h)
                     - central_difference(step[0], 1, self.h))
-            support.add_dense(level, curl, self.window[0], self.window[1])
+            self._add_curl(level, curl, rows)
             du += step[0]
             dv += step[1]
             if k + 1 < self.iterations:

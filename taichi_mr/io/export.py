@@ -30,6 +30,7 @@ import meshio
 import numpy as np
 
 from ..bodies.surface import wall_distributions
+from ..parallel.world import world
 from .files import atomic_write_text, ensure_free_space, replacing
 
 
@@ -139,18 +140,22 @@ class FieldSeries:
         else:
             box = sim.model.support_box() if level.periodic else (
                 bounds[0], bounds[1], bounds[2] - bounds[0], bounds[3] - bounds[1])
-        if self._writer is None or not _contains(self._box, box):
+        new_file = self._box is None or not _contains(self._box, box)
+        if new_file:
             self.close()
             self._box = box if level.periodic else self._padded(level, box)
+            self._points, quads = box_mesh(level, self._box)
+        fields = box_fields(sim, self._box, self._points, self.grid)    # on every rank
+        if not world().root:
+            return
+        if new_file:
             path = self._next_path()
             self._ensure_space(path.with_suffix(".h5"), mesh=True)
             self._writer = _SeriesWriter(path).__enter__()
-            self._points, quads = box_mesh(level, self._box)
             self._writer.write_points_cells(self._points, [("quad", quads)])
         else:
             self._ensure_space(Path(self._writer.h5_filename), mesh=False)
-        self._writer.write_data(sim.time, point_data=box_fields(sim, self._box, self._points,
-                                                                self.grid))
+        self._writer.write_data(sim.time, point_data=fields)
 
     def _ensure_space(self, path: Path, mesh: bool) -> None:
         """Refuse an export the disk has no room for (before HDF5 writes any of it):
@@ -190,6 +195,8 @@ class SnapshotSeries:
         """Write the snapshot of ``sim`` now; returns the VTU path."""
         path = self.folder / f"{self.stem}_{sim.step_count:05d}.vtu"
         self._write(sim, path)
+        if not world().root:
+            return path
         self.entries.append((sim.time, path.name))
         root = ET.Element("VTKFile", type="Collection", version="0.1")
         collection = ET.SubElement(root, "Collection")
@@ -267,6 +274,8 @@ def write_particles(sim, path) -> None:
     # the field at the particle, not circulation / h^2: particles of nested or mapped
     # levels have volumes of their own
     vorticity = sim.vorticity_at(positions) if n else np.zeros(0)
+    if not world().root:
+        return
     mesh = meshio.Mesh(points, [("vertex", np.arange(n).reshape(-1, 1))],
                        point_data={"circulation": circulation, "vorticity": vorticity})
     with replacing(path) as partial:

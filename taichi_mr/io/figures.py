@@ -8,6 +8,7 @@ import numpy as np
 
 from ..bodies.geometry import build_bodies
 from ..errors import SceneError
+from ..parallel.world import world
 from .diagnostics_file import read_diagnostics
 from .files import replacing, write_failure
 
@@ -27,8 +28,10 @@ def save_vorticity_png(sim, path, title: str | None = None, window=None) -> Path
 
     AMR runs get their level boundaries drawn, mapped runs every few lines of their
     particle lattice; ``window`` ((x0, x1), (y0, y1)) shows a close-up."""
+    x, y, omega = sim.model.lattice_vorticity()        # on every rank
+    if not world().root:
+        return Path(path)
     plt = _pyplot()
-    x, y, omega = sim.model.lattice_vorticity()
     peak = float(np.abs(omega).max()) or 1.0
     fig, ax = plt.subplots(figsize=(5, 5), dpi=110)
     lines = getattr(sim.model, "lattice_lines", None)

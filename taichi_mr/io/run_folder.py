@@ -38,6 +38,7 @@ import tomli_w
 
 from .. import backend
 from ..errors import SceneError, TaichiMRError
+from ..parallel.world import world
 from ..simulation import Callback
 from ..versions import versions
 from .diagnostics_file import read_diagnostics
@@ -111,8 +112,10 @@ class _Rows:
     def __init__(self, path: Path, columns: list, rows=()):
         self.path = path
         self.columns = columns
-        atomic_write_text(path, self._render(dict(zip(columns, columns)), *rows))
-        self._fd = os.open(path, os.O_WRONLY | os.O_APPEND)
+        self._fd = None
+        if world().root:
+            atomic_write_text(path, self._render(dict(zip(columns, columns)), *rows))
+            self._fd = os.open(path, os.O_WRONLY | os.O_APPEND)
 
     def _render(self, *rows) -> str:
         text = io.StringIO()
@@ -121,6 +124,8 @@ class _Rows:
         return text.getvalue()
 
     def write(self, row: dict) -> None:
+        if self._fd is None:        # not rank 0
+            return
         data = memoryview(self._render(row).encode("utf-8"))
         size = None
         try:
@@ -152,22 +157,26 @@ class RunFolder:
         self.path = Path(path)
         self.sim = sim
         self.started = wallclock.perf_counter()
+        self._first_step = sim.step_count
         out = sim.scene.get
-        if not resume and (self.path / SCENE).exists():
+        ranks = world()        # on many ranks, rank 0's folder decides
+        if not resume and ranks.max(float((self.path / SCENE).exists())):
             raise SceneError(f"the folder {str(self.path)!r} already holds a run; choose "
                              "another --out.")
-        self.path.mkdir(parents=True, exist_ok=True)
-        continuing = resume and (self.path / DIAGNOSTICS).exists()
+        if ranks.root:           # the other ranks compute every output, and write none
+            self.path.mkdir(parents=True, exist_ok=True)
+        continuing = resume and bool(ranks.max(float((self.path / DIAGNOSTICS).exists())))
         self.fields = field_series(self.path, sim, sim.time if continuing else None)
         self.particles = ParticleSeries(self.path, sim.time if continuing else None) \
             if out("output.particles") else None
         self.field_times = Schedule(out("output.fields_every"), sim.time)
         self.checkpoint_times = Schedule(out("output.checkpoint_every"), sim.time)
         self._last_row = self._last_fields = self._last_checkpoint = None
-        if not (self.path / SCENE).exists():
+        if ranks.root and not (self.path / SCENE).exists():
             atomic_write_text(self.path / SCENE, tomli_w.dumps(sim.scene.data))
-        rows = self._kept_rows() if continuing else []
-        self._columns = list(rows[0]) if rows else list(sim.diagnostics(energy=False))
+        rows = self._kept_rows() if continuing and ranks.root else []
+        columns = list(sim.diagnostics(energy=False))      # on every rank
+        self._columns = list(rows[0]) if rows else columns
         self._rows = _Rows(self.path / DIAGNOSTICS, self._columns, rows)
         if not continuing:
             self.write_row(sim)
@@ -248,8 +257,9 @@ class RunFolder:
             failure = failure or write_failure(self.path, err)
         summary = self.summary(failure or error)
         try:
-            atomic_write_text(self.path / SUMMARY,
-                              json.dumps(summary, indent=2, allow_nan=False) + "\n")
+            if world().root:
+                atomic_write_text(self.path / SUMMARY,
+                                  json.dumps(summary, indent=2, allow_nan=False) + "\n")
         except OutputError:
             if failure is None and error is None:
                 raise
@@ -301,11 +311,15 @@ class RunFolder:
             "final": final,
             "backend": {"arch": settings.arch, "precision": settings.precision,
                         "threads": settings.threads},
+            "ranks": ranks_summary(sim.step_count - self._first_step),
             "versions": versions(),
         }
         bodies = getattr(sim.model, "bodies", None)
-        if bodies is not None and (self.path / DIAGNOSTICS).exists():
-            history = read_diagnostics(self.path / DIAGNOSTICS)
+        ranks = world()             # rank 0 reads the file, every rank takes part
+        written = ranks.root and (self.path / DIAGNOSTICS).exists()
+        if bodies is not None and ranks.share(written):
+            history = ranks.share(read_diagnostics(self.path / DIAGNOSTICS) if written
+                                  else None)
             summary["shedding"] = bodies.shedding(history)
             summary["wake"] = _json_safe_nested(bodies.wake(
                 history, sim.velocity_at, sim.scene.get("flow.free_stream")))
@@ -318,6 +332,17 @@ class RunFolder:
                 series.close()
         finally:
             self._rows.close()
+
+
+def ranks_summary(steps: int) -> dict:
+    """The MPI ranks and the bytes they sent each other (all ranks together, since
+    the process started), in all and per step of the ``steps`` it took, by kind
+    (docs/parallel.md)."""
+    ranks = world()
+    sent = {kind: int(ranks.sum(float(n))) for kind, n in ranks.sent.items()}
+    steps = max(steps, 1)
+    return {"ranks": ranks.size, "sent_bytes": sent,
+            "sent_bytes_per_step": {kind: n / steps for kind, n in sent.items()}}
 
 
 def _status(error) -> str:

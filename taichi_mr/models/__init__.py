@@ -8,9 +8,11 @@ the mode, with its class, and one entry below.
 from __future__ import annotations
 
 from ..errors import SceneError
+from ..parallel.world import world
 from .agm import AdaptiveModel
 from .amr import AmrModel
 from .burgers import BurgersModel
+from .distributed import DistributedUniformModel
 from .mapped import MappedModel
 from .uniform import UniformModel
 
@@ -24,9 +26,24 @@ MODELS = {
 }
 
 
+# The models that run on many MPI ranks (docs/parallel.md).
+DISTRIBUTED = {
+    ("vorticity", "uniform"): DistributedUniformModel,
+}
+
+
 def model_class(scene):
-    """The model class of the scene's equation and mode (SceneError if none)."""
+    """The model class of the scene's equation and mode, on this run's ranks
+    (SceneError if none)."""
     key = (scene.get("flow.equation"), scene.get("multiresolution.mode"))
+    size = world().size
+    if size > 1 and key in MODELS:
+        if key not in DISTRIBUTED:
+            raise SceneError(
+                f"multiresolution.mode {key[1]!r} (flow.equation {key[0]!r}) does not run "
+                f"on {size} MPI ranks yet; run it on one process, or use one of "
+                f"{sorted(mode for _, mode in DISTRIBUTED)} (docs/parallel.md).")
+        return DISTRIBUTED[key]
     if key not in MODELS:
         modes = sorted(mode for equation, mode in MODELS if equation == key[0])
         raise SceneError(

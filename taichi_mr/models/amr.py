@@ -351,9 +351,9 @@ class AmrModel(VorticityModel):
     lattice_vorticity = composite
 
     def support_box(self):
-        """(i0, j0, nx, ny) of level 0's dense box around its support (see
-        :func:`~taichi_mr.models.uniform.support_box`)."""
-        return support_box(self.levels[0], self.velocity.margins[0])
+        """Level 0's dense box around its support (:func:`.uniform.support_box`)."""
+        return support_box(self.levels[0], self.velocity.margins[0],
+                           bounds=support.active_node_bounds(self.levels[0]))
 
     def moments(self) -> dict:
         """Moments of the composite vorticity on the finest level's nodes."""

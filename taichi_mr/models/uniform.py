@@ -156,12 +156,11 @@ def wrap_points(level, points):
     return origin + np.mod(points - origin, size)
 
 
-def support_box(level, margin: int, extra=None):
-    """(i0, j0, nx, ny) of the dense box holding a level's support (a block at the
-    lattice's centre when it has none) and the node rectangle ``extra`` with ``margin``
-    nodes around them, its sides on the FFT ladder (CapacityError when the margin leaves
-    the index range)."""
-    bounds = support.active_node_bounds(level)
+def support_box(level, margin: int, extra=None, bounds=None):
+    """(i0, j0, nx, ny) of the dense box holding a level's support (``bounds``, its
+    active nodes; a block at the lattice's centre when it has none) and the node
+    rectangle ``extra`` with ``margin`` nodes around them, its sides on the FFT ladder
+    (CapacityError when the margin leaves the index range)."""
     if bounds is None:
         c = level.shape[0] // 2
         bounds = (c, c, c + level.block, c + level.block)
@@ -226,7 +225,11 @@ class UniformModel(VorticityModel):
             extra = window if extra is None else (
                 min(extra[0], window[0]), min(extra[1], window[1]),
                 max(extra[2], window[2]), max(extra[3], window[3]))
-        return support_box(self.level, self.margin, extra)
+        return support_box(self.level, self.margin, extra, self.active_bounds())
+
+    def active_bounds(self):
+        """(i0, j0, i1, j1): the node range of the support's blocks (None without any)."""
+        return support.active_node_bounds(self.level)
 
     def _max_displacement(self) -> float:
         if self.periodic:
@@ -251,13 +254,17 @@ class UniformModel(VorticityModel):
             self.solver.prepare(nx, ny)
         with timers("fft"):
             u, v = self.solver.velocity(work, nx, ny)
-        if self.free_stream is not None:
-            u += self.free_stream[0]
-            v += self.free_stream[1]
+        self._add_free_stream(u, v)
         with timers("m2p"):
             self.transfer.interpolate_box_to_level(self.level, s.stage_velocity[stage], u, v,
                                                    i0, j0, nx, ny, self._largest_displacement)
         return u, v
+
+    def _add_free_stream(self, u, v) -> None:
+        """Add the free stream (if any) to box velocities, in place."""
+        if self.free_stream is not None:
+            u += self.free_stream[0]
+            v += self.free_stream[1]
 
     def _deposit_to_box(self, work, box) -> None:
         """P2M of the particles (at their current displacement) onto the dense box."""
@@ -322,7 +329,8 @@ class UniformModel(VorticityModel):
             self._release()
         if self.bodies is not None:
             with self.timers("bodies"):
-                self.bodies.record_impulse(vorticity_totals(self.moments(), self.released))
+                self.bodies.record_impulse(vorticity_totals(self.moments(),
+                                                            self.released_ledger()))
 
     def _penalize(self, box, dt: float) -> None:
         """Penalize the first stage's velocity on the bodies (adding the curl of the
@@ -339,13 +347,9 @@ class UniformModel(VorticityModel):
         """Dimension-split transport (:mod:`~taichi_mr.stepping.split`) in the velocity
         box's midpoint field (the stream's at t + dt / 2), interpolated along each
         sweep's lines."""
-        s = self.level.storage
-
         def line_velocity(velocity, axis: int, stage: int) -> None:
             with self.timers("m2p"):
-                self.transfer.interpolate_box_to_level_along(
-                    s.omega, s.displacement, s.stage_velocity[stage], velocity[axis], *box,
-                    axis)
+                self._interpolate_along(velocity[axis], box, axis, stage)
 
         def remesh(axis: int) -> None:
             with self.timers("remesh"):
@@ -354,6 +358,13 @@ class UniformModel(VorticityModel):
         split_transport(self.scheme, lambda row: self._displace(scale * row),
                         self.staged(lambda: self._stage_velocity(box, 1), dt, 0.5),
                         line_velocity, remesh)
+
+    def _interpolate_along(self, component, box, axis: int, stage: int) -> None:
+        """The box velocity's ``component`` along ``axis`` at the particles, as the
+        stage's velocity along that axis (the other one zero)."""
+        s = self.level.storage
+        self.transfer.interpolate_box_to_level_along(
+            s.omega, s.displacement, s.stage_velocity[stage], component, *box, axis)
 
     def _remesh(self, box, axis: int | None = None) -> None:
         """Remesh the particles through a dense box on the step's ``box`` (along
@@ -378,12 +389,16 @@ class UniformModel(VorticityModel):
         """Moments of the vorticity (see :func:`taichi_mr.diagnostics.level_moments`)."""
         return level_moments(self.level)
 
+    def released_ledger(self) -> dict:
+        """What the release has freed: circulation and moments (:mod:`.lattice.support`)."""
+        return self.released
+
     def diagnostics(self, energy: bool = True) -> dict:
         """The vorticity diagnostics (the energy None unless ``energy``), the elliptical
         vortex's where the scene has one."""
         return self._diagnostics(self.moments(),
                                  self.streamfunction_energy() if energy else None,
-                                 self.released["circulation"],
+                                 self.released_ledger()["circulation"],
                                  self.diffusion.last_substeps if self.diffusion else 0,
                                  self.bodies.diagnostics() if self.bodies else None)
 
@@ -407,7 +422,7 @@ class UniformModel(VorticityModel):
             low = np.floor(p.min(axis=0)).astype(int) - self.kernel.support - 1
             high = np.ceil(p.max(axis=0)).astype(int) + self.kernel.support + 2
             extra = (low[0], low[1], high[0], high[1])
-            bounds = support.active_node_bounds(level)
+            bounds = self.active_bounds()
             if bounds is not None:
                 span = max(high[0] - low[0], high[1] - low[1])
                 if span > 4 * max(bounds[2] - bounds[0], bounds[3] - bounds[1], 256):
@@ -435,21 +450,24 @@ class UniformModel(VorticityModel):
     def lattice_vorticity(self):
         """(x, y, omega): node coordinates and vorticity on the dense box of the support."""
         i0, j0, nx, ny = self.support_box()
-        values = support.read_dense(self.level, i0, j0, nx, ny)
+        values = self.read_field(i0, j0, nx, ny)
         x, y = self.level.node_positions(np.arange(i0, i0 + nx)[:, None],
                                          np.arange(j0, j0 + ny)[None, :])
         return np.broadcast_to(x, values.shape), np.broadcast_to(y, values.shape), values
 
     def export_grids(self) -> list:
         """The grid field exports write: the level (:class:`ExportGrid`)."""
-        level = self.level
-        return [ExportGrid("", level, lambda: support.active_node_bounds(level),
-                           lambda box: support.read_dense(level, *box))]
+        return [ExportGrid("", self.level, self.active_bounds,
+                           lambda box: self.read_field(*box))]
+
+    def read_field(self, i0: int, j0: int, nx: int, ny: int) -> np.ndarray:
+        """The vorticity on nodes [i0, i0 + nx) x [j0, j0 + ny), 0 where inactive."""
+        return support.read_dense(self.level, i0, j0, nx, ny)
 
     def particles(self):
         """(positions (n, 2), circulations (n,)) of the particles with nonzero strength."""
         i0, j0, nx, ny = self.support_box()
-        values = support.read_dense(self.level, i0, j0, nx, ny)
+        values = self.read_field(i0, j0, nx, ny)
         ii, jj = np.nonzero(values)
         x, y = self.level.node_positions(ii + i0, jj + j0)
         return np.stack([x, y], axis=1), values[ii, jj] * self.h**2

@@ -78,14 +78,17 @@ def velocity_bounds(u, v, nx: int, ny: int, h: float, periodic: bool):
     return float(gradient), float(speed)
 
 
-def displace_level(level, coefficients, limit: float, where: str) -> float:
+def displace_level(level, coefficients, limit: float, where: str, combine=None) -> float:
     """Set a level's displacements to sum_s c_s k_s (in spacings) and return the largest
-    component; refuse moves beyond ``limit`` spacings or non-finite ones
+    component (over every rank by ``combine``, where ranks hold parts of the level:
+    it gets inf for a non-finite one); refuse moves beyond ``limit`` spacings or non-finite ones
     (NumericalError naming ``where``, e.g. 'step 3, t = 0.1')."""
     s = level.storage
     c = np.zeros(4)
     c[:len(coefficients)] = coefficients
     largest = displace(s.omega, s.displacement, *four(s.stage_velocity), c)
+    if combine is not None:
+        largest = combine(largest if math.isfinite(largest) else math.inf)
     if not largest <= limit:
         if not math.isfinite(largest):
             raise NumericalError(f"non-finite particle displacement at {where}: the "

@@ -72,7 +72,7 @@ class HeatKernelDiffusion:
         """(i0, j0, nx, ny) of the transform: the whole periodic lattice, or the support
         grown by the reach on sides of fast FFT lengths; None without vorticity."""
         level = self.level
-        bounds = support.held_nodes(level)
+        bounds = self.held_nodes()
         if bounds is None or level.periodic:
             return None if bounds is None else (0, 0, *level.shape)
         d = self.reach(dt)
@@ -83,6 +83,10 @@ class HeatKernelDiffusion:
         i0, j0 = i0 - d - (nx - (i1 - i0 + 2 * d)) // 2, j0 - d - (ny - (j1 - j0 + 2 * d)) // 2
         i0, j0 = min(max(i0, 0), level.shape[0] - nx), min(max(j0, 0), level.shape[1] - ny)
         return i0, j0, nx, ny
+
+    def held_nodes(self):
+        """The nodes that may hold vorticity (:func:`~taichi_mr.lattice.support.held_nodes`)."""
+        return support.held_nodes(self.level)
 
     def _symbol(self, nx: int, ny: int) -> np.ndarray:
         """lambda(k_x) + lambda(k_y) on the rfft2 modes of an nx x ny box (kept per

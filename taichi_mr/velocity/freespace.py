@@ -136,9 +136,9 @@ class FreeSpaceSolver:
 
     def prepare(self, nx: int, ny: int) -> None:
         """Precompute the velocity kernels of a box shape (or find them in the cache)."""
-        self._kernels(nx, ny, VELOCITY)
+        self.kernel_spectra(nx, ny, VELOCITY)
 
-    def _kernels(self, nx: int, ny: int, names) -> dict:
+    def kernel_spectra(self, nx: int, ny: int, names) -> dict:
         """The padded kernel spectra of a box shape: a cached dict holding at least
         ``names`` (each spectrum is transformed when first asked for: a run without
         streamfunction diagnostics never transforms "psi")."""
@@ -206,14 +206,14 @@ class FreeSpaceSolver:
 
     def velocity(self, work: np.ndarray, nx: int, ny: int):
         """(u, v) for the box vorticity ``work`` (nx, ny): arrays whose [:nx, :ny] is the box."""
-        kernels = self._kernels(nx, ny, VELOCITY)
+        kernels = self.kernel_spectra(nx, ny, VELOCITY)
         what = self._forward(work, nx, ny)
         return (self._inverse(what, kernels["u"], nx, ny),
                 self._inverse(what, kernels["v"], nx, ny))
 
     def streamfunction(self, work: np.ndarray, nx: int, ny: int) -> np.ndarray:
         """psi for the box vorticity ``work`` (nx, ny): an array whose [:nx, :ny] is the box."""
-        kernels = self._kernels(nx, ny, ("psi",))
+        kernels = self.kernel_spectra(nx, ny, ("psi",))
         return self._inverse(self._forward(work, nx, ny), kernels["psi"], nx, ny)
 
 

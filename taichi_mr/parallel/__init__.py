@@ -1,0 +1,2 @@
+"""Runs over many processes (MPI): the ranks' world, rows routed between them, the
+distributed free-space solve. See docs/parallel.md."""

@@ -1,0 +1,119 @@
+"""Many ranks give the serial run's fields: each case run on 1 and on 2 MPI ranks in
+child processes (skipped where the ``mpi`` extra or an MPI launcher is missing)."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from taichi_mr.parallel.world import mpi_available
+
+ROOT = Path(__file__).resolve().parents[2]
+LAUNCHER = shutil.which("mpiexec")
+pytestmark = pytest.mark.skipif(not (mpi_available() and LAUNCHER),
+                                reason="needs the 'mpi' extra and an MPI launcher")
+# Open MPI refuses root without these (CI runs as root) and counts slots by cores
+ROOT_OK = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
+
+
+def launch(ranks: int, *args, module: str = "tests.parallel.runs",
+           check: bool = True) -> subprocess.CompletedProcess:
+    command = [sys.executable, "-m", module, *map(str, args)]
+    if ranks > 1:
+        command = [LAUNCHER, "--oversubscribe", "-n", str(ranks)] + command
+    done = subprocess.run(command, cwd=ROOT, env=os.environ | ROOT_OK,
+                          capture_output=True, text=True, timeout=600)
+    if check:
+        assert done.returncode == 0, done.stderr[-3000:]
+    return done
+
+
+def run(tmp_path, ranks: int, case: str, checkpoint=None) -> dict:
+    out = tmp_path / f"{case}-{ranks}-{'resumed' if checkpoint else 'run'}.npz"
+    launch(ranks, case, out, *([checkpoint] if checkpoint else []))
+    return dict(np.load(out))
+
+
+def field_difference(a: dict, b: dict) -> float:
+    """max |omega_a - omega_b| / max |omega_a| on the same nodes."""
+    assert a["time"] == pytest.approx(b["time"], rel=1e-13, abs=0)
+    assert np.array_equal(a["x"], b["x"]) and np.array_equal(a["y"], b["y"])
+    return np.abs(a["w"] - b["w"]).max() / np.abs(a["w"]).max()
+
+
+@pytest.mark.parametrize("case", ["inviscid", "viscous", "cylinder"])
+def test_two_ranks_give_the_serial_field(tmp_path, case):
+    serial, parallel = run(tmp_path, 1, case), run(tmp_path, 2, case)
+    assert parallel["ranks"] == 2
+    assert field_difference(serial, parallel) < 1e-12
+    # the force coefficients (NaN without bodies); lift and torque of the symmetric
+    # start are round-off, so the tolerance is a fraction of the largest
+    scale = np.nanmax(np.abs(serial["forces"]), initial=0.0)
+    assert np.allclose(parallel["forces"], serial["forces"], rtol=0, atol=1e-10 * scale,
+                       equal_nan=True)
+    for name in ("circulation", "enstrophy", "particles"):
+        assert parallel[name] == pytest.approx(serial[name], rel=1e-12)
+    # vorticity_at and velocity_at: the serial answer, the same on every rank
+    scale = np.abs(serial["probes"]).max()
+    assert np.abs(parallel["probes"] - serial["probes"]).max() < 1e-12 * scale
+    assert parallel["rank_spread"] == 0.0
+
+
+def test_circulation_is_kept_across_the_cuts(tmp_path):
+    """20 inviscid steps move particles across the ranks' cut and back; the total
+    circulation is the initial one to round-off (an independent invariant)."""
+    parallel = run(tmp_path, 2, "inviscid")
+    assert abs(parallel["circulation"] - parallel["start_circulation"]) \
+        < 1e-12 * abs(parallel["start_circulation"])
+
+
+def test_a_checkpoint_of_two_ranks_resumes_on_one_and_two(tmp_path):
+    uninterrupted = run(tmp_path, 1, "viscous")
+    checkpoint = tmp_path / "checkpoint.h5"
+    run(tmp_path, 2, "viscous", checkpoint)           # writes it after 10 steps
+    for ranks in (1, 2):
+        resumed = run(tmp_path, ranks, "viscous", checkpoint)
+        assert field_difference(uninterrupted, resumed) < 1e-12
+
+
+def test_the_command_on_two_ranks_writes_the_serial_run_folder(tmp_path):
+    """``mpiexec -n 2 taichi-mr run``: rank 0 writes the folder the serial run writes,
+    with the same diagnostics; the bytes the ranks sent are in summary.json."""
+    folders = {}
+    for ranks in (1, 2):
+        folders[ranks] = tmp_path / f"run-{ranks}"
+        launch(ranks, "run", "lamb-oseen", "--quiet", "--out", folders[ranks],
+               "--set", "time.end=0.5", "--set", "output.fields_every=0.25",
+               module="taichi_mr")
+    assert sorted(p.name for p in folders[2].iterdir()) \
+        == sorted(p.name for p in folders[1].iterdir())
+    serial, parallel = (np.genfromtxt(folders[n] / "diagnostics.csv", delimiter=",",
+                                      names=True, dtype=None, encoding="utf-8")
+                        for n in (1, 2))
+    assert len(serial) == len(parallel)
+    for name in ("time", "particles", "circulation", "enstrophy", "energy",
+                 "max_vorticity"):
+        assert np.allclose(parallel[name], serial[name], rtol=1e-12, atol=0,
+                           equal_nan=True), name
+    summary = json.loads((folders[2] / "summary.json").read_text())
+    assert summary["ranks"]["ranks"] == 2
+    assert summary["ranks"]["sent_bytes"]["transpose"] > 0
+    assert summary["ranks"]["sent_bytes"]["halo"] > 0
+    assert json.loads((folders[1] / "summary.json").read_text())["ranks"]["sent_bytes"] \
+        == {"halo": 0, "transpose": 0}
+
+
+def test_a_mode_not_distributed_is_refused_in_one_line(tmp_path):
+    done = launch(2, "run", "elliptical-vortex-amr", "--out", tmp_path / "amr",
+                  module="taichi_mr", check=False)
+    assert done.returncode == 2
+    errors = [line for line in done.stderr.splitlines() if line.startswith("taichi-mr:")]
+    assert errors == ["taichi-mr: error: multiresolution.mode 'amr' (flow.equation "
+                      "'vorticity') does not run on 2 MPI ranks yet; run it on one "
+                      "process, or use one of ['uniform'] (docs/parallel.md)."]
+    assert not (tmp_path / "amr").exists()
