@@ -2,8 +2,10 @@
 ranks checked against it.
 
 Runs the built-in ``elliptical-vortex`` scene at ``--h`` to ``--end`` as 1 rank of
-one thread, 1 rank of two threads and 2 ranks of one thread each, each in a fresh
-process group, one after the other (Taichi's kernel cache warm from a first short
+one thread, 1 rank of two threads and 2 ranks of one thread each (strong scaling),
+and on 2 ranks at h / sqrt(2), twice the particles (weak scaling: its speed-up
+column is the one-rank step over its step, 1 for perfect weak scaling), each in a
+fresh process group, one after the other (Taichi's kernel cache warm from a first short
 run on 2 ranks). Each run is timed after its first step (which compiles) and prints
 the steps, the seconds per step, the speed-up over the first row, the share of the
 FFTs, and the bytes each rank sent per step in halos and transposes.
@@ -33,8 +35,11 @@ import subprocess
 import sys
 
 ROOT_OK = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
-ROWS = (("1 rank, 1 thread", 1, 1), ("1 rank, 2 threads", 1, 2),
-        ("2 ranks, 1 thread each", 2, 1))
+# (name, ranks, threads per rank, spacing factor): strong scaling, then weak scaling
+# (twice the particles on twice the ranks)
+ROWS = (("1 rank, 1 thread", 1, 1, 1.0), ("1 rank, 2 threads", 1, 2, 1.0),
+        ("2 ranks, 1 thread each", 2, 1, 1.0),
+        ("2 ranks, 1 thread each, h / sqrt(2)", 2, 1, 2**-0.5))
 # messages a rank sends per step with the split remesh on P > 1 ranks: per solve
 # (two a step) one deposit, three transposes and two ghost reads per neighbour, per
 # sweep (three) one remesh per neighbour, and about 12 reductions of log2 P rounds
@@ -99,8 +104,8 @@ def main() -> None:
     if args.child:
         return child(args.h, args.end)
     run(2, 1, args.h, 0.05)                                 # warms the kernel cache
-    rows = [(name, ranks, run(ranks, threads, args.h, args.end))
-            for name, ranks, threads in ROWS]
+    rows = [(name, ranks, run(ranks, threads, factor * args.h, args.end))
+            for name, ranks, threads, factor in ROWS]
     base = rows[0][2]["seconds"] / rows[0][2]["steps"]
     print(f"elliptical vortex, h = {args.h:g}, to t = {args.end:g}, after the first step")
     print("| run | steps | particles | s per step | speed-up | FFT share | "
@@ -109,7 +114,8 @@ def main() -> None:
     for name, ranks, r in rows:
         per_step = r["seconds"] / r["steps"]
         sent = sum(r["sent"].values())
-        model = step_time(base, ranks, sent, args.latency, args.bandwidth)
+        work = base * r["particles"] / rows[0][2]["particles"]     # the weak row's 2x
+        model = step_time(work, ranks, sent, args.latency, args.bandwidth)
         print(f"| {name} | {r['steps']} | {r['particles']:,} | {per_step:.4f} | "
               f"{base / per_step:.2f} | {r['fft'] / r['seconds']:.0%} | "
               f"{r['sent']['halo'] / 1e6:.2f} | {r['sent']['transpose'] / 1e6:.2f} | "

@@ -26,7 +26,7 @@ from . import backend
 from .errors import NumericalError, SceneError, TaichiMRError
 from .io.checkpoint import read_checkpoint
 from .io.run_folder import Interrupted, RunFolder
-from .parallel.world import mpi_available, world
+from .parallel.world import launched_ranks, mpi_available, world
 from .scenes.loader import list_scenes, load_scene, parse_override
 from .simulation import Callback, Simulation
 from .versions import versions
@@ -145,7 +145,7 @@ def _info(args) -> int:
     print(f"arch: cpu (default); gpu: CUDA {cuda}")
     print(f"threads: {backend.default_threads()}")
     mpi = "available" if mpi_available() else "not available (pip install '.[mpi]')"
-    print(f"MPI: {mpi}; ranks: {world().size}")
+    print(f"MPI: {mpi}; ranks: {launched_ranks()}")
     return 0
 
 
@@ -291,28 +291,51 @@ def _drive(folder: RunFolder, until: float, quiet: bool, stop: StopSignals | Non
     return 0
 
 
+def _ranks():
+    """The run's world, or None where MPI cannot start (the error says why)."""
+    try:
+        return world()
+    except SceneError:
+        return None
+
+
+def _report(message: str, collective: bool = False) -> None:
+    """Print an error line: once (rank 0) for one that every rank raised
+    (``collective``), else from this rank."""
+    ranks = _ranks()
+    if ranks is None or ranks.root or not collective:
+        print(f"{PROG}: {message}", file=sys.stderr)
+
+
 def main(argv=None) -> int:
     """Run the command line ``argv`` (default: sys.argv[1:]); returns the exit code."""
     try:
         args = _parser().parse_args(argv)
         return args.main(args)
     except (SceneError, UsageError, NumericalError) as err:   # every rank's: printed once
-        if world().root:
-            print(f"{PROG}: error: {err}", file=sys.stderr)
+        _report(f"error: {err}", collective=True)
         return 2
     except TaichiMRError as err:
-        print(f"{PROG}: error: {err}", file=sys.stderr)
-        world().abort(2)            # this rank alone may have stopped: stop the others
+        _report(f"error: {err}")
+        _abort(2)                   # this rank alone may have stopped: stop the others
         return 2
     except OSError as err:
-        print(f"{PROG}: error: {err}", file=sys.stderr)
+        _report(f"error: {err}")
+        _abort(1)
         return 1
-    except Interrupted as stop:
-        print(f"{PROG}: {stop.describe()}", file=sys.stderr)
+    except Interrupted as stop:             # every rank stops after the same step
+        _report(stop.describe(), collective=True)
         return stop.exit_code
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
+
+
+def _abort(code: int) -> None:
+    """Stop every rank with ``code`` (MPI_Abort), where several run."""
+    ranks = _ranks()
+    if ranks is not None:
+        ranks.abort(code)
 
 
 if __name__ == "__main__":

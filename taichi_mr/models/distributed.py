@@ -24,8 +24,9 @@ one (:class:`~.uniform.UniformModel`) with its dense boxes distributed by rows:
   takes the same step and reports the same numbers.
 
 The results are the serial run's to round-off (the same boxes, spectra and
-kernels; only the order of some sums differs). Not distributed yet: periodic
-domains and PSE diffusion, each refused with one sentence.
+kernels; only the order of some sums differs). On a periodic lattice the windows
+of rows and columns wrap. Not distributed yet: PSE diffusion, refused with one
+sentence.
 """
 
 from __future__ import annotations
@@ -39,29 +40,24 @@ from ..diagnostics import combine_index_moments, level_moments
 from ..errors import SceneError
 from ..lattice import support
 from ..operators.advection import displace_level, velocity_bounds
+from ..operators.transfer import transfer_kernels
 from ..parallel.rows import Rows, add_rows, balanced_rows, even_rows, take_rows
-from ..parallel.solves import DistributedFreeSpace, DistributedHeatKernel, global_bounds
+from ..parallel.solves import DistributedBoxSolver, DistributedHeatKernel, global_bounds
 from ..parallel.world import world
 from .uniform import UniformModel
 
 
 def refuse_undistributed(scene) -> None:
-    """SceneError naming the first setting of ``scene`` that cannot run on many ranks."""
-    size = world().size
-    checks = (
-        (scene.get("domain.kind") == "periodic", "domain.kind = 'periodic'"),
-        (scene.get("flow.viscosity") > 0
-         and scene.get("discretization.diffusion") == "pse",
-         "discretization.diffusion = 'pse'"),
-    )
-    for refused, setting in checks:
-        if refused:
-            raise SceneError(f"{setting} does not run on {size} MPI ranks yet; run it on "
-                             "one process (docs/parallel.md lists what is distributed).")
+    """SceneError naming the setting of ``scene`` that cannot run on many ranks."""
+    if scene.get("flow.viscosity") > 0 and scene.get("discretization.diffusion") == "pse":
+        raise SceneError(f"discretization.diffusion = 'pse' does not run on "
+                         f"{world().size} MPI ranks yet; run it on one process, or "
+                         "choose 'heat-kernel' (docs/parallel.md).")
 
 
 class DistributedUniformModel(UniformModel):
-    """The particles of one unbounded uniform level, held by the ranks' row slabs."""
+    """The particles of one uniform level (unbounded or periodic), held by the ranks'
+    row slabs."""
 
     def __init__(self, scene, clock):
         refuse_undistributed(scene)
@@ -70,20 +66,21 @@ class DistributedUniformModel(UniformModel):
         super().__init__(scene, clock)
 
     def _assemble(self, scene) -> None:
-        self.distributed = DistributedFreeSpace(self.world, self.h, self.threads())
         super()._assemble(scene)
+        self.distributed = DistributedBoxSolver(self.world, self.solver, default_threads())
+        # on a periodic lattice each rank's windows are deposited and read without
+        # wrapping, their overhang folded back: rows by the routing, columns here
+        self.period = self.level.shape[0] if self.periodic else None
+        self.window_transfer = transfer_kernels(self.kernel.name, False) \
+            if self.periodic else self.transfer
         self._own(self.support_box())
-
-    def threads(self) -> int:
-        """The FFT threads of this rank."""
-        return default_threads()
 
     def lattice_diffusion(self, scene, level):
         """The heat kernel on the ranks' slabs (None for an inviscid scene)."""
         if not self.viscosity > 0:
             return None
         return DistributedHeatKernel(level, self.viscosity, self.threshold or 0.0,
-                                     self.threads(), self.world, lambda: self.owned)
+                                     default_threads(), self.world, lambda: self.owned)
 
     # -- who holds which rows -------------------------------------------------------------
     def _cut(self, box) -> None:
@@ -119,33 +116,49 @@ class DistributedUniformModel(UniformModel):
         """The node range of every rank's support blocks (None without any)."""
         return global_bounds(self.world, support.active_node_bounds(self.level))
 
+    def _reach(self) -> int:
+        """Nodes beyond its particles a stencil reaches (at the largest displacement)."""
+        return self.kernel.support + int(np.ceil(self._largest_displacement)) + 1
+
     def _window(self, box) -> tuple:
-        """(first, end): the box rows this rank's particles' stencils reach."""
+        """(first, end): the box rows this rank's particles' stencils reach (beyond
+        the lattice's on a periodic one)."""
         i0, _, nx, _ = box
         bounds = support.active_node_bounds(self.level)
         if bounds is None:
             return i0, i0
-        reach = self.kernel.support + int(np.ceil(self._largest_displacement)) + 1
-        return max(bounds[0] - reach, i0), min(bounds[2] + reach, i0 + nx)
+        first, end = bounds[0] - self._reach(), bounds[2] + self._reach()
+        return (first, end) if self.periodic else (max(first, i0), min(end, i0 + nx))
 
     def _deposit(self, box, axis: int | None = None):
         """P2M of this rank's particles onto the box rows they reach (along ``axis``
         only for a sweep of the split remesh): (values, first row)."""
         i0, j0, nx, ny = box
         first, end = self._window(box)
-        values = np.zeros((end - first, ny))
+        pad = self._reach() if self.periodic else 0
+        values = np.zeros((end - first, ny + 2 * pad))
         if end > first:
-            self.transfer.deposit_level_to_box(self.level, values, first, j0, end - first,
-                                               ny, self._largest_displacement,
-                                               scatter_by_tiles(), axis)
+            self.window_transfer.deposit_level_to_box(
+                self.level, values, first, j0 - pad, end - first, ny + 2 * pad,
+                self._largest_displacement, scatter_by_tiles() and not self.periodic, axis)
+        if pad:                          # the columns beyond the lattice wrap
+            values[:, pad:2 * pad] += values[:, ny + pad:]
+            values[:, ny:ny + pad] += values[:, :pad]
+            values = np.ascontiguousarray(values[:, pad:ny + pad])
         return values, first
 
     def _reach_rows(self, box, rows, component):
-        """(first, values): the rows of the box field ``component`` (this rank's rows
-        of ``rows``) that this rank's particles' stencils reach."""
-        i0, _, nx, _ = box
+        """(first, j0, values): the rows of the box field ``component`` (this rank's
+        rows of ``rows``) that this rank's particles' stencils reach, from column j0
+        (the lattice's columns wrapped beyond it on a periodic one)."""
+        i0, j0, nx, ny = box
         first, end = self._window(box)
-        return first, take_rows(self.world, component, rows, first - i0, end - i0)
+        read = take_rows(self.world, component, rows, first - i0, end - i0, self.period)
+        if not self.periodic:
+            return first, j0, read
+        pad = self._reach()
+        return first, j0 - pad, np.concatenate([read[:, ny - pad:], read, read[:, :pad]],
+                                               axis=1)
 
     # -- the step -------------------------------------------------------------------------
     def _stage_velocity(self, box, stage: int):
@@ -156,7 +169,7 @@ class DistributedUniformModel(UniformModel):
         rows = self.distributed.rows(nx, ny)
         with timers("p2m"):
             values, first = self._deposit(box)
-            held = add_rows(self.world, values, first - i0, rows)
+            held = add_rows(self.world, values, first - i0, rows, self.period)
         with timers("fft"):
             u, v = self.distributed.velocity(held, nx, ny)
         self._add_free_stream(u, v)
@@ -168,18 +181,20 @@ class DistributedUniformModel(UniformModel):
         """M2P of (u, v), this rank's rows of the box, at its particles as the stage's
         velocity (reading the rows their stencils reach)."""
         rows = self.distributed.rows(*box[2:])
-        (first, u_read), (_, v_read) = (self._reach_rows(box, rows, w) for w in (u, v))
+        (first, j0, u_read), (_, _, v_read) = (self._reach_rows(box, rows, w) for w in (u, v))
         if len(u_read):
-            self.transfer.interpolate_box_to_level(
+            self.window_transfer.interpolate_box_to_level(
                 self.level, self.level.storage.stage_velocity[stage], u_read, v_read,
-                first, box[1], len(u_read), box[3], self._largest_displacement)
+                first, j0, *u_read.shape, self._largest_displacement)
 
     def _interpolate_along(self, component, box, axis: int, stage: int) -> None:
         """The line interpolation of the split remesh from the rows the particles reach."""
-        i0, j0, nx, ny = box
-        first, read = self._reach_rows(box, self.distributed.rows(nx, ny), component)
+        first, j0, read = self._reach_rows(box, self.distributed.rows(*box[2:]), component)
         if len(read):
-            super()._interpolate_along(read, (first, j0, len(read), ny), axis, stage)
+            s = self.level.storage
+            self.window_transfer.interpolate_box_to_level_along(
+                s.omega, s.displacement, s.stage_velocity[stage], read, first, j0,
+                *read.shape, axis)
 
     def rate(self) -> float:
         """||grad u||_inf over every rank's rows (each difference reads one ghost row),
@@ -193,9 +208,13 @@ class DistributedUniformModel(UniformModel):
             nx, ny = box[2:]
             rows = self.distributed.rows(nx, ny)
             first, end = rows.of(self.world.rank)
-            first, end = max(first - 1, 0), min(end + 1, nx)
-            u, v = (take_rows(self.world, w, rows, first, end) for w in self._step_velocity)
-            gradient, speed = velocity_bounds(u, v, end - first, ny, self.h, False)
+            first, end = (first - 1, end + 1) if self.periodic else (max(first - 1, 0),
+                                                                     min(end + 1, nx))
+            u, v = (take_rows(self.world, w, rows, first, end, self.period)
+                    for w in self._step_velocity)
+            if self.periodic:           # one wrapped column each side
+                u, v = (np.concatenate([w[:, -1:], w, w[:, :1]], axis=1) for w in (u, v))
+            gradient, speed = velocity_bounds(u, v, *u.shape, self.h, False)
             gradient, self._speed = self.world.max(gradient), self.world.max(speed)
             if self.bodies is not None:
                 gradient = self.wall_bounded(gradient,
@@ -247,7 +266,7 @@ class DistributedUniformModel(UniformModel):
         i0, j0, nx, ny = box
         values, first = self._deposit(box, axis)
         owned = self.owned.clipped(i0, i0 + nx)
-        mine = add_rows(self.world, values, first, owned)
+        mine = add_rows(self.world, values, first, owned, self.period)
         start, stop = owned.of(self.world.rank)
         low, high = min(first, start), max(first + len(values), stop)
         if high > low:
@@ -256,6 +275,8 @@ class DistributedUniformModel(UniformModel):
             support.replace_from_box(self.level, replaced, low, j0)
 
     def _release(self) -> None:
+        if self.periodic:
+            return
         peak = self.world.max(support.level_peak(self.level))
         support.book_released(self.released,
                               support.release_quiet_blocks(self.level, self.threshold,
@@ -281,7 +302,8 @@ class DistributedUniformModel(UniformModel):
         i0, j0, nx, ny = box = self.support_box()
         self._largest_displacement = 0.0
         values, first = self._deposit(box)
-        held = add_rows(self.world, values, first - i0, self.distributed.rows(nx, ny))
+        held = add_rows(self.world, values, first - i0, self.distributed.rows(nx, ny),
+                        self.period)
         psi = self.distributed.streamfunction(held, nx, ny)
         return 0.5 * self.world.sum(float((psi * held).sum())) * self.h**2
 

@@ -57,55 +57,79 @@ def _overlap(a: tuple, b: tuple) -> tuple | None:
     return (first, end) if first < end else None
 
 
-def add_rows(world, values: np.ndarray, first: int, target: Rows) -> np.ndarray:
+def _pieces(first: int, end: int, period: int | None) -> list:
+    """The rows [first, end) as (first, end, offset) ranges of lattice rows, ``offset``
+    the first one's place in [first, end): one range, or with a ``period`` (a
+    periodic lattice's rows) the ranges that wrap into [0, period)."""
+    if period is None:
+        return [(first, end, 0)] if end > first else []
+    out = []
+    for k in range(first // period, -(-end // period)):
+        a, b = max(first, k * period), min(end, (k + 1) * period)
+        out.append((a - k * period, b - k * period, a - first))
+    return out
+
+
+def add_rows(world, values: np.ndarray, first: int, target: Rows,
+             period: int | None = None) -> np.ndarray:
     """This rank's rows of ``target``: the sum over ranks of each rank's ``values``
-    (rows [first, first + len(values))) where they fall in them."""
+    (rows [first, first + len(values)), wrapped into [0, ``period``) on a periodic
+    lattice) where they fall in them."""
     mine = target.of(world.rank)
     out = np.zeros((mine[1] - mine[0],) + values.shape[1:])
-    chunks = world.gather((first, first + len(values)))
+    pieces = world.gather(_pieces(first, first + len(values), period))
     sends = []
     for rank in range(world.size):
-        rows = _overlap(chunks[world.rank], target.of(rank))
-        if rows is None:
-            continue
-        part = values[rows[0] - first:rows[1] - first]
-        if rank == world.rank:
-            out[rows[0] - mine[0]:rows[1] - mine[0]] += part
-        else:
-            sends.append(world.comm.Isend(np.ascontiguousarray(part), dest=rank, tag=11))
-            world.sent["halo"] += part.nbytes
+        for a, b, offset in pieces[world.rank]:
+            rows = _overlap((a, b), target.of(rank))
+            if rows is None:
+                continue
+            part = values[offset + rows[0] - a:offset + rows[1] - a]
+            if rank == world.rank:
+                out[rows[0] - mine[0]:rows[1] - mine[0]] += part
+            else:
+                sends.append(world.comm.Isend(np.ascontiguousarray(part), dest=rank,
+                                              tag=11))
+                world.sent["halo"] += part.nbytes
     for rank in range(world.size):
-        rows = _overlap(chunks[rank], mine)
-        if rank != world.rank and rows is not None:
-            received = np.empty((rows[1] - rows[0],) + values.shape[1:])
-            world.comm.Recv(received, source=rank, tag=11)
-            out[rows[0] - mine[0]:rows[1] - mine[0]] += received
+        for a, b, _ in pieces[rank] if rank != world.rank else ():
+            rows = _overlap((a, b), mine)
+            if rows is not None:
+                received = np.empty((rows[1] - rows[0],) + values.shape[1:])
+                world.comm.Recv(received, source=rank, tag=11)
+                out[rows[0] - mine[0]:rows[1] - mine[0]] += received
     for request in sends:
         request.Wait()
     return out
 
 
-def take_rows(world, values: np.ndarray, source: Rows, first: int, end: int) -> np.ndarray:
-    """Rows [first, end) of the field of which each rank holds its rows of ``source``
-    in ``values`` (0 on rows no rank holds)."""
+def take_rows(world, values: np.ndarray, source: Rows, first: int, end: int,
+              period: int | None = None) -> np.ndarray:
+    """Rows [first, end) (wrapped into [0, ``period``) on a periodic lattice) of the
+    field of which each rank holds its rows of ``source`` in ``values`` (0 on rows no
+    rank holds)."""
     mine = source.of(world.rank)
     out = np.zeros((end - first,) + values.shape[1:])
-    wanted = world.gather((first, end))
+    wanted = world.gather(_pieces(first, end, period))
     sends = []
     for rank in range(world.size):
-        rows = _overlap(mine, wanted[rank])
-        if rows is None:
-            continue
-        part = values[rows[0] - mine[0]:rows[1] - mine[0]]
-        if rank == world.rank:
-            out[rows[0] - first:rows[1] - first] = part
-        else:
-            sends.append(world.comm.Isend(np.ascontiguousarray(part), dest=rank, tag=12))
-            world.sent["halo"] += part.nbytes
+        for a, b, offset in wanted[rank]:
+            rows = _overlap(mine, (a, b))
+            if rows is None:
+                continue
+            part = values[rows[0] - mine[0]:rows[1] - mine[0]]
+            if rank == world.rank:
+                out[offset + rows[0] - a:offset + rows[1] - a] = part
+            else:
+                sends.append(world.comm.Isend(np.ascontiguousarray(part), dest=rank,
+                                              tag=12))
+                world.sent["halo"] += part.nbytes
     for rank in range(world.size):
-        rows = _overlap(source.of(rank), (first, end))
-        if rank != world.rank and rows is not None:
-            world.comm.Recv(out[rows[0] - first:rows[1] - first], source=rank, tag=12)
+        for a, b, offset in wanted[world.rank] if rank != world.rank else ():
+            rows = _overlap(source.of(rank), (a, b))
+            if rows is not None:
+                world.comm.Recv(out[offset + rows[0] - a:offset + rows[1] - a],
+                                source=rank, tag=12)
     for request in sends:
         request.Wait()
     return out

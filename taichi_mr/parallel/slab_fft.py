@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.fft as sfft
 
-from .rows import Rows, even_rows
+from .rows import Rows
 
 
 class SlabFFT:
@@ -38,11 +38,7 @@ class SlabFFT:
         by_columns = by_rows.pencil(0)
         self._transfer = by_rows.transfer(by_columns, np.complex128)
         self._row_shape, self._column_shape = by_rows.subshape, by_columns.subshape
-        self.rows = even_rows(0, nx, world.size)
-        first = self.rows.of(world.rank)[0]
-        if (first, self._row_shape[0]) != (by_rows.substart[0], self.rows.of(world.rank)[1]
-                                           - first):
-            raise RuntimeError("mpi4py-fft's row distribution differs from even_rows")
+        self.rows = Rows(tuple(world.gather(int(by_rows.substart[0]))) + (nx,))
         c0 = by_columns.substart[1]
         self.columns = (c0, c0 + self._column_shape[1])
         # bytes this rank sends in a redistribution: its rows' values in the other

@@ -1,8 +1,8 @@
-"""The uniform level's box solves on a box distributed by rows: the free-space
-velocity and streamfunction, and the heat-kernel diffusion step.
+"""The uniform level's box solves on a box distributed by rows: the free-space or
+periodic velocity and streamfunction, and the heat-kernel diffusion step.
 
 Each is the serial solve (:mod:`taichi_mr.velocity.freespace`,
-:mod:`taichi_mr.operators.heat_kernel`) on the same box with the same spectra, its
+:mod:`taichi_mr.velocity.periodic`, :mod:`taichi_mr.operators.heat_kernel`) on the same box with the same spectra, its
 transforms those of :class:`~.slab_fft.SlabFFT`: the results agree with the serial
 ones to round-off.
 """
@@ -13,7 +13,7 @@ import numpy as np
 
 from ..lattice import support
 from ..operators.heat_kernel import HeatKernelDiffusion
-from ..velocity.freespace import VELOCITY, FreeSpaceSolver
+from ..velocity.freespace import VELOCITY
 from .rows import add_rows, take_rows
 from .slab_fft import SlabFFT
 
@@ -45,12 +45,13 @@ class Transforms:
         return self._kept[key]
 
 
-class DistributedFreeSpace:
-    """Free-space velocity and streamfunction of boxes of spacing ``h`` whose rows
-    are distributed as :meth:`rows` says."""
+class DistributedBoxSolver:
+    """The velocity and streamfunction of the serial ``solver`` (free-space or
+    periodic: its padding and its spectra) on boxes whose rows are distributed as
+    :meth:`rows` says."""
 
-    def __init__(self, world, h: float, workers: int):
-        self.serial = FreeSpaceSolver(h, workers, cache_size=8)
+    def __init__(self, world, solver, workers: int):
+        self.serial = solver
         self.transforms = Transforms(world, workers)
 
     def transform(self, nx: int, ny: int) -> SlabFFT:

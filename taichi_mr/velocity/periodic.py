@@ -56,6 +56,12 @@ class PeriodicSolver:
             self._cache[(nx, ny)] = (inv, iky * inv, -ikx * inv)
         return self._cache[(nx, ny)]
 
+    def kernel_spectra(self, nx: int, ny: int, names) -> dict:
+        """The spectral multipliers ``names`` ("psi", "u", "v") of a lattice shape on
+        its rfft2 modes (those of the free-space solver's interface)."""
+        inv, mu, mv = self._multipliers(nx, ny)
+        return {name: m for name, m in (("psi", inv), ("u", mu), ("v", mv)) if name in names}
+
     def _inverse(self, what: np.ndarray, multiplier: np.ndarray, shape) -> np.ndarray:
         """irfft2 of what * multiplier, through the kept product array."""
         if self._product is None or self._product.shape != what.shape:

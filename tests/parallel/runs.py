@@ -19,6 +19,9 @@ CASES = {
     # tensor remesh, heat-kernel diffusion, a free stream and the outflow window
     "viscous": ("lamb-oseen", {"discretization.h": 0.025, "flow.free_stream": [0.6, 0.2],
                                "domain.window_x": [-1.0, 0.7]}),
+    # a periodic lattice: Taylor-Green vortices, tensor remesh of a wider kernel
+    "periodic": ("taylor-green", {"discretization.remesh_kernel": "lambda64",
+                                  "discretization.remesh_scheme": "tensor"}),
     # the impulsively started cylinder at Re = 550 by penalization, D / 32
     "cylinder": ("cylinder-re550", {"discretization.h": 1 / 32,
                                     "time.lagrangian_cfl": 0.1}),

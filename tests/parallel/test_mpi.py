@@ -4,8 +4,10 @@ child processes (skipped where the ``mpi`` extra or an MPI launcher is missing).
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -46,7 +48,7 @@ def field_difference(a: dict, b: dict) -> float:
     return np.abs(a["w"] - b["w"]).max() / np.abs(a["w"]).max()
 
 
-@pytest.mark.parametrize("case", ["inviscid", "viscous", "cylinder"])
+@pytest.mark.parametrize("case", ["inviscid", "viscous", "periodic", "cylinder"])
 def test_two_ranks_give_the_serial_field(tmp_path, case):
     serial, parallel = run(tmp_path, 1, case), run(tmp_path, 2, case)
     assert parallel["ranks"] == 2
@@ -62,14 +64,10 @@ def test_two_ranks_give_the_serial_field(tmp_path, case):
     scale = np.abs(serial["probes"]).max()
     assert np.abs(parallel["probes"] - serial["probes"]).max() < 1e-12 * scale
     assert parallel["rank_spread"] == 0.0
-
-
-def test_circulation_is_kept_across_the_cuts(tmp_path):
-    """20 inviscid steps move particles across the ranks' cut and back; the total
-    circulation is the initial one to round-off (an independent invariant)."""
-    parallel = run(tmp_path, 2, "inviscid")
-    assert abs(parallel["circulation"] - parallel["start_circulation"]) \
-        < 1e-12 * abs(parallel["start_circulation"])
+    if case == "inviscid":
+        # particles crossed the ranks' cut: the circulation is the initial one
+        assert abs(parallel["circulation"] - parallel["start_circulation"]) \
+            < 1e-12 * abs(parallel["start_circulation"])
 
 
 def test_a_checkpoint_of_two_ranks_resumes_on_one_and_two(tmp_path):
@@ -117,3 +115,26 @@ def test_a_mode_not_distributed_is_refused_in_one_line(tmp_path):
                       "'vorticity') does not run on 2 MPI ranks yet; run it on one "
                       "process, or use one of ['uniform'] (docs/parallel.md)."]
     assert not (tmp_path / "amr").exists()
+
+
+def test_sigterm_stops_every_rank_after_the_same_step_with_a_checkpoint(tmp_path):
+    out = tmp_path / "run"
+    command = [LAUNCHER, "--oversubscribe", "-n", "2", sys.executable, "-m", "taichi_mr",
+               "run", "elliptical-vortex", "--quiet", "--out", str(out),
+               "--set", "discretization.h=0.01", "--set", "output.diagnostics_every=1"]
+    job = subprocess.Popen(command, cwd=ROOT, env=os.environ | ROOT_OK,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    rows = out / "diagnostics.csv"
+    deadline = time.monotonic() + 300
+    while not (rows.exists() and len(rows.read_text().splitlines()) > 5):
+        assert job.poll() is None and time.monotonic() < deadline, job.stderr.read()
+        time.sleep(0.2)
+    job.send_signal(signal.SIGTERM)
+    _, stderr = job.communicate(timeout=300)
+    lines = [line for line in stderr.splitlines() if line.startswith("taichi-mr:")]
+    assert len(lines) == 1 and "interrupted by SIGTERM" in lines[0], stderr[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    from taichi_mr.io.checkpoint import read_checkpoint
+    _, state = read_checkpoint(out / "checkpoint.h5")
+    assert state["clock"]["step"] == summary["steps"]

@@ -37,15 +37,16 @@ def test_rows_on_one_rank_are_the_chunk_itself():
     assert np.array_equal(take_rows(World(), held, rows, 4, 6), values[1:3])
 
 
-@pytest.mark.parametrize("overrides", [
-    {"discretization.h": 0.02},                                    # split remesh
-    {"discretization.h": 0.02, "discretization.remesh_scheme": "tensor",
-     "flow.viscosity": 1e-3},                                      # tensor, heat kernel
+@pytest.mark.parametrize("name, overrides", [
+    ("elliptical-vortex", {"discretization.h": 0.02}),                   # split remesh
+    ("elliptical-vortex", {"discretization.h": 0.02, "flow.viscosity": 1e-3,
+                           "discretization.remesh_scheme": "tensor"}),   # heat kernel
+    ("taylor-green", {}),                                                # periodic
 ])
-def test_distributed_model_on_one_rank_steps_as_the_serial_one(overrides):
+def test_distributed_model_on_one_rank_steps_as_the_serial_one(name, overrides):
     fields = []
     for distributed in (False, True):
-        sim = Simulation(load_scene("elliptical-vortex", overrides))
+        sim = Simulation(load_scene(name, overrides))
         if distributed:
             sim.model.close()
             sim.model = DistributedUniformModel(sim.scene, sim.clock)
@@ -60,13 +61,24 @@ def test_distributed_model_on_one_rank_steps_as_the_serial_one(overrides):
         assert d1[name] == pytest.approx(d0[name], rel=1e-12)
 
 
-@pytest.mark.parametrize("overrides, named", [
-    ({"domain.kind": "periodic"}, "domain.kind = 'periodic'"),
-    ({"flow.viscosity": 1e-3, "discretization.diffusion": "pse"},
-     "discretization.diffusion = 'pse'"),
-])
-def test_what_is_not_distributed_is_refused_in_one_sentence(overrides, named):
-    name = "taylor-green" if "domain.kind" in overrides else "lamb-oseen"
-    scene = load_scene(name, {k: v for k, v in overrides.items() if k != "domain.kind"})
-    with pytest.raises(SceneError, match=re.escape(f"{named} does not run on")):
+def test_pse_diffusion_is_refused_in_one_sentence():
+    scene = load_scene("lamb-oseen", {"discretization.diffusion": "pse"})
+    with pytest.raises(SceneError, match=re.escape(
+            "discretization.diffusion = 'pse' does not run on")):
         refuse_undistributed(scene)
+
+
+def test_without_the_mpi_extra_one_process_runs_and_several_are_refused(monkeypatch):
+    import importlib.util
+
+    from taichi_mr.parallel import world as ranks
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name.startswith("mpi4py") else real(name, *a))
+    assert not ranks.mpi_available()
+    monkeypatch.setattr(ranks, "_WORLD", None)
+    assert ranks.world().size == 1                      # no launcher: one process
+    monkeypatch.setattr(ranks, "_WORLD", None)
+    monkeypatch.setenv("OMPI_COMM_WORLD_SIZE", "2")      # started by mpiexec -n 2
+    with pytest.raises(SceneError, match=r"pip install the 'mpi' extra"):
+        ranks.world()
