@@ -240,12 +240,15 @@ class SurfaceSeries:
 
     def write(self, sim) -> Path:
         """Write the distributions of ``sim`` now; returns the CSV path."""
+        distributions = wall_distributions(sim.model)     # on every rank
+        path = self.folder / f"surface_{sim.step_count:05d}.csv"
+        if not world().root:
+            return path
         lines = [",".join(("body", "time") + self.COLUMNS)]
-        for body in wall_distributions(sim.model):
+        for body in distributions:
             rows = np.column_stack([body[c] for c in self.COLUMNS])
             lines += [",".join([body["name"], repr(sim.time)] + [repr(float(v)) for v in row])
                       for row in rows]
-        path = self.folder / f"surface_{sim.step_count:05d}.csv"
         atomic_write_text(path, "\n".join(lines) + "\n")
         return path
 

@@ -85,7 +85,7 @@ def save_final_figures(sim, folder) -> None:
     folder = Path(folder)
     saves = [(save_velocity_profile_png, "velocity.png") if sim.dimension == 1
              else (save_vorticity_png, "vorticity.png")]
-    if sim.scene.bodies:
+    if sim.scene.bodies and world().root:         # from rank 0's diagnostics.csv
         saves.append((lambda sim, path: save_forces_png(
             folder / "diagnostics.csv", path, f"{sim.scene.name}, t = 0 to {sim.time:.4g}"),
             "forces.png"))

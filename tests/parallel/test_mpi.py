@@ -80,13 +80,15 @@ def test_a_checkpoint_of_two_ranks_resumes_on_one_and_two(tmp_path):
 
 
 def test_the_command_on_two_ranks_writes_the_serial_run_folder(tmp_path):
-    """``mpiexec -n 2 taichi-mr run``: rank 0 writes the folder the serial run writes,
-    with the same diagnostics; the bytes the ranks sent are in summary.json."""
+    """``mpiexec -n 2 taichi-mr run`` of a cylinder: rank 0 writes the folder the
+    serial run writes (field exports, wall distributions, figures), with the same
+    diagnostics; the bytes the ranks sent are in summary.json."""
     folders = {}
     for ranks in (1, 2):
         folders[ranks] = tmp_path / f"run-{ranks}"
-        launch(ranks, "run", "lamb-oseen", "--quiet", "--out", folders[ranks],
-               "--set", "time.end=0.5", "--set", "output.fields_every=0.25",
+        launch(ranks, "run", "cylinder-re550", "--quiet", "--out", folders[ranks],
+               "--set", "discretization.h=0.03125", "--set", "time.lagrangian_cfl=0.1",
+               "--set", "time.end=0.1", "--set", "output.fields_every=0.05",
                module="taichi_mr")
     assert sorted(p.name for p in folders[2].iterdir()) \
         == sorted(p.name for p in folders[1].iterdir())
@@ -94,9 +96,13 @@ def test_the_command_on_two_ranks_writes_the_serial_run_folder(tmp_path):
                                       names=True, dtype=None, encoding="utf-8")
                         for n in (1, 2))
     assert len(serial) == len(parallel)
-    for name in ("time", "particles", "circulation", "enstrophy", "energy",
-                 "max_vorticity"):
-        assert np.allclose(parallel[name], serial[name], rtol=1e-12, atol=0,
+    # (the circulation is round-off here, about 1e-15: the field tests compare it;
+    # the impulse estimate differences the impulse over a step, which scales its
+    # round-off by about 100: 1.9e-12 measured)
+    tolerances = dict.fromkeys(("time", "particles", "enstrophy", "energy",
+                                "max_vorticity", "drag_coefficient"), 1e-12)
+    for name, tolerance in (tolerances | {"drag_coefficient_impulse": 1e-10}).items():
+        assert np.allclose(parallel[name], serial[name], rtol=tolerance, atol=0,
                            equal_nan=True), name
     summary = json.loads((folders[2] / "summary.json").read_text())
     assert summary["ranks"]["ranks"] == 2
