@@ -3,10 +3,12 @@ child processes (skipped where the ``mpi`` extra or an MPI launcher is missing).
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
 import sys
+import textwrap
 import time
 from pathlib import Path
 
@@ -144,3 +146,18 @@ def test_sigterm_stops_every_rank_after_the_same_step_with_a_checkpoint(tmp_path
     from taichi_mr.io.checkpoint import read_checkpoint
     _, state = read_checkpoint(out / "checkpoint.h5")
     assert state["clock"]["step"] == summary["steps"]
+
+
+def test_the_documented_python_script_runs_on_two_ranks(tmp_path):
+    text = (ROOT / "docs" / "parallel.md").read_text()
+    script = tmp_path / "script.py"
+    script.write_text(textwrap.dedent(re.findall(r"```python\n(.*?)```", text, re.S)[0]))
+    command = [LAUNCHER, "--oversubscribe", "-n", "2", sys.executable, str(script)]
+    done = subprocess.run(command, cwd=tmp_path, env=os.environ | ROOT_OK,
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    lines = [line for line in done.stdout.splitlines() if line.startswith("t = ")]
+    assert len(lines) == 1, done.stdout
+    found = re.fullmatch(r"t = 0\.5 on 2 ranks: circulation (\S+), \d+ particles",
+                         lines[0])
+    assert found and float(found[1]) == pytest.approx(1.0, abs=1e-11)  # Lamb-Oseen's
