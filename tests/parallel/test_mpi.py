@@ -56,9 +56,10 @@ def test_two_ranks_give_the_serial_field(tmp_path, case):
     assert parallel["ranks"] == 2
     assert field_difference(serial, parallel) < 1e-12
     # the force coefficients (NaN without bodies); lift and torque of the symmetric
-    # start are round-off, so the tolerance is a fraction of the largest
+    # start are round-off, so the tolerance is a fraction of the largest; the impulse
+    # estimate differences the impulse over a step (4.3e-13 of it measured)
     scale = np.nanmax(np.abs(serial["forces"]), initial=0.0)
-    assert np.allclose(parallel["forces"], serial["forces"], rtol=0, atol=1e-10 * scale,
+    assert np.allclose(parallel["forces"], serial["forces"], rtol=0, atol=1e-11 * scale,
                        equal_nan=True)
     for name in ("circulation", "enstrophy", "particles"):
         assert parallel[name] == pytest.approx(serial[name], rel=1e-12)
@@ -103,7 +104,7 @@ def test_the_command_on_two_ranks_writes_the_serial_run_folder(tmp_path):
     # round-off by about 100: 1.9e-12 measured)
     tolerances = dict.fromkeys(("time", "particles", "enstrophy", "energy",
                                 "max_vorticity", "drag_coefficient"), 1e-12)
-    for name, tolerance in (tolerances | {"drag_coefficient_impulse": 1e-10}).items():
+    for name, tolerance in (tolerances | {"drag_coefficient_impulse": 1e-11}).items():
         assert np.allclose(parallel[name], serial[name], rtol=tolerance, atol=0,
                            equal_nan=True), name
     summary = json.loads((folders[2] / "summary.json").read_text())
