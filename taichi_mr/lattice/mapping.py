@@ -236,17 +236,18 @@ class Polar(Mapping):
         radial = (math.log(inner), math.log(outer)) if logarithmic else (inner, outer)
         super().__init__((radial, (0.0, 2 * math.pi)), periodic=(None, 2 * math.pi))
 
-    def _radius(self, rho):
+    def radius(self, rho):
+        """(R(rho), dR/drho)."""
         return (np.exp(rho), np.exp(rho)) if self.logarithmic else (rho, np.ones_like(rho))
 
     def forward(self, xh):
         xh = np.asarray(xh, dtype=float)
-        r, _ = self._radius(xh[..., 0])
+        r, _ = self.radius(xh[..., 0])
         return self.center + np.stack([r * np.cos(xh[..., 1]), r * np.sin(xh[..., 1])], axis=-1)
 
     def jacobian(self, xh):
         xh = np.asarray(xh, dtype=float)
-        r, dr = self._radius(xh[..., 0])
+        r, dr = self.radius(xh[..., 0])
         c, s = np.cos(xh[..., 1]), np.sin(xh[..., 1])
         d = np.empty(xh.shape[:-1] + (2, 2))
         d[..., 0, 0] = dr * c

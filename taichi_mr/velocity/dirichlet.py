@@ -85,22 +85,27 @@ class DirichletSolver:
 
 
 class AnnulusSolver:
-    """-Laplace(psi) = omega on the nodes (r_i, theta_j), r_i = inner + dr i (i < nr),
-    theta_j = 2 pi j / ntheta, of an annulus, psi given on the circles i = 0 and nr - 1:
-    -(r_{i+1/2} (psi_{i+1} - psi_i) - r_{i-1/2} (psi_i - psi_{i-1})) / (r_i dr^2)
-    + m^2 psi_i / r_i^2 = omega_i for each Fourier mode m."""
+    """-Laplace(psi) = omega on the nodes (r_i, theta_j) of an annulus, ``radii`` r_0 < r_1
+    < ... (uniform or stretched), theta_j = 2 pi j / ntheta, psi given on the circles i = 0
+    and nr - 1. Each Fourier mode m solves the conservative three-point form
+    -(r_{i+1/2} (psi_{i+1} - psi_i) / (r_{i+1} - r_i) - r_{i-1/2} (psi_i - psi_{i-1})
+    / (r_i - r_{i-1})) / (r_i d_i) + m^2 psi_i / r_i^2 = omega_i, r_{i+-1/2} the midpoints,
+    d_i = (r_{i+1} - r_{i-1}) / 2: second order on radii that are a smooth map of uniform
+    ones."""
 
-    def __init__(self, inner: float, dr: float, nr: int, ntheta: int):
-        if nr < 3 or ntheta < 4 or not inner > 0:
-            raise ValueError(f"an annulus needs inner > 0, 3 radii and 4 angles, not inner = "
-                             f"{inner!r}, {nr} x {ntheta}")
+    def __init__(self, radii: np.ndarray, ntheta: int):
+        radii = np.asarray(radii, dtype=float)
+        nr = len(radii)
+        if nr < 3 or ntheta < 4 or not radii[0] > 0 or np.any(np.diff(radii) <= 0):
+            raise ValueError(f"an annulus needs increasing radii > 0, at least 3 of them, and "
+                             f"4 angles, not radii from {radii[0]!r}, {nr} x {ntheta}")
         self.shape = (nr, ntheta)
-        self.dr = float(dr)
-        r = inner + dr * np.arange(1, nr - 1)[:, None]
-        self.r = r
-        self.lower = -(r - dr / 2) / (r * dr**2)
-        self.upper = -(r + dr / 2) / (r * dr**2)
-        diagonal = 2 / dr**2 + np.arange(ntheta // 2 + 1)[None, :] ** 2 / r**2
+        r = radii[1:-1, None]
+        below, above = np.diff(radii)[:-1, None], np.diff(radii)[1:, None]
+        span = (below + above) / 2
+        self.lower = -(r - below / 2) / (r * span * below)
+        self.upper = -(r + above / 2) / (r * span * above)
+        diagonal = -(self.lower + self.upper) + np.arange(ntheta // 2 + 1)[None, :] ** 2 / r**2
         # forward sweep of the Thomas algorithm, which depends on the geometry only
         self._pivot = np.empty_like(diagonal)
         self._ratio = np.empty_like(diagonal)

@@ -121,21 +121,29 @@ class Region:
 
 @dataclass(frozen=True)
 class Annulus:
-    """The polar lattice of a :class:`~taichi_mr.lattice.mapping.Polar` map: nodes at
-    r_i = inner + dr i (i < shape[0], the last on the outer radius), theta_j = 2 pi j /
-    shape[1]; ``h`` is the radial spacing dr."""
+    """The polar lattice of a :class:`~taichi_mr.lattice.mapping.Polar` map: nodes uniform
+    in its reference coordinates, rho_i = rho_0 + drho i (i < shape[0], the last on the
+    outer circle) and theta_j = 2 pi j / shape[1], so at radii r_i = R(rho_i) (uniform, or
+    stretched geometrically by a log-polar map); ``h`` is the mean radial spacing."""
 
     mapping: Polar
     shape: tuple
 
     @property
     def h(self) -> float:
-        (inner, outer), _ = self.mapping.reference_box
+        inner, outer = self.radii[[0, -1]]
         return (outer - inner) / (self.shape[0] - 1)
 
     @property
+    def reference_radii(self) -> np.ndarray:
+        """rho_i, uniform."""
+        (first, last), _ = self.mapping.reference_box
+        return np.linspace(first, last, self.shape[0])
+
+    @property
     def radii(self) -> np.ndarray:
-        return self.mapping.reference_box[0, 0] + self.h * np.arange(self.shape[0])
+        """r_i = R(rho_i)."""
+        return self.mapping.radius(self.reference_radii)[0]
 
     @property
     def angles(self) -> np.ndarray:
@@ -149,31 +157,32 @@ class Annulus:
 
     def nodes(self, mask: np.ndarray) -> np.ndarray:
         i, j = np.nonzero(mask)
-        return self.mapping.forward(np.stack([self.radii[i], self.angles[j]], axis=1))
+        return self.mapping.forward(np.stack([self.reference_radii[i], self.angles[j]], axis=1))
 
     def depth(self, points: np.ndarray) -> np.ndarray:
         """Radial distance of each point inside the annulus to its circles (negative
         outside)."""
-        r = self.mapping.inverse(points)[:, 0]
-        (inner, outer), _ = self.mapping.reference_box
+        r = np.hypot(*(np.asarray(points) - self.mapping.center).T)
+        inner, outer = self.radii[[0, -1]]
         return np.minimum(r - inner, outer - r)
 
     def weights(self, points: np.ndarray):
-        """Sparse Lagrange weights in r and, periodic, in theta of the (n, 2) ``points``."""
+        """Sparse Lagrange weights in rho and, periodic, in theta of the (n, 2) ``points``."""
         reference = self.mapping.inverse(points)
         nr, ntheta = self.shape
         k = INTERPOLATION_ORDER
         step = 2 * np.pi / ntheta
-        wr = lagrange_matrix(self.radii[0], self.h, nr, reference[:, 0])
+        rho = self.reference_radii
+        wr = lagrange_matrix(rho[0], rho[1] - rho[0], nr, reference[:, 0])
         around = lagrange_matrix(-k * step, step, ntheta + 2 * k, reference[:, 1]).tocoo()
         wt = sparse.csr_matrix((around.data, (around.row, (around.col - k) % ntheta)),
                                shape=(len(points), ntheta))
         return wr, wt
 
     def describe(self) -> str:
-        (inner, outer), _ = self.mapping.reference_box
+        inner, outer = self.radii[[0, -1]]
         return (f"annulus {inner:.4g} <= r <= {outer:.4g} about ({self.mapping.center[0]:.4g}, "
-                f"{self.mapping.center[1]:.4g}), dr = {self.h:.4g}")
+                f"{self.mapping.center[1]:.4g}), mean dr = {self.h:.4g}")
 
 
 def lagrange_matrix(x0: float, h: float, n: int, targets: np.ndarray,
@@ -323,8 +332,7 @@ class AnnulusPatch:
     def __init__(self, region: Annulus, omega: np.ndarray):
         self.region = region
         self.omega = omega
-        (inner, _), _ = region.mapping.reference_box
-        self._solver = AnnulusSolver(inner, region.h, *region.shape)
+        self._solver = AnnulusSolver(region.radii, region.shape[1])
 
     def solve(self, boundary: np.ndarray) -> np.ndarray:
         """psi on the annulus' nodes for Dirichlet data on the circles of ``boundary``."""
@@ -332,14 +340,17 @@ class AnnulusPatch:
 
     def velocity(self, psi: np.ndarray):
         """Cartesian (u, v) on the annulus' nodes: u_r = dpsi/dtheta / r (spectral),
-        u_theta = -dpsi/dr (eighth-order differences)."""
+        u_theta = -dpsi/dr (eighth-order differences in rho, over dR/drho)."""
         ntheta = self.region.shape[1]
         m = np.arange(ntheta // 2 + 1)
         if ntheta % 2 == 0:
             m[-1] = 0                  # no Nyquist derivative
         u_r = sfft.irfft(1j * m * sfft.rfft(psi, axis=1), n=ntheta, axis=1)
         u_r /= self.region.radii[:, None]
-        u_theta = -first_derivative(psi, self.region.h, axis=0, accuracy=DERIVATIVE_ACCURACY)
+        rho = self.region.reference_radii
+        stretch = self.region.mapping.radius(rho)[1][:, None]
+        u_theta = -first_derivative(psi, rho[1] - rho[0], axis=0,
+                                    accuracy=DERIVATIVE_ACCURACY) / stretch
         c, s = np.cos(self.region.angles), np.sin(self.region.angles)
         return u_r * c - u_theta * s, u_r * s + u_theta * c
 
@@ -476,7 +487,7 @@ def _check_overlaps(subdomains, receivers, min_overlap: float):
                     f"required {min_overlap:.4g} (the kernel support): widen the overlap.")
 
 
-def _gather(receiver: _Receiver, shape: tuple, psi: list) -> np.ndarray:
+def _gather(receiver: _Receiver, psi: list) -> np.ndarray:
     """The receiver's boundary data from the current psi of its donors: an array of its
     shape whose boundary nodes hold the data."""
     values = np.empty(int(receiver.mask.sum()))
@@ -484,7 +495,7 @@ def _gather(receiver: _Receiver, shape: tuple, psi: list) -> np.ndarray:
     for donor in receiver.donors:
         values[donor.nodes] = np.asarray(
             donor.wy.multiply(donor.wx @ psi[donor.index]).sum(axis=1)).ravel()
-    data = np.zeros(shape)
+    data = np.zeros(receiver.mask.shape)
     data[receiver.mask] = values
     return data
 
@@ -523,7 +534,7 @@ def schwarz_solve(subdomains: Sequence[Subdomain],
     valued = [initial is not None] * len(subdomains)   # holds a psi to give as data
     for _ in range(max_iterations):
         if mode == "additive":
-            fresh = [None if r is None else _gather(r, shapes[i], psi)
+            fresh = [None if r is None else _gather(r, psi)
                      for i, r in enumerate(receivers)]
             fresh_ready = [r is None or all(valued[d.index] for d in r.donors)
                            for r in receivers]
@@ -538,7 +549,7 @@ def schwarz_solve(subdomains: Sequence[Subdomain],
                 new, ready = fresh[i], ready and fresh_ready[i]
             else:
                 ready = ready and all(valued[d.index] for d in receiver.donors)
-                new = _gather(receiver, shapes[i], psi)
+                new = _gather(receiver, psi)
             old = 0.0 if data[i] is None else data[i]
             change = max(change, np.abs(new - old).max())
             if solved[i] and np.array_equal(new, old):
