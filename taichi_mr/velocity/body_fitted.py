@@ -47,14 +47,14 @@ def _offsets(region: Region, center) -> np.ndarray:
 @dataclass(frozen=True)
 class Exterior:
     """A Cartesian lattice (``lattice``) outside the circle r = ``radius`` about ``center``,
-    taking psi on ``samples`` equispaced points of that circle; psi is exchanged on the
-    nodes within ``reach`` of the centre (beyond it only the velocity is computed)."""
+    taking psi on ``samples`` equispaced points of that circle; psi is given to others
+    in the ring ``exchange`` = (r_in, r_out) (elsewhere only the velocity is computed)."""
 
     lattice: Region
     center: tuple
     radius: float
     samples: int
-    reach: float
+    exchange: tuple
 
     @property
     def h(self) -> float:
@@ -77,10 +77,11 @@ class Exterior:
         return np.asarray(self.center) + self.radius * np.stack([np.cos(t), np.sin(t)], axis=1)
 
     def depth(self, points: np.ndarray) -> np.ndarray:
-        """Distance of each point to the edge of the band radius < r < reach inside the
-        lattice (negative outside)."""
+        """Distance of each point to the edge of the exchange ring outside the circle and
+        inside the lattice (negative outside)."""
         r = np.hypot(*(np.asarray(points) - self.center).T)
-        return np.minimum.reduce([self.lattice.depth(points), r - self.radius, self.reach - r])
+        low, high = max(self.radius, self.exchange[0]), self.exchange[1]
+        return np.minimum.reduce([self.lattice.depth(points), r - low, high - r])
 
     def weights(self, points: np.ndarray):
         return self.lattice.weights(points)
@@ -112,7 +113,8 @@ class ExteriorPatch:
         z = _offsets(lattice, region.center)
         self._outside = np.abs(z) > region.radius
         stencil = INTERPOLATION_ORDER * lattice.h
-        self._band = self._outside & (np.abs(z) <= region.reach + stencil)
+        low, high = region.exchange
+        self._band = self._outside & (np.abs(z) >= low - stencil) & (np.abs(z) <= high + stencil)
         self._w_outside = region.radius / z[self._outside]
         self._w_band = region.radius / z[self._band]
         self._laurent = None
@@ -126,8 +128,8 @@ class ExteriorPatch:
         return c[0].real, f
 
     def solve(self, boundary: np.ndarray) -> np.ndarray:
-        """psi on the lattice's nodes (H on those within reach) for psi on the circle's
-        samples ``boundary``."""
+        """psi on the lattice's nodes (H on those about the exchange ring) for psi on the
+        circle's samples ``boundary``."""
         c0, f = self._laurent = self._coefficients(boundary)
         w = self._w_band
         series = np.zeros_like(w)
@@ -178,7 +180,7 @@ class AroundCircle:
                 f"({outer - stencil:.4g}).")
         self.annulus = annulus
         self.exterior = Exterior(lattice, tuple(annulus.mapping.center), float(circle),
-                                 annulus.shape[1], float(outer + lattice.h))
+                                 annulus.shape[1], (outer - stencil, outer + lattice.h))
         self.circulation = float(circulation)
         self.free_stream = tuple(free_stream)
         self.body_velocity = tuple(body_velocity)
