@@ -11,6 +11,7 @@ import pytest
 
 import taichi_mr as tm
 from taichi_mr.models import MODELS
+from taichi_mr.models.fitted import FittedModel, fitted_body
 from taichi_mr.models.protocol import LINE_VIEWS, VORTICITY_VIEWS, Model
 from taichi_mr.scenes.loader import list_scenes
 
@@ -184,6 +185,7 @@ SMALL = {
     "cylinder-re100": {"discretization.h": 0.125, "multiresolution.levels": 2,
                        "discretization.block": 8, "domain.capacity": 256},
     "cylinder-re550": {"discretization.h": 0.0625},
+    "cylinder-polar-re550": {"body.0.polar_radii": 33, "body.0.polar_angles": 128},
     "cylinder-re3000": {"discretization.h": 0.125, "multiresolution.levels": 2,
                         "discretization.block": 8, "domain.capacity": 256},
     "cylinder-re9500": {"discretization.h": 0.125, "multiresolution.levels": 2,
@@ -208,7 +210,8 @@ def test_every_builtin_scene_has_a_small_version_here():
 @pytest.mark.parametrize("scene", sorted(SMALL))
 def test_every_builtin_scene_runs_on_the_one_driver(scene):
     loaded = tm.load_scene(scene, SMALL[scene])
-    expected = MODELS[loaded.get("flow.equation"), loaded.get("multiresolution.mode")]
+    expected = FittedModel if fitted_body(loaded) else \
+        MODELS[loaded.get("flow.equation"), loaded.get("multiresolution.mode")]
     with tm.Simulation(loaded) as sim:
         assert type(sim) is tm.Simulation
         assert type(sim.model) is expected
@@ -223,12 +226,19 @@ OF_MODE = {("vorticity", "uniform"): "perlman", ("vorticity", "amr"): "elliptica
            ("burgers", "uniform"): "burgers-agm", ("burgers", "agm"): "burgers-agm"}
 
 
-@pytest.mark.parametrize("key", sorted(MODELS), ids=lambda key: "-".join(key))
-def test_every_registered_model_keeps_the_protocol(key):
+# Each model class, with a small built-in scene that runs it and the overrides it needs.
+CASES = {"-".join(key): (MODELS[key], OF_MODE[key], {"multiresolution.mode": key[1]})
+         for key in MODELS}
+CASES["vorticity-uniform-fitted"] = (FittedModel, "cylinder-polar-re550", {})
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_every_registered_model_keeps_the_protocol(case):
     """Each model class has the protocol's methods with its parameters, and a model built
     from a small scene of its mode answers them: a step through rate and advance, a
     state that restores into a second model and gives the same diagnostics."""
-    cls = MODELS[key]
+    cls, name, overrides = CASES[case]
+    scene = tm.load_scene(name, {**SMALL[name], **overrides})
     for name in PROTOCOL:
         method = getattr(cls, name, None)
         assert callable(method), f"{cls.__name__} has no {name}()"
@@ -236,8 +246,6 @@ def test_every_registered_model_keeps_the_protocol(key):
             list(inspect.signature(getattr(Model, name)).parameters)[1:], name
     views = LINE_VIEWS if cls.dimension == 1 else VORTICITY_VIEWS
     assert all(callable(getattr(cls, view, None)) for view in views), views
-    name = OF_MODE[key]
-    scene = tm.load_scene(name, {**SMALL[name], "multiresolution.mode": key[1]})
     with tm.Simulation(scene) as sim:
         model = sim.model
         assert isinstance(model, Model) and model.dimension in (1, 2)

@@ -27,17 +27,24 @@ def save_vorticity_png(sim, path, title: str | None = None, window=None) -> Path
     """Write a PNG of the lattice vorticity (diverging colours about zero).
 
     AMR runs get their level boundaries drawn, mapped runs every few lines of their
-    particle lattice; ``window`` ((x0, x1), (y0, y1)) shows a close-up."""
+    particle lattice, body-fitted levels their vorticity over the Cartesian one;
+    ``window`` ((x0, x1), (y0, y1)) shows a close-up."""
     x, y, omega = sim.model.lattice_vorticity()        # on every rank
     if not world().root:
         return Path(path)
     plt = _pyplot()
-    peak = float(np.abs(omega).max()) or 1.0
+    fitted = getattr(sim.model, "fitted_vorticity", None)
+    overlays = fitted() if fitted else []
+    peak = max([float(np.abs(omega).max())] + [float(np.abs(w).max()) for *_, w in overlays]) \
+        or 1.0
     fig, ax = plt.subplots(figsize=(5, 5), dpi=110)
     lines = getattr(sim.model, "lattice_lines", None)
     # the nodes' own coordinates; a mapped (curvilinear) lattice is shaded between them
     image = ax.pcolormesh(x, y, omega, shading="gouraud" if lines else "nearest",
                           cmap="RdBu_r", vmin=-peak, vmax=peak, rasterized=True)
+    for ox, oy, ow in overlays:         # body-fitted levels, drawn over the Cartesian one
+        ax.pcolormesh(ox, oy, ow, shading="gouraud", cmap="RdBu_r", vmin=-peak, vmax=peak,
+                      rasterized=True)
     fig.colorbar(image, ax=ax, shrink=0.8, label="vorticity")
     outlines = getattr(sim.model, "level_outlines", None)
     for l, (bx, by, area) in enumerate(outlines() if outlines else (), start=1):

@@ -2,7 +2,8 @@
 
 ``MODELS`` maps (``flow.equation``, ``multiresolution.mode``) to the model class that
 runs it; :func:`build_model` builds the scene's. A new mode is a file here named after
-the mode, with its class, and one entry below.
+the mode, with its class, and one entry below. A scene whose body is ``fitted =
+"polar"`` runs the composite :class:`~.fitted.FittedModel` instead.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from .agm import AdaptiveModel
 from .amr import AmrModel
 from .burgers import BurgersModel
 from .distributed import DistributedUniformModel
+from .fitted import FittedModel, fitted_body
 from .mapped import MappedModel
 from .uniform import UniformModel
 
@@ -37,6 +39,11 @@ def model_class(scene):
     (SceneError if none)."""
     key = (scene.get("flow.equation"), scene.get("multiresolution.mode"))
     size = world().size
+    if fitted_body(scene) is not None:
+        if size > 1:
+            raise SceneError(f"a body with fitted = 'polar' does not run on {size} MPI "
+                             "ranks yet; run it on one process.")
+        return FittedModel
     if size > 1 and key in MODELS:
         if key not in DISTRIBUTED:
             raise SceneError(

@@ -203,7 +203,7 @@ class UniformModel(VorticityModel):
         self._step_box = None
         self._speed = 0.0
         self.released = support.empty_ledger()
-        self.bodies = BodyForcing(scene, self.level, self.clock) if scene.bodies else None
+        self.bodies = self._body_forcing(scene)
         self._step_velocity = None
         if self.periodic:
             sample_periodic(self.level, self.vortices)
@@ -212,6 +212,10 @@ class UniformModel(VorticityModel):
             self._release()
             self.released = support.empty_ledger()
         self.initial = self.moments()
+
+    def _body_forcing(self, scene):
+        """The bodies' penalization on the level (None without bodies)."""
+        return BodyForcing(scene, self.level, self.clock) if scene.bodies else None
 
     # -- geometry of the velocity box ---------------------------------------------------
     def support_box(self, extra=None):

@@ -97,18 +97,49 @@ class PolarWallLevel:
         X, Y = np.meshgrid(self.lattice.x, self.lattice.y, indexing="ij")
         r = np.hypot(X - self.center[0], Y - self.center[1])
         near = (r > self.radius) & (r < self.outer)
-        wr, wt = self.annulus.weights(np.stack([X[near], Y[near]], axis=1))
-        inner = (self.radius + self.circle) / 2
-        ramp = np.clip((r[near] - inner) / (self.circle - inner), 0, 1)
-        taper = ramp**2 * (3 - 2 * ramp)
-        (ci, vi), (cj, vj) = _padded_rows(wr), _padded_rows(wt)
+        points = np.stack([X[near], Y[near]], axis=1)
+        return near, sparse.diags(self.taper(points)) @ self.interpolation_matrix(points)
+
+    def interpolation_matrix(self, points: np.ndarray) -> sparse.csr_matrix:
+        """(points, nodes) weights of the annulus' Lagrange interpolation at physical
+        ``points`` on it (a field's values there are this times its raveled nodes)."""
+        (ci, vi), (cj, vj) = (_padded_rows(w) for w in self.annulus.weights(points))
         ntheta = self.annulus.shape[1]
         columns = ci[:, :, None] * ntheta + cj[:, None, :]
-        values = vi[:, :, None] * vj[:, None, :] * taper[:, None, None]
-        rows = np.broadcast_to(np.arange(len(taper))[:, None, None], values.shape)
-        matrix = sparse.csr_matrix((values.ravel(), (rows.ravel(), columns.ravel())),
-                                   shape=(len(taper), self.annulus.shape[0] * ntheta))
-        return near, matrix
+        values = vi[:, :, None] * vj[:, None, :]
+        rows = np.broadcast_to(np.arange(len(points))[:, None, None], values.shape)
+        return sparse.csr_matrix((values.ravel(), (rows.ravel(), columns.ravel())),
+                                 shape=(len(points), self.annulus.shape[0] * ntheta))
+
+    def gather(self, field: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """A smooth field on the nodes at physical ``points`` (n, 2) by the remeshing
+        kernel in (rho, theta), the adjoint of :meth:`remesh`: two rows beyond each
+        circle are extrapolated quadratically, points beyond them clamped."""
+        ghosts = 2
+        padded = np.concatenate([
+            6 * field[:1] - 8 * field[1:2] + 3 * field[2:3],
+            3 * field[:1] - 3 * field[1:2] + field[2:3], field,
+            3 * field[-1:] - 3 * field[-2:-1] + field[-3:-2],
+            6 * field[-1:] - 8 * field[-2:-1] + 3 * field[-3:-2]])
+        index = self.reference_indices(points)
+        index[:, 0] = np.clip(index[:, 0] + ghosts, 1, padded.shape[0] - 2 - 1e-9)
+        s = self.kernel.support
+        offsets = np.arange(2 * s)
+        base = np.floor(index).astype(int) - (s - 1)
+        i = np.clip(base[:, 0, None] + offsets, 0, padded.shape[0] - 1)
+        j = (base[:, 1, None] + offsets) % padded.shape[1]
+        wi = self.kernel.weight_numpy(index[:, 0, None] - (base[:, 0, None] + offsets))
+        wj = self.kernel.weight_numpy(index[:, 1, None] - (base[:, 1, None] + offsets))
+        return np.einsum("pa,pb,pab->p", wi, wj, padded[i[:, :, None], j[:, None, :]])
+
+    def taper(self, points: np.ndarray) -> np.ndarray:
+        """1 beyond the circle r = a, a smooth step down to 0 at r = (R + a) / 2: what
+        of the level's vorticity a Cartesian lattice takes (inside the circle its
+        vorticity changes nothing, and the wall's layer is not resolved there)."""
+        r = np.hypot(*(np.asarray(points) - self.center).T)
+        inner = (self.radius + self.circle) / 2
+        ramp = np.clip((r - inner) / (self.circle - inner), 0, 1)
+        return ramp**2 * (3 - 2 * ramp)
 
     def _lattice_vorticity(self, omega: np.ndarray) -> np.ndarray:
         """The level's vorticity on the Cartesian lattice's nodes (see
@@ -131,7 +162,11 @@ class PolarWallLevel:
         psi_0) / (r_1 - r_0)) (psi is constant on the wall), so the circulation the wall
         node gains lowers the slip by as much."""
         self.velocity(omega)
-        psi = self._warm.streamfunctions[0]
+        return self.slip_of(omega, self._warm.streamfunctions[0])
+
+    def slip_of(self, omega: np.ndarray, psi: np.ndarray) -> np.ndarray:
+        """The wall's slip (see :meth:`slip`) of the vorticity ``omega`` and the
+        streamfunction ``psi`` of a solve on the annulus."""
         r = self.annulus.radii
         through = (r[0] + r[1]) / 2 * (psi[1] - psi[0]) / (r[1] - r[0])
         return -(self.areas[0] * omega[0] + through) / self.radius
@@ -144,7 +179,7 @@ class PolarWallLevel:
         return np.stack([(reference[:, 0] - self.annulus.reference_radii[0]) / self.drho,
                          reference[:, 1] / self.dtheta], axis=1)
 
-    def _remesh(self, points: np.ndarray, gamma: np.ndarray):
+    def remesh(self, points: np.ndarray, gamma: np.ndarray):
         """(circulation on the nodes, circulation released) from particles at physical
         ``points``: M'4 in (rho, theta), periodic in theta, folded back at the wall,
         released on and beyond the outer circle (where omega = 0)."""
@@ -154,34 +189,62 @@ class PolarWallLevel:
         return np.concatenate([nodes, np.zeros((1, ntheta))]), released
 
     # -- the stages of the push (the driver's tableau, one stage loop) ---------------
-    def begin_push(self, dt: float, velocity: np.ndarray) -> None:
-        """Start a push of ``dt`` from the nodes, ``velocity`` (nr, ntheta, 2) the first
-        stage's there."""
-        self._push = (dt, self.nodes.reshape(-1, 2), (self.omega * self.volumes).ravel(),
+    def begin_push(self, velocity: np.ndarray) -> None:
+        """Start a push from the nodes, ``velocity`` (nr, ntheta, 2) the first stage's
+        there."""
+        self._push = (self.nodes.reshape(-1, 2), (self.omega * self.volumes).ravel(),
                       [velocity.reshape(-1, 2)])
-        self.positions = self._push[1]
+        self.positions = self._push[0]
 
-    def displace(self, row) -> None:
-        """Move the particles to x_0 + dt sum_s row[s] k_s."""
-        dt, x0, _, stages = self._push
-        moved = x0 + dt * sum(c * k for c, k in zip(row, stages))
-        self.positions = self._inside(moved)
+    def displace(self, weights) -> None:
+        """Move the particles to x_0 + sum_s weights[s] k_s (weights: dt times a row of
+        the tableau); nothing outside a push."""
+        if self._push is None:
+            return
+        x0, _, stages = self._push
+        self.positions = self._inside(x0 + sum(c * k for c, k in zip(weights, stages)))
+
+    def particles(self, omega: np.ndarray | None = None):
+        """(positions (n, 2), circulations (n,)): at their stage positions during a push,
+        else on the nodes (with ``omega``, or the level's vorticity)."""
+        if self._push is not None:
+            return self.positions, self._push[1]
+        omega = self.omega if omega is None else omega
+        return self.nodes.reshape(-1, 2), (omega * self.volumes).ravel()
+
+    def rate(self) -> float:
+        """The bound on the push's distortion of the lattice per unit time, from the first
+        stage's velocity: the largest gradient, in index units, of the displacement
+        (u_r / (r drho), u_theta / (r dtheta)) less the wall-aligned shear d/drho of
+        the second (which moves each ring of particles along itself, as a whole)."""
+        u = self._push[2][0].reshape(*self.annulus.shape, 2)
+        t = self.annulus.angles
+        r = self.annulus.radii[:, None]
+        radial = (u[..., 0] * np.cos(t) + u[..., 1] * np.sin(t)) / (r * self.drho)
+        around = (-u[..., 0] * np.sin(t) + u[..., 1] * np.cos(t)) / (r * self.dtheta)
+        along = lambda f: (np.roll(f, -1, axis=1) - np.roll(f, 1, axis=1)) / 2   # noqa: E731
+        across = np.gradient(radial, axis=0)
+        return float(max((np.abs(across) + np.abs(along(radial))).max(),
+                         np.abs(along(around)).max()))
 
     def stage_vorticity(self) -> np.ndarray:
         """The particles at their stage positions remeshed onto the nodes."""
-        return self._remesh(self.positions, self._push[2])[0] / self.volumes
+        return self.remesh(self.positions, self._push[1])[0] / self.volumes
 
     def take_stage_velocity(self, velocity: np.ndarray) -> None:
         """Keep the velocity (nr, ntheta, 2) on the nodes, read at the particles, as the
         next stage's k."""
-        readable = self._within(self.positions)
-        self._push[3].append(np.stack([interpolate_points(self.annulus, velocity[..., k],
-                                                          readable) for k in (0, 1)], axis=1))
+        self._push[2].append(np.stack([self.gather(velocity[..., k], self.positions)
+                                       for k in (0, 1)], axis=1))
+
+    def interpolate(self, field: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """A field on the nodes at physical ``points`` on the annulus (Lagrange)."""
+        return interpolate_points(self.annulus, field, points)
 
     def end_push(self) -> np.ndarray:
         """The vorticity on the nodes after the push's final remeshing (the share beyond
         R_o booked as released)."""
-        nodes, released = self._remesh(self.positions, self._push[2])
+        nodes, released = self.remesh(self.positions, self._push[1])
         self.released += released
         self._push = None
         return nodes / self.volumes
@@ -189,22 +252,23 @@ class PolarWallLevel:
     def _advect(self, dt: float) -> np.ndarray:
         """The vorticity after the push (the level's own velocity solves) and remeshing."""
         solve = lambda omega: np.stack(self.velocity(omega), axis=-1)   # noqa: E731
-        self.begin_push(dt, solve(self.omega))
-        push_through_stages(self.scheme, self.displace,
+        self.begin_push(solve(self.omega))
+        push_through_stages(self.scheme, lambda row: self.displace(dt * np.asarray(row)),
                             lambda stage: self.take_stage_velocity(solve(self.stage_vorticity())))
         return self.end_push()
 
     def _radially(self, points: np.ndarray, low: float, high: float) -> np.ndarray:
         d = points - self.center
         r = np.hypot(d[:, 0], d[:, 1])
-        return self.center + d * (np.clip(r, low, high) / r)[:, None]
+        d[r == 0] = (1.0, 0.0)          # the centre: any direction
+        return self.center + d * (np.clip(r, low, high) / np.where(r > 0, r, 1.0))[:, None]
 
     def _inside(self, points: np.ndarray) -> np.ndarray:
         """Points pushed through the wall (by the push's time error) put back on it."""
         return self._radially(points, self.radius * (1 + 1e-12), np.inf)
 
-    def _within(self, points: np.ndarray) -> np.ndarray:
-        """Points moved onto the annulus where they left it (to read its velocity)."""
+    def clamped(self, points: np.ndarray) -> np.ndarray:
+        """Points moved onto the annulus where they left it (to read it)."""
         return self._radially(points, self.radius * (1 + 1e-12), self.outer * (1 - 1e-12))
 
     # -- diffusion with the wall's flux -----------------------------------------------
@@ -225,7 +289,7 @@ class PolarWallLevel:
             vectors.append(v * scale[:, None])                  # columns: A^(-1/2) v
         return np.array(values), np.array(vectors)
 
-    def _diffuse(self, omega: np.ndarray, flux: np.ndarray, dt: float) -> np.ndarray:
+    def diffuse(self, omega: np.ndarray, flux: np.ndarray, dt: float) -> np.ndarray:
         """Exact step of A dw/dt = nu L w + R q e_0 over dt for each Fourier mode: with
         w = S c, S = A^(-1/2) V (so S^T A S = 1), c = S^T A w evolves as
         dc/dt = nu Lambda c + S^T (R q e_0)."""
@@ -245,13 +309,44 @@ class PolarWallLevel:
     def step(self, dt: float) -> None:
         """Advance by ``dt``: advection and remeshing, the wall's flux, diffusion."""
         omega = self._advect(dt)
-        self.omega = self._diffuse(omega, self.slip(omega) / dt, dt)
+        self.omega = self.diffuse(omega, self.slip(omega) / dt, dt)
         self.time += dt
         self.steps += 1
 
     # -- diagnostics ------------------------------------------------------------------
+    def holds(self, points: np.ndarray) -> np.ndarray:
+        """Whether each physical point lies within the outer circle."""
+        return np.hypot(*(np.asarray(points) - self.center).T) < self.outer
+
+    def beyond_handoff(self) -> np.ndarray:
+        """Mask of the nodes beyond the circle r = a (where a composite's Cartesian level
+        takes the vorticity over)."""
+        return np.hypot(*(self.nodes - self.center).transpose(2, 0, 1)) > self.circle
+
+    def vorticity_at(self, points: np.ndarray) -> np.ndarray:
+        """The vorticity at physical points (0 outside the annulus)."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        out = np.zeros(len(points))
+        inside = self.holds(points) & (np.hypot(*(points - self.center).T) >= self.radius)
+        out[inside] = self.interpolate(self.omega, points[inside])
+        return out
+
     def circulation(self) -> float:
         return float((self.omega * self.volumes).sum())
+
+    def moments(self) -> dict:
+        """Circulation, linear impulse (int y omega, -int x omega), int |x|^2 omega,
+        enstrophy, extreme vorticity and nodes holding vorticity."""
+        gamma = self.omega * self.volumes
+        x, y = self.nodes[..., 0], self.nodes[..., 1]
+        return {"circulation": float(gamma.sum()),
+                "linear_impulse_x": float((gamma * y).sum()),
+                "linear_impulse_y": -float((gamma * x).sum()),
+                "angular_impulse": float((gamma * (x**2 + y**2)).sum()),
+                "enstrophy": float((self.omega**2 * self.volumes).sum()),
+                "max_vorticity": float(self.omega.max()),
+                "min_vorticity": float(self.omega.min()),
+                "nodes": int(np.count_nonzero(self.omega))}
 
     def impulse(self) -> np.ndarray:
         """The fluid's linear impulse (int y omega dA, -int x omega dA) about the centre."""

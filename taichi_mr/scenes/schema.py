@@ -393,9 +393,11 @@ VORTEX_KEYS = {
 
 #: The keys of a body's prescribed motion, read for every shape.
 MOTION = ("velocity", "angular_velocity", "motion", "motion_duration")
+#: The keys of a circle's body-fitted polar level.
+FITTED = ("fitted", "polar_outer_radius", "polar_radii", "polar_angles")
 
 BODY_KINDS = {
-    "circle": ("name", "center", "radius") + MOTION,
+    "circle": ("name", "center", "radius") + MOTION + FITTED,
     "ellipse": ("name", "center", "semi_axes", "angle") + MOTION,
     "polygon": ("name", "points") + MOTION,
     "naca": ("name", "code", "chord", "angle_of_attack", "center") + MOTION,
@@ -434,6 +436,22 @@ BODY_KEYS = {
     "motion_duration": _k("motion_duration", "float", 1.0,
                           "The ramp's duration, or the sine's period (read for motion "
                           "'ramp' and 'sine').", minimum=0.0, exclusive_minimum=True),
+    "fitted": _k("fitted", "str", "none",
+                 "'polar': the circle gets a body-fitted polar level from its wall, "
+                 "joined to the uniform level by Schwarz, no-slip by a vorticity flux "
+                 "(docs/body-fitted.md); 'none': the wall is penalized.",
+                 choices=("none", "polar")),
+    "polar_outer_radius": _k("polar_outer_radius", "float", 2.0,
+                             "Outer radius of a fitted circle's polar level (read with "
+                             "fitted = 'polar'; more than the radius).", minimum=0.0,
+                             exclusive_minimum=True),
+    "polar_radii": _k("polar_radii", "int", 129,
+                      "Radii of a fitted circle's polar level, from the wall to its outer "
+                      "radius, geometric (log-polar; read with fitted = 'polar').",
+                      minimum=9),
+    "polar_angles": _k("polar_angles", "int", 512,
+                       "Angles of a fitted circle's polar level (read with fitted = "
+                       "'polar').", minimum=16),
     "code": _k("code", "str", "0012",
                "NACA 4-digit code: camber %, its position in tenths of the chord, "
                "thickness %."),
@@ -622,6 +640,8 @@ def _resolve_bodies(out: dict, data: dict, lenient: bool) -> None:
             del body["motion_duration"]
         if body["kind"] == "polygon":
             _check_polygon(body["points"], f"body[{n}]")
+        if body["kind"] == "circle":
+            _check_fitted(body, entry, f"body[{n}]")
     names = [b["name"] for b in bodies]
     repeated = next((name for name in names if names.count(name) > 1), None)
     if repeated is not None:
@@ -653,6 +673,22 @@ def _resolve_bodies(out: dict, data: dict, lenient: bool) -> None:
                 f"{spacing} = {h:g} across its thickness; at least {BODY_SPACINGS} are "
                 f"needed (discretization.h <= {thickness / BODY_SPACINGS * ratio:g}).")
     out["body"] = bodies
+
+
+def _check_fitted(body: dict, entry: dict, where: str) -> None:
+    """A circle's polar-level keys: read only with fitted = 'polar' (removed otherwise),
+    the outer radius beyond the wall."""
+    if body["fitted"] != "polar":
+        given = [k for k in FITTED[1:] if k in entry]
+        if given:
+            raise SceneError(f"{where}.{given[0]} is read with fitted = 'polar'; remove it "
+                             "or fit the body.")
+        for key in FITTED:
+            body.pop(key, None)
+        return
+    if not body["polar_outer_radius"] > 1.2 * body["radius"]:
+        raise SceneError(f"{where}.polar_outer_radius ({body['polar_outer_radius']:g}) must "
+                         f"exceed 1.2 times the radius ({body['radius']:g}).")
 
 
 def _body_thickness(body: dict, where: str) -> float:

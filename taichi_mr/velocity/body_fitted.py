@@ -36,7 +36,7 @@ import scipy.fft as sfft
 
 from ..errors import SceneError
 from .schwarz import (INTERPOLATION_ORDER, Annulus, AnnulusPatch, Region, SchwarzResult,
-                      Subdomain, _free_space, interpolate_points, schwarz_solve)
+                      Subdomain, free_space, interpolate_points, schwarz_solve)
 
 
 def _offsets(region: Region, center) -> np.ndarray:
@@ -102,7 +102,7 @@ class ExteriorPatch:
                  free_stream=(0.0, 0.0), workers: int = 1):
         lattice = region.lattice
         self.region = region
-        psi, u, v = _free_space(lattice.h, omega, workers)
+        psi, u, v = free_space(lattice.h, omega, workers)
         X, Y = np.meshgrid(lattice.x, lattice.y, indexing="ij")
         self._phi = psi + free_stream[0] * Y - free_stream[1] * X
         self._phi_velocity = (u + free_stream[0], v + free_stream[1])
@@ -193,13 +193,15 @@ class AroundCircle:
         return self.body_velocity[0] * (y - cy) - self.body_velocity[1] * (x - cx)
 
     def solve(self, omega_annulus: np.ndarray, omega_lattice: np.ndarray,
-              initial: SchwarzResult | None = None):
+              initial: SchwarzResult | None = None, free_stream=None):
         """((u, v) on the annulus' nodes, (u, v) on the lattice's nodes outside the circle,
-        the :class:`SchwarzResult`) for the vorticity on each; ``initial`` warm-starts."""
+        the :class:`SchwarzResult`) for the vorticity on each; ``initial`` warm-starts,
+        ``free_stream`` replaces the one given at construction."""
+        stream = self.free_stream if free_stream is None else tuple(free_stream)
         subdomains = [
             Subdomain(self.annulus, AnnulusPatch(self.annulus, omega_annulus), "annulus"),
             Subdomain(self.exterior, ExteriorPatch(self.exterior, omega_lattice,
-                                                   self.circulation, self.free_stream,
+                                                   self.circulation, stream,
                                                    self.workers), "lattice")]
         result = schwarz_solve(subdomains, self._wall, tol=self.tol,
                                max_iterations=self.max_iterations,

@@ -245,7 +245,7 @@ def _free_streamfunction(h: float, omega: np.ndarray, workers: int) -> np.ndarra
     return solver.streamfunction(work, nx, ny)[:nx, :ny].copy()
 
 
-def _free_space(h: float, omega: np.ndarray, workers: int):
+def free_space(h: float, omega: np.ndarray, workers: int):
     """(psi, u, v) of ``omega`` on its own nodes, unbounded."""
     nx, ny = omega.shape
     solver, work = _loaded_solver(h, omega, workers)
@@ -266,7 +266,7 @@ class FreeSpacePatch:
     needs_boundary = False
 
     def __init__(self, region: Region, omega: np.ndarray, workers: int = 1):
-        self._psi, self._u, self._v = _free_space(region.h, omega, workers)
+        self._psi, self._u, self._v = free_space(region.h, omega, workers)
 
     def solve(self, boundary: np.ndarray | None = None) -> np.ndarray:
         """psi on the region's nodes (no boundary data is taken)."""
@@ -307,7 +307,7 @@ class SplitPatch:
                  workers: int = 1):
         self.h = region.h
         inner = (slice(halo, halo + region.shape[0]), slice(halo, halo + region.shape[1]))
-        self._phi0, u, v = (a[inner].copy() for a in _free_space(region.h, source, workers))
+        self._phi0, u, v = (a[inner].copy() for a in free_space(region.h, source, workers))
         self._phi0_velocity = (u, v)
         self._offset = offset
         self._harmonic = DirichletSolver(region.h, *region.shape, order=4, workers=workers)

@@ -31,7 +31,7 @@ def test_the_diffusion_is_the_heat_kernel_at_second_order_whatever_the_stiffness
     for n in sizes:
         level = _level(n, viscosity)
         start = _blob(level.nodes, 0.0, viscosity)
-        end = level._diffuse(start, np.zeros(level.annulus.shape[1]), dt)
+        end = level.diffuse(start, np.zeros(level.annulus.shape[1]), dt)
         exact = _blob(level.nodes, dt, viscosity)
         errors.append(np.abs(end - exact).max() / exact.max())
     order = -np.polyfit(np.log(sizes), np.log(errors), 1)[0]
@@ -44,7 +44,7 @@ def test_the_wall_flux_adds_its_circulation_and_nothing_else():
     theta = level.annulus.angles
     flux = 0.3 + np.cos(theta) - 0.5 * np.sin(3 * theta)
     dt = 0.02
-    after = level._diffuse(np.zeros(level.annulus.shape), flux, dt)
+    after = level.diffuse(np.zeros(level.annulus.shape), flux, dt)
     added = float((after * level.volumes).sum())
     assert abs(added - 0.3 * 2 * np.pi * RADIUS * dt) < 1e-14
 
