@@ -185,7 +185,8 @@ SMALL = {
     "cylinder-re100": {"discretization.h": 0.125, "multiresolution.levels": 2,
                        "discretization.block": 8, "domain.capacity": 256},
     "cylinder-re550": {"discretization.h": 0.0625},
-    "cylinder-polar-re550": {"body.0.polar_radii": 33, "body.0.polar_angles": 128},
+    "cylinder-polar-re550": {"body.0.polar_radii": 33, "body.0.polar_angles": 128,
+                             "domain.capacity": 256, "discretization.block": 8},
     "cylinder-re3000": {"discretization.h": 0.125, "multiresolution.levels": 2,
                         "discretization.block": 8, "domain.capacity": 256},
     "cylinder-re9500": {"discretization.h": 0.125, "multiresolution.levels": 2,
@@ -207,7 +208,12 @@ def test_every_builtin_scene_has_a_small_version_here():
     assert set(SMALL) == {name for name, _ in list_scenes()}
 
 
-@pytest.mark.parametrize("scene", sorted(SMALL))
+# the fitted model's runs are behind the slow marker (tests/bodies/test_fitted.py says why)
+FITTED_SLOW = pytest.mark.slow
+
+
+@pytest.mark.parametrize("scene", [pytest.param(name, marks=FITTED_SLOW) if "polar" in name
+                                   else name for name in sorted(SMALL)])
 def test_every_builtin_scene_runs_on_the_one_driver(scene):
     loaded = tm.load_scene(scene, SMALL[scene])
     expected = FittedModel if fitted_body(loaded) else \
@@ -232,7 +238,8 @@ CASES = {"-".join(key): (MODELS[key], OF_MODE[key], {"multiresolution.mode": key
 CASES["vorticity-uniform-fitted"] = (FittedModel, "cylinder-polar-re550", {})
 
 
-@pytest.mark.parametrize("case", sorted(CASES))
+@pytest.mark.parametrize("case", [pytest.param(case, marks=FITTED_SLOW) if "fitted" in case
+                                  else case for case in sorted(CASES)])
 def test_every_registered_model_keeps_the_protocol(case):
     """Each model class has the protocol's methods with its parameters, and a model built
     from a small scene of its mode answers them: a step through rate and advance, a

@@ -195,7 +195,8 @@ def test_scenes_lists_every_builtin(capsys):
     assert main(["scenes"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert [line.split()[0] for line in lines] == [
-        "burgers-agm", "cylinder-re100", "cylinder-re3000", "cylinder-re40", "cylinder-re550",
+        "burgers-agm", "cylinder-polar-re550", "cylinder-re100", "cylinder-re3000",
+        "cylinder-re40", "cylinder-re550",
         "cylinder-re9500", "elliptical-vortex",
         "elliptical-vortex-agm", "elliptical-vortex-amr",
         "elliptical-vortex-quartic", "lamb-oseen", "lamb-oseen-mapped",

@@ -45,7 +45,8 @@ from ..errors import SceneError
 from ..lattice import support
 from ..multiresolution.polar_wall import PolarWallLevel, deposit
 from ..velocity.body_fitted import AroundCircle
-from ..velocity.schwarz import Region, interpolate_points
+from ..velocity.schwarz import (INTERPOLATION_ORDER, Region, SchwarzResult,
+                                interpolate_points)
 from .protocol import ExportGrid
 from .uniform import UniformModel
 
@@ -53,6 +54,8 @@ DIAGNOSTIC_NAMES = ("drag_coefficient", "lift_coefficient", "torque_coefficient"
 # Polar vorticity beyond the hand-off circle below this fraction of the level's peak is
 # round-off of its diffusion and is not moved (it would activate Cartesian blocks).
 ROUND_OFF = 1e-12
+# The hand-off circle's place between the wall and the polar level's outer circle.
+HANDOFF = 0.4
 # A step shorter than this fraction of the last force interval is differenced with the next.
 SHORT_STEP = 0.1
 
@@ -101,26 +104,43 @@ class FittedModel(UniformModel):
     def __init__(self, scene, clock):
         self._fitted = fitted_body(scene)
         super().__init__(scene, clock)
-        body = self._fitted
-        radius = body["radius"]
-        self.polar = PolarWallLevel(
-            body["center"], radius, body["polar_outer_radius"],
-            (body["polar_radii"], body["polar_angles"]), self.viscosity,
-            scheme=scene.get("time.scheme"))
-        if self.polar.annulus.h > 4 * self.h:
-            raise SceneError(
-                f"body {body['name']!r}'s polar level is coarser than the Cartesian one "
-                f"(mean radial spacing {self.polar.annulus.h:.3g} > 4 h = {4 * self.h:.3g}): "
-                "raise polar_radii.")
+        try:
+            self._build_polar(scene)
+        except BaseException:
+            self.close()        # a refused scene gives its pooled lattice back
+            raise
         self.reference = (scene.get("bodies.reference_length"),
                           scene.get("bodies.reference_speed"))
         self._geometry = None
         self._warm = None
+        self._resumed = None            # (box, warm start) of a restored state
         self._impulse = ImpulseForce()
         self._interval = 0.0            # time since the force was last differenced
         self._last_interval = 0.0
         self.forces = np.full(3, math.nan)
         self.initial = self.moments()
+
+    def _build_polar(self, scene) -> None:
+        """The polar level, refused in one sentence where the lattices do not fit."""
+        body = self._fitted
+        radius, outer = body["radius"], body["polar_outer_radius"]
+        circle = radius + HANDOFF * (outer - radius)
+        stencil = INTERPOLATION_ORDER * self.h
+        if outer - circle <= stencil:
+            raise SceneError(
+                f"the polar level of body {body['name']!r} ends at r = {outer:g}, within the "
+                f"Cartesian interpolation stencil ({INTERPOLATION_ORDER} h = {stencil:g}) of "
+                f"its hand-off circle r = {circle:g}: set discretization.h below "
+                f"{(outer - circle) / INTERPOLATION_ORDER:.4g} or raise polar_outer_radius.")
+        self.polar = PolarWallLevel(
+            body["center"], body["radius"], body["polar_outer_radius"],
+            (body["polar_radii"], body["polar_angles"]), self.viscosity, circle=circle,
+            scheme=scene.get("time.scheme"))
+        if self.polar.annulus.h > 4 * self.h:
+            raise SceneError(
+                f"the polar level of body {body['name']!r} is coarser than the Cartesian one "
+                f"(mean radial spacing {self.polar.annulus.h:.3g} > 4 h = {4 * self.h:.3g}): "
+                "raise polar_radii.")
 
     def _body_forcing(self, scene):
         """No penalization: the fitted body's wall is the polar level's."""
@@ -174,7 +194,8 @@ class FittedModel(UniformModel):
             "fill_matrix": polar.interpolation_matrix(np.stack([x[fill], y[fill]], axis=1)),
         }
         self._geometry = (box, geometry)
-        self._warm = None
+        resumed, self._resumed = self._resumed, None
+        self._warm = resumed[1] if resumed is not None and resumed[0] == box else None
         return geometry
 
     # -- the composite solve --------------------------------------------------------------
@@ -244,11 +265,11 @@ class FittedModel(UniformModel):
     def advance(self, dt: float) -> None:
         """The uniform level's step with the polar level's push in its stages, then the
         wall's flux and the polar diffusion, then the exchange between the levels."""
-        box = self._step_box if self._step_box is not None else self.support_box()
         super().advance(dt)
         with self.timers("polar"):
             pushed = self.polar.end_push()
             self._displace([])              # the Cartesian particles are on their nodes
+            box = self.support_box()        # the step's diffusion may have grown the support
             self._solve(box, self._cartesian_box(box), pushed, self.polar.particles(pushed))
             on_annulus, psi = self._annulus_state
             slip = self.polar.slip_of(on_annulus, psi)
@@ -345,6 +366,7 @@ class FittedModel(UniformModel):
         """The composite solve's velocity at physical points (n, 2): the annulus' within
         it, the lattice's beyond (points inside the body get the wall's)."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
+        kept = self._geometry, self._warm       # the stepping's, left as they were
         p = self.level.to_index_units(points)
         extra = (int(np.floor(p[:, 0].min())) - 4, int(np.floor(p[:, 1].min())) - 4,
                  int(np.ceil(p[:, 0].max())) + 5, int(np.ceil(p[:, 1].max())) + 5)
@@ -363,6 +385,7 @@ class FittedModel(UniformModel):
         if far.any():
             out[far, 0] = interpolate_points(g["region"], u, points[far])
             out[far, 1] = interpolate_points(g["region"], v, points[far])
+        self._geometry, self._warm = kept
         return out
 
     def export_grids(self) -> list:
@@ -390,9 +413,16 @@ class FittedModel(UniformModel):
 
     # -- state ------------------------------------------------------------------------------
     def state(self) -> dict:
-        """The uniform level's state and the polar level's vorticity, ledger and force
-        history."""
+        """The uniform level's state; the polar level's vorticity, ledger and force
+        history; the last solve's box and Schwarz data (its warm start, so that a
+        resumed run is the uninterrupted one)."""
         state = super().state()
+        if self._warm is not None:
+            state["schwarz"] = {"box": np.array(self._geometry[0]),
+                                "psi_annulus": self._warm.streamfunctions[0],
+                                "psi_lattice": self._warm.streamfunctions[1],
+                                "data_annulus": self._warm.interface[0],
+                                "data_lattice": self._warm.interface[1]}
         state["polar"] = {"omega": self.polar.omega, "released": self.polar.released,
                           "time": self.polar.time, "steps": self.polar.steps,
                           "impulse": (np.full(3, math.nan) if self._impulse.previous is None
@@ -416,7 +446,12 @@ class FittedModel(UniformModel):
         self._impulse.previous = None if np.isnan(previous).all() else previous
         self.forces = np.array(polar["forces"], dtype=float)
         self._interval, self._last_interval = (float(v) for v in polar["intervals"])
-        self._warm = None
+        self._geometry = self._warm = self._resumed = None
+        if "schwarz" in state:
+            warm = state["schwarz"]
+            self._resumed = (tuple(int(v) for v in warm["box"]), SchwarzResult(
+                [np.array(warm["psi_annulus"]), np.array(warm["psi_lattice"])], [], True,
+                [np.array(warm["data_annulus"]), np.array(warm["data_lattice"])]))
 
 
 def spreading_matrix(sources: np.ndarray, h: float, kernel, targets: np.ndarray,
