@@ -6,11 +6,12 @@ within the hand-off radius c of the body's centre (its Schwarz circle, between t
 and the annulus' outer circle), the uniform level the rest. One step:
 
 1. **Velocity, once per Runge-Kutta stage for both.** The annulus' vorticity is the
-   polar particles plus the Cartesian particles near it, deposited onto the annulus'
-   nodes (the remeshing kernel in (rho, theta)); the lattice's (the uniform level's
-   velocity box) is the Cartesian particles plus the polar ones, deposited with the
-   same kernel and tapered to zero towards the wall (inside the circle the lattice's
-   vorticity changes nothing); :class:`~taichi_mr.velocity.body_fitted.AroundCircle`
+   polar particles plus the Cartesian field near it, interpolated onto the annulus'
+   nodes by the Cartesian kernel (:func:`spreading_matrix`: a coarser lattice's
+   particles deposited with the finer lattice's kernel alias); the lattice's (the
+   uniform level's velocity box) is the Cartesian particles plus the polar ones,
+   deposited with the Cartesian kernel and tapered to zero towards the wall (inside the
+   circle the lattice's vorticity changes nothing); :class:`~taichi_mr.velocity.body_fitted.AroundCircle`
    solves, with the free stream. The Cartesian particles read the lattice's velocity,
    which in a ring inside the circle, as wide as their stencils reach, is the
    annulus' interpolated (zero further in, where they never are); the polar
@@ -20,15 +21,16 @@ and the annulus' outer circle), the uniform level the rest. One step:
    lattice; the uniform level diffuses by its heat kernel.
 3. **No-slip**: the polar level's wall flux from the slip of one more solve of both,
    and its diffusion with it.
-4. **Exchange**: the Cartesian vorticity within r < c moves onto the polar lattice, the
-   polar vorticity beyond c onto the Cartesian one (each deposited with the remeshing
-   kernel on the other lattice; circulation kept to round-off).
+4. **Exchange**: the Cartesian vorticity within r < c moves onto the polar lattice
+   (spread with the Cartesian kernel, each particle's weights normalised), the polar
+   vorticity beyond c onto the Cartesian one (deposited with the Cartesian kernel);
+   circulation kept to round-off.
 
 Forces come from the fluid's impulses (both levels and the released ledger): F =
--dI/dt, and the torque about the centre as in :mod:`~taichi_mr.bodies.forces`. Not yet
-here: a moving or non-circular fitted body, several fitted bodies, nested Cartesian
-levels, the wall distributions (``surface_*.csv``), restarts that carry the Schwarz
-warm start (a resumed run matches the uninterrupted one to the solve's tolerance).
+-dI/dt, and the torque about the centre as in :mod:`~taichi_mr.bodies.forces`. A
+checkpoint carries the last solve's Schwarz data, so a resumed run is the uninterrupted
+one bit for bit. Not yet here: a moving or non-circular fitted body, several fitted
+bodies, nested Cartesian levels, the wall distributions (``surface_*.csv``).
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ A step of dt is viscous splitting (Koumoutsakos, Leonard & Pepin 1994):
    stage loop every model shares, each stage's velocity from the
    Schwarz solve of :class:`~taichi_mr.velocity.body_fitted.AroundCircle` (the annulus
    with psi = 0 on the wall, the lattice outside r = a with the level's vorticity
-   beyond it), read at the particles by the annulus' Lagrange interpolation; then
+   beyond it), read at the particles with the remeshing kernel (:meth:`gather`); then
    remeshing in (rho, theta) with M'4, the stencil's share beyond the wall folded back
    onto its mirror nodes (circulation kept) and the share beyond R_o booked as
    released.
