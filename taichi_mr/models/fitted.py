@@ -76,7 +76,7 @@ def fitted_body(scene):
         raise SceneError("a body with fitted = 'polar' joins a uniform Cartesian level "
                          "(multiresolution.mode = 'uniform'); nested levels are not "
                          "carried yet.")
-    if any(body[k] != 0 for k in ("angular_velocity",)) or any(body["velocity"]):
+    if body["angular_velocity"] != 0 or any(body["velocity"]):
         raise SceneError(f"body {body['name']!r} with fitted = 'polar' must be at rest "
                          "(velocity [0, 0], angular_velocity 0): moving fitted bodies "
                          "are not carried yet.")
@@ -202,8 +202,9 @@ class FittedModel(UniformModel):
 
     # -- the composite solve --------------------------------------------------------------
     def _solve(self, box, cartesian: np.ndarray, polar_omega: np.ndarray, particles):
-        """((u, v) on the annulus, (u, v) on the box) of the Cartesian vorticity on the
-        box, the polar one on its nodes and its particles (positions, circulations)."""
+        """((u, v) on the annulus, (u, v) on the box, the annulus' total vorticity) of the
+        Cartesian vorticity on the box, the polar one on its nodes and its particles
+        (positions, circulations)."""
         g = self._box_geometry(box)
         polar = self.polar
         fed = g["feed_matrix"] @ (cartesian[g["feeds"]] * self.h**2)
@@ -218,10 +219,10 @@ class FittedModel(UniformModel):
                                                        initial=self._warm,
                                                        free_stream=stream)
         self._warm = result
-        self._annulus_state = (on_annulus, result.streamfunctions[0])
         for lattice, annulus in ((ul, ua), (vl, va)):
             lattice[g["fill"]] = g["fill_matrix"] @ annulus.ravel()
-        return np.stack([ua, va], axis=-1), (np.ascontiguousarray(ul), np.ascontiguousarray(vl))
+        return (np.stack([ua, va], axis=-1), (np.ascontiguousarray(ul), np.ascontiguousarray(vl)),
+                on_annulus)
 
     def _cartesian_box(self, box) -> np.ndarray:
         """The Cartesian particles, at their current displacement, on the box's nodes."""
@@ -238,7 +239,8 @@ class FittedModel(UniformModel):
             pushing = stage > 0
             polar_omega = self.polar.stage_vorticity() if pushing else self.polar.omega
         with self.timers("fft"):
-            annulus, (u, v) = self._solve(box, cartesian, polar_omega, self.polar.particles())
+            annulus, (u, v), _ = self._solve(box, cartesian, polar_omega,
+                                             self.polar.particles())
         with self.timers("m2p"):
             i0, j0, nx, ny = box
             self.transfer.interpolate_box_to_level(
@@ -272,9 +274,9 @@ class FittedModel(UniformModel):
             pushed = self.polar.end_push()
             self._displace([])              # the Cartesian particles are on their nodes
             box = self.support_box()        # the step's diffusion may have grown the support
-            self._solve(box, self._cartesian_box(box), pushed, self.polar.particles(pushed))
-            on_annulus, psi = self._annulus_state
-            slip = self.polar.slip_of(on_annulus, psi)
+            *_, on_annulus = self._solve(box, self._cartesian_box(box), pushed,
+                                         self.polar.particles(pushed))
+            slip = self.polar.slip_of(on_annulus, self._warm.streamfunctions[0])
             self.polar.omega = self.polar.diffuse(pushed, slip / dt if dt > 0 else 0 * slip,
                                                   dt)
             self.polar.time += dt
@@ -375,8 +377,8 @@ class FittedModel(UniformModel):
         box = self.support_box(extra)
         self.stream_at(self.clock.time)
         self._displace([])
-        annulus, (u, v) = self._solve(box, self._cartesian_box(box), self.polar.omega,
-                                      self.polar.particles())
+        annulus, (u, v), _ = self._solve(box, self._cartesian_box(box), self.polar.omega,
+                                         self.polar.particles())
         out = np.empty((len(points), 2))
         inside = self.polar.holds(points)
         readable = self.polar.clamped(points[inside])
